@@ -1,0 +1,33 @@
+# guidedog: `make run` sets up and runs the main job, `make test` sets up and passes the tests.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: setup codegen run test test-slow bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+codegen: $(STAMP)
+	$(BIN)/python -m codegen
+
+run: codegen
+	$(BIN)/python -m runtime.summary
+
+test: codegen
+	$(BIN)/python -m pytest -q
+
+test-slow: codegen
+	$(BIN)/python -m pytest -q -m slow
+
+bench: codegen
+	$(BIN)/python tests/bench.py
+
+clean:
+	rm -f generated/*.c generated/*.o generated/*.so generated/*.so.tmp generated/manifest.json

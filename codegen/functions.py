@@ -1,0 +1,146 @@
+"""The set of generated functions of one model (DESIGN section 4; issue 2 list).
+
+Each function is a `casadi.Function` on SX with dense outputs, grouped into C files so that
+`emit.py` can compile the groups in parallel.  Every input and output has a name; the
+manifest records names and shapes so that nobody relies on an implicit order.
+
+  mass_matrix(q) -> D                    bias_forces(q, dq) -> H = C dq + G
+  gravity_forces(q) -> G                 input_matrix() -> B = [0; I]
+  frame_positions(q) -> P (3 x nf)       frame_rotations(q) -> R (3 x 3 nf, [R_1 ... R_nf])
+  frame_jacobians(q) -> J (3 nf x n)     frame_dJdq(q, dq) -> a (3 x nf)
+  center_of_mass(q) -> (c, J_c)        energy(q, dq) -> (T, V)      momentum(q, dq) -> (p, L)
+  dynamics_<set>(q, dq, u, F) -> (ddq, lambda)   (eq. EL_equations_02 / coupled_dyn)
+  impact_<set>(q, dq) -> (dq_plus, impulse)      (eq. impact; <set> = the post-impact contacts)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from .contact import ConstrainedSolver
+from .dynamics import PointFrame, SymbolicModel
+from .errors import ModelError
+from .spec import RobotSpec, contact_set_name
+from .tree import KinematicTree
+
+
+@dataclass
+class Generated:
+    name: str
+    group: str  # C file it goes to
+    function: ca.Function
+    doc: str
+
+
+def _fn(name: str, ins: list[tuple[str, ca.SX]], outs: list[tuple[str, ca.SX]]) -> ca.Function:
+    return ca.Function(
+        name,
+        [s for _, s in ins],
+        [ca.densify(e) for _, e in outs],
+        [n for n, _ in ins],
+        [n for n, _ in outs],
+    )
+
+
+def named_frames(tree: KinematicTree, spec: RobotSpec) -> list[PointFrame]:
+    if spec.frames is None:
+        return [PointFrame(link, link) for link in tree.link_frames]
+    for f in spec.frames:
+        if f.link not in tree.link_frames:
+            raise ModelError(
+                spec.source or spec.urdf,
+                f"frame '{f.name}' refers to link '{f.link}', which is not in {spec.urdf.name}; "
+                f"links: {sorted(tree.link_frames)}",
+            )
+    return list(spec.frames)
+
+
+def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generated], dict]:
+    """All casadi Functions of one model plus the model facts for the manifest."""
+    m = SymbolicModel(tree)
+    n = tree.n
+    act = tree.actuated
+    q, dq = m.q, m.dq
+    u = ca.SX.sym("u", len(act))
+    F = ca.SX.sym("F", 3)
+    B = ca.SX.zeros(n, len(act))
+    for k, i in enumerate(act):
+        B[i, k] = 1.0
+    D = m.crba()
+    H = m.bias_forces()
+    frames = named_frames(tree, spec)
+    fidx = {f.name: i for i, f in enumerate(frames)}
+    P = [m.point_position(f) for f in frames]
+    Pcat = ca.horzcat(*P)
+    Rcat = ca.horzcat(*[m.point_rotation(f) for f in frames])
+    Jcat = ca.vertcat(*[m.point_jacobian(f) for f in frames])
+    Acat = ca.horzcat(*[m.point_dJdq(f) for f in frames])
+    com = m.center_of_mass()
+    T, V = m.energy(D)
+    lin, ang = m.momentum()
+    out = [
+        Generated("mass_matrix", "dynamics", _fn("mass_matrix", [("q", q)], [("D", D)]), "D(q), CRBA"),
+        Generated("bias_forces", "dynamics", _fn("bias_forces", [("q", q), ("dq", dq)], [("H", H)]),
+                  "H = C(q,dq) dq + G(q), RNEA"),
+        Generated("gravity_forces", "dynamics", _fn("gravity_forces", [("q", q)], [("G", m.gravity_forces())]),
+                  "G(q)"),
+        Generated("input_matrix", "dynamics", _fn("input_matrix", [], [("B", B)]), "B = [0; I]"),
+        Generated("energy", "dynamics", _fn("energy", [("q", q), ("dq", dq)], [("T", T), ("V", V)]),
+                  "kinetic and potential energy"),
+        Generated("momentum", "dynamics", _fn("momentum", [("q", q), ("dq", dq)], [("p", lin), ("L", ang)]),
+                  "linear momentum, angular momentum about the world origin"),
+        Generated("frame_positions", "kinematics", _fn("frame_positions", [("q", q)], [("P", Pcat)]),
+                  "world positions of the named frames, one column each"),
+        Generated("frame_rotations", "kinematics", _fn("frame_rotations", [("q", q)], [("R", Rcat)]),
+                  "world rotations of the named frames, [R_1 ... R_nf]"),
+        Generated("frame_jacobians", "kinematics", _fn("frame_jacobians", [("q", q)], [("J", Jcat)]),
+                  "stacked 3 x n world translational Jacobians"),
+        Generated("frame_dJdq", "kinematics", _fn("frame_dJdq", [("q", q), ("dq", dq)], [("dJdq", Acat)]),
+                  "dJ/dt dq of every named frame, one column each"),
+        Generated("center_of_mass", "kinematics",
+                  _fn("center_of_mass", [("q", q)], [("c", com), ("J_c", m.jacobian(com))]),
+                  "centre of mass and its Jacobian"),
+    ]
+    sets = {}
+    feet = list(spec.feet)
+    leash_J = None
+    if spec.leash_frame is not None:
+        leash_J = Jcat[3 * fidx[spec.leash_frame]:3 * fidx[spec.leash_frame] + 3, :]
+    for cset in spec.contact_sets():
+        cname = contact_set_name(cset)
+        rows = [fidx[spec.feet[f]] for f in cset]
+        if rows:
+            Jc = ca.vertcat(*[Jcat[3 * r:3 * r + 3, :] for r in rows])
+            ac = ca.vertcat(*[Acat[:, r] for r in rows])
+        else:
+            Jc, ac = ca.SX(0, n), ca.SX(0, 1)
+        solver = ConstrainedSolver(D, Jc, tree.parents)
+        tau = B @ u - H
+        if leash_J is not None:
+            tau = tau + spec.leash_sign * (leash_J.T @ F)
+        ddq, lam = solver.forward_dynamics(tau, ac)
+        group = f"contact_{cname}"
+        out.append(Generated(
+            f"dynamics_{cname}", group,
+            _fn(f"dynamics_{cname}", [("q", q), ("dq", dq), ("u", u), ("F", F)], [("ddq", ddq), ("lambda", lam)]),
+            f"constrained forward dynamics with feet {list(cset)} on the ground (eq. EL_equations, coupled_dyn)",
+        ))
+        if rows:
+            dqp, imp = solver.impact(dq)
+            out.append(Generated(
+                f"impact_{cname}", group,
+                _fn(f"impact_{cname}", [("q", q), ("dq", dq)], [("dq_plus", dqp), ("impulse", imp)]),
+                f"rigid impact into contact set {list(cset)} (eq. impact)",
+            ))
+        sets[cname] = list(cset)
+    facts = {
+        "frames": [f.name for f in frames],
+        "frame_defs": {f.name: {"link": f.link, "offset": list(f.offset), "world_offset": list(f.world_offset)}
+                       for f in frames},
+        "feet": dict(spec.feet),
+        "contact_sets": sets,
+        "leash": {"frame": spec.leash_frame, "sign": spec.leash_sign} if spec.leash_frame else None,
+        "gait": {"cycle": [list(s) for s in spec.cycle], "liftoff": spec.liftoff} if spec.cycle else None,
+    }
+    return out, facts

@@ -1,0 +1,151 @@
+"""Robot specs: which URDF, which named points, feet, contact sets, leash point, gait cycle.
+
+A spec is a small TOML file (`codegen/robots/<name>.toml`).  Schema (all keys optional except
+``urdf``; unknown keys are errors):
+
+    name = "vision60"                  # model name (default: the file stem)
+    urdf = "../../urdf/vision60.urdf"  # relative to the spec file
+    [frames.<frame>]                   # named points (default: every URDF link, no offsets)
+    link = "FL_toe"                    #   URDF link the point is fixed to
+    offset = [0, 0, 0]                 #   in the link frame
+    world_offset = [0, 0, -0.03]       #   added in the world frame (e.g. a toe radius)
+    [contacts]
+    feet = { FL = "FL_foot", ... }     # foot name -> frame; the order is the order of lambda
+    extra_sets = [["FL", "FR", "HL", "HR"], []]   # contact sets beyond those of the cycle
+    [leash]
+    frame = "head"                     # leash attachment point
+    sign = -1                          # the paper's leash force F acts here as sign * F
+    [gait]
+    cycle = [["FL", "FR", "HL", "HR"], ["FL", "HL", "HR"], ...]   # the directed cycle of contact sets
+    liftoff = "force"                  # liftoff guard: "force" (normal force reaches 0) or "phase"
+"""
+from __future__ import annotations
+
+import hashlib
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .dynamics import PointFrame
+from .errors import ModelError
+
+_TOP_KEYS = {"name", "urdf", "frames", "contacts", "leash", "gait"}
+_FRAME_KEYS = {"link", "offset", "world_offset"}
+_CONTACT_KEYS = {"feet", "extra_sets"}
+_LEASH_KEYS = {"frame", "sign"}
+_GAIT_KEYS = {"cycle", "liftoff"}
+
+
+@dataclass
+class RobotSpec:
+    name: str
+    urdf: Path
+    frames: list[PointFrame] | None = None  # None: every URDF link
+    feet: dict[str, str] = field(default_factory=dict)
+    extra_sets: list[tuple[str, ...]] = field(default_factory=list)
+    leash_frame: str | None = None
+    leash_sign: float = 1.0
+    cycle: list[tuple[str, ...]] = field(default_factory=list)
+    liftoff: str = "force"
+    source: Path | None = None
+
+    def contact_sets(self) -> list[tuple[str, ...]]:
+        """Unique contact sets (in foot order) of the cycle, then the extra ones."""
+        order = list(self.feet)
+        out: list[tuple[str, ...]] = []
+        for s in list(self.cycle) + list(self.extra_sets):
+            key = tuple(sorted(s, key=order.index))
+            if key not in out:
+                out.append(key)
+        return out
+
+    def digest(self) -> str:
+        h = hashlib.sha256()
+        h.update(self.urdf.read_bytes())
+        if self.source is not None:
+            h.update(self.source.read_bytes())
+        h.update(self.name.encode())
+        return h.hexdigest()
+
+
+def contact_set_name(feet: tuple[str, ...]) -> str:
+    """Canonical name of a contact set: feet joined by '_', 'flight' when empty."""
+    return "_".join(feet) if feet else "flight"
+
+
+def _check_keys(path: Path, where: str, table: dict, allowed: set[str]) -> None:
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise ModelError(path, f"unknown key(s) {unknown} in {where}; valid keys: {sorted(allowed)}")
+
+
+def _vec3(path: Path, where: str, value) -> tuple[float, float, float]:
+    try:
+        v = tuple(float(x) for x in value)
+    except (TypeError, ValueError):
+        v = ()
+    if len(v) != 3:
+        raise ModelError(path, f"{where} must be a list of 3 numbers, got {value!r}")
+    return v  # type: ignore[return-value]
+
+
+def load_spec(path: str | Path) -> RobotSpec:
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ModelError(path, "robot spec not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelError(path, f"not valid TOML: {exc}") from None
+    _check_keys(path, "the spec", data, _TOP_KEYS)
+    if "urdf" not in data:
+        raise ModelError(path, "missing key 'urdf'")
+    spec = RobotSpec(name=str(data.get("name", path.stem)), urdf=(path.parent / data["urdf"]).resolve(), source=path)
+    if "frames" in data:
+        spec.frames = []
+        for fname, f in data["frames"].items():
+            if not isinstance(f, dict):
+                raise ModelError(path, f"[frames.{fname}] must be a table")
+            _check_keys(path, f"[frames.{fname}]", f, _FRAME_KEYS)
+            if "link" not in f:
+                raise ModelError(path, f"[frames.{fname}] needs a 'link'")
+            spec.frames.append(
+                PointFrame(
+                    fname,
+                    str(f["link"]),
+                    _vec3(path, f"frames.{fname}.offset", f.get("offset", (0, 0, 0))),
+                    _vec3(path, f"frames.{fname}.world_offset", f.get("world_offset", (0, 0, 0))),
+                )
+            )
+    contacts = data.get("contacts", {})
+    _check_keys(path, "[contacts]", contacts, _CONTACT_KEYS)
+    spec.feet = {str(k): str(v) for k, v in contacts.get("feet", {}).items()}
+    spec.extra_sets = [tuple(s) for s in contacts.get("extra_sets", [])]
+    leash = data.get("leash", {})
+    _check_keys(path, "[leash]", leash, _LEASH_KEYS)
+    spec.leash_frame = leash.get("frame")
+    spec.leash_sign = float(leash.get("sign", 1.0))
+    gait = data.get("gait", {})
+    _check_keys(path, "[gait]", gait, _GAIT_KEYS)
+    spec.cycle = [tuple(s) for s in gait.get("cycle", [])]
+    spec.liftoff = str(gait.get("liftoff", "force"))
+    validate_spec(spec)
+    return spec
+
+
+def validate_spec(spec: RobotSpec) -> None:
+    where = spec.source or spec.urdf
+    names = [f.name for f in spec.frames] if spec.frames is not None else None
+    for foot, frame in spec.feet.items():
+        if names is not None and frame not in names:
+            raise ModelError(where, f"foot '{foot}' refers to unknown frame '{frame}'; frames: {names}")
+    for s in list(spec.cycle) + list(spec.extra_sets):
+        for foot in s:
+            if foot not in spec.feet:
+                raise ModelError(where, f"contact set {list(s)} names unknown foot '{foot}'; feet: {list(spec.feet)}")
+    if spec.leash_frame is not None and names is not None and spec.leash_frame not in names:
+        raise ModelError(where, f"leash frame '{spec.leash_frame}' is not a named frame; frames: {names}")
+    if spec.liftoff not in ("force", "phase"):
+        raise ModelError(where, f"[gait] liftoff must be 'force' or 'phase', got '{spec.liftoff}'")
+    if len(spec.cycle) == 1:
+        raise ModelError(where, "[gait] cycle needs at least two domains")

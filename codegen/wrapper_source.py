@@ -1,0 +1,323 @@
+"""guidedog's compiled model library (written by `make codegen`; see README, "Import API").
+
+    import generated
+    dog = generated.load("vision60")          # also "human"
+    dog.coordinates                            # ['x', 'y', 'z', 'yaw', 'pitch', 'roll', joints...]
+    dog.frames                                 # named frames
+    dog.mass_matrix(q); dog.bias_forces(q, dq)
+    dog.frame_position("head", q); dog.frame_jacobian("head", q)   # world frame, 3 x n
+    dog.dynamics("FL_FR_HL_HR", q, dq, u, F)   # -> (ddq, lambda)
+    dog.impact("FL_FR_HR", q, dq)              # -> (dq_plus, impulse)
+
+Every call goes through ctypes on pre-allocated buffers (no casadi at run time).  For the hot
+path take a private `CompiledFunction` with `model.function(name, private=True)`, write into
+its `inputs` arrays, call `eval()` and read its `outputs` arrays (no copies, no checks).
+Matrices are column-major (Fortran order), as casadi stores them.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import warnings
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+__all__ = ["load", "available", "manifest", "Model", "CompiledFunction", "GeneratedLibraryMissing", "UnknownName"]
+
+
+class GeneratedLibraryMissing(RuntimeError):
+    """The compiled library (or the manifest) is not there: run `make codegen`."""
+
+
+class UnknownName(KeyError):
+    """An unknown model, frame, contact set or function name; the message lists the valid ones."""
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def manifest() -> dict:
+    path = HERE / "manifest.json"
+    if not path.exists():
+        raise GeneratedLibraryMissing(
+            f"{path} not found: the compiled models have not been generated yet; run `make codegen`"
+        )
+    return json.loads(path.read_text())
+
+
+def available() -> list[str]:
+    """Names of the generated models."""
+    try:
+        return sorted(manifest()["models"])
+    except GeneratedLibraryMissing:
+        return []
+
+
+_LIBS: dict[str, ctypes.CDLL] = {}
+_VOIDP = ctypes.c_void_p
+_INT = ctypes.c_longlong
+
+
+def _ptr_array(arrays: Sequence[np.ndarray | None], size: int):
+    arr = (_VOIDP * max(size, 1))()
+    for i, a in enumerate(arrays):
+        arr[i] = a.ctypes.data if a is not None and a.size else None
+    return arr
+
+
+def _user_shape(shape: Sequence[int]) -> tuple[int, ...]:
+    r, c = shape
+    return (r,) if c == 1 else (r, c)
+
+
+class CompiledFunction:
+    """One generated function with its own input / output buffers."""
+
+    def __init__(self, lib: ctypes.CDLL, name: str, info: dict) -> None:
+        self.name = name
+        self.doc = info.get("doc", "")
+        self.input_names = [n for n, _ in info["inputs"]]
+        self.output_names = [n for n, _ in info["outputs"]]
+        self.input_shapes = [_user_shape(s) for _, s in info["inputs"]]
+        self.output_shapes = [_user_shape(s) for _, s in info["outputs"]]
+        try:
+            fn = getattr(lib, name)
+            work = getattr(lib, name + "_work")
+        except AttributeError:
+            raise GeneratedLibraryMissing(
+                f"function '{name}' is in the manifest but not in the library: run `make codegen`"
+            ) from None
+        fn.argtypes = [_VOIDP, _VOIDP, _VOIDP, _VOIDP, ctypes.c_int]
+        fn.restype = ctypes.c_int
+        sz = [_INT() for _ in range(4)]
+        work.argtypes = [ctypes.POINTER(_INT)] * 4
+        work(*[ctypes.byref(s) for s in sz])
+        n_arg, n_res, n_iw, n_w = (int(s.value) for s in sz)
+        self.inputs = [np.zeros(s, order="F") for s in self.input_shapes]
+        self.outputs = [np.zeros(s, order="F") for s in self.output_shapes]
+        self._iw = np.zeros(max(n_iw, 1), dtype=np.int64)
+        self._w = np.zeros(max(n_w, 1))
+        self._arg = _ptr_array(self.inputs, n_arg)
+        self._res = _ptr_array(self.outputs, n_res)
+        self._call = fn
+        self._argv = (ctypes.addressof(self._arg), ctypes.addressof(self._res), self._iw.ctypes.data,
+                      self._w.ctypes.data, 0)
+        self._single = len(self.outputs) == 1
+        self._n_in = len(self.inputs)
+
+    def eval(self) -> None:
+        """Run on the current `inputs` buffers, writing the `outputs` buffers (hot path)."""
+        if self._call(*self._argv):
+            raise RuntimeError(f"generated function {self.name} returned an error")
+
+    def _fill_slow(self, args) -> None:
+        for k, value in enumerate(args):
+            try:
+                a = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                raise TypeError(f"{self.name}: input '{self.input_names[k]}' must be an array of numbers, "
+                                f"got {type(value).__name__}") from None
+            want = self.input_shapes[k]
+            if a.shape != want:
+                flat_ok = len(want) == 1 and a.size == want[0] and (a.ndim == 1 or max(a.shape) == a.size)
+                if not flat_ok:
+                    raise ValueError(
+                        f"{self.name}: input '{self.input_names[k]}' must have shape {want}, got {a.shape}"
+                    )
+                a = a.reshape(want)
+            self.inputs[k][...] = a
+
+    def __call__(self, *args):
+        """Copy the arguments in, evaluate, return copies of the outputs (one array or a tuple)."""
+        if len(args) != self._n_in:
+            raise TypeError(f"{self.name}({', '.join(self.input_names)}) takes {self._n_in} "
+                            f"arguments, got {len(args)}")
+        try:
+            for buf, a, shape in zip(self.inputs, args, self.input_shapes):
+                if a.shape != shape:
+                    raise ValueError
+                buf[...] = a
+        except (AttributeError, ValueError, TypeError):
+            self._fill_slow(args)
+        if self._call(*self._argv):
+            raise RuntimeError(f"generated function {self.name} returned an error")
+        if self._single:
+            return self.outputs[0].copy()
+        return tuple([o.copy() for o in self.outputs])
+
+    def __repr__(self) -> str:
+        ins = ", ".join(f"{n}{list(s)}" for n, s in zip(self.input_names, self.input_shapes))
+        outs = ", ".join(f"{n}{list(s)}" for n, s in zip(self.output_names, self.output_shapes))
+        return f"<{self.name}({ins}) -> ({outs})>"
+
+
+def _finite(values: Iterable) -> np.ndarray:
+    return np.array([np.inf if v is None else v for v in values], dtype=float)
+
+
+class Model:
+    """A generated model: its facts from the manifest and its compiled functions."""
+
+    def __init__(self, name: str, info: dict, lib: ctypes.CDLL) -> None:
+        self.name = name
+        self.info = info
+        self._lib = lib
+        self.coordinates: list[str] = list(info["coordinates"])
+        self.n: int = info["n"]
+        self.m: int = info["m"]
+        self.actuated: list[str] = list(info["actuated"])
+        self.mass: float = info["mass"]
+        self.frames: list[str] = list(info["frames"])
+        self.feet: dict[str, str] = dict(info["feet"])
+        self.contact_sets: dict[str, list[str]] = dict(info["contact_sets"])
+        self.leash: dict | None = info.get("leash")
+        self.gait: dict | None = info.get("gait")
+        lim = info["limits"]
+        self.lower = np.array([-np.inf if v is None else v for v in lim["lower"]], dtype=float)
+        self.upper = _finite(lim["upper"])
+        self.effort = _finite(lim["effort"])
+        self.velocity_limit = _finite(lim["velocity"])
+        self.functions: list[str] = list(info["functions"])
+        self._fidx = {f: i for i, f in enumerate(self.frames)}
+        self._cache: dict[str, CompiledFunction] = {}
+
+    # -------------------------------------------------------------- lookup
+    def function(self, name: str, private: bool = False) -> CompiledFunction:
+        """The compiled function `name`; `private=True` gives fresh buffers of your own."""
+        if name not in self.info["functions"]:
+            raise UnknownName(f"model '{self.name}' has no function '{name}'; functions: {self.functions}")
+        if private:
+            return CompiledFunction(self._lib, name, self.info["functions"][name])
+        fn = self._cache.get(name)
+        if fn is None:
+            fn = self._cache[name] = CompiledFunction(self._lib, name, self.info["functions"][name])
+        return fn
+
+    def frame_index(self, frame: str) -> int:
+        try:
+            return self._fidx[frame]
+        except KeyError:
+            raise UnknownName(f"model '{self.name}' has no frame '{frame}'; frames: {self.frames}") from None
+
+    def contact_set(self, feet: str | Iterable[str]) -> str:
+        """Canonical contact-set name from a name ('FL_HR', 'flight') or an iterable of feet."""
+        if isinstance(feet, str):
+            if feet in self.contact_sets:
+                return feet
+            raise UnknownName(
+                f"model '{self.name}' has no contact set '{feet}'; contact sets: {list(self.contact_sets)}"
+            )
+        order = list(self.feet)
+        feet = list(feet)
+        for f in feet:
+            if f not in order:
+                raise UnknownName(f"model '{self.name}' has no foot '{f}'; feet: {order}")
+        name = "_".join(sorted(feet, key=order.index)) or "flight"
+        return self.contact_set(name)
+
+    def coordinate_index(self, name: str) -> int:
+        try:
+            return self.coordinates.index(name)
+        except ValueError:
+            raise UnknownName(f"model '{self.name}' has no coordinate '{name}'; coordinates: {self.coordinates}") \
+                from None
+
+    # -------------------------------------------------------------- dynamics
+    def mass_matrix(self, q) -> np.ndarray:
+        """D(q), n x n."""
+        return self.function("mass_matrix")(q)
+
+    def bias_forces(self, q, dq) -> np.ndarray:
+        """H = C(q, dq) dq + G(q)."""
+        return self.function("bias_forces")(q, dq)
+
+    def gravity_forces(self, q) -> np.ndarray:
+        return self.function("gravity_forces")(q)
+
+    def input_matrix(self) -> np.ndarray:
+        """B = [0; I], n x m."""
+        return self.function("input_matrix")()
+
+    def energy(self, q, dq) -> tuple[float, float]:
+        """(kinetic, potential) energy."""
+        T, V = self.function("energy")(q, dq)
+        return float(T[0]), float(V[0])
+
+    def momentum(self, q, dq) -> tuple[np.ndarray, np.ndarray]:
+        """(linear momentum, angular momentum about the world origin), world frame."""
+        return self.function("momentum")(q, dq)
+
+    def dynamics(self, contact_set, q, dq, u, F=None) -> tuple[np.ndarray, np.ndarray]:
+        """Constrained forward dynamics (ddq, lambda) with the given feet on the ground.
+
+        `F` is the leash force of eq. coupled_dyn (the force on the human's hand; the model's
+        spec says with which sign it acts on this agent); None means zero.
+        """
+        fn = self.function("dynamics_" + self.contact_set(contact_set))
+        return fn(q, dq, u, np.zeros(3) if F is None else F)
+
+    def impact(self, contact_set, q, dq) -> tuple[np.ndarray, np.ndarray]:
+        """Rigid impact into `contact_set` (the contacts after the impact): (dq_plus, impulse)."""
+        name = self.contact_set(contact_set)
+        if name == "flight":
+            raise UnknownName("an impact needs at least one foot in the post-impact contact set")
+        return self.function("impact_" + name)(q, dq)
+
+    # -------------------------------------------------------------- kinematics
+    def frame_positions(self, q) -> np.ndarray:
+        """3 x nf world positions of all named frames (column k = frames[k])."""
+        return self.function("frame_positions")(q)
+
+    def frame_position(self, frame: str, q) -> np.ndarray:
+        k = self.frame_index(frame)
+        return self.function("frame_positions")(q)[:, k]
+
+    def frame_rotation(self, frame: str, q) -> np.ndarray:
+        k = self.frame_index(frame)
+        return self.function("frame_rotations")(q)[:, 3 * k:3 * k + 3]
+
+    def frame_jacobian(self, frame: str, q) -> np.ndarray:
+        """3 x n world-frame translational Jacobian of the frame's point."""
+        k = self.frame_index(frame)
+        return self.function("frame_jacobians")(q)[3 * k:3 * k + 3, :]
+
+    def frame_dJdq(self, frame: str, q, dq) -> np.ndarray:
+        """dJ/dt dq of the frame's point (its acceleration at zero ddq)."""
+        k = self.frame_index(frame)
+        return self.function("frame_dJdq")(q, dq)[:, k]
+
+    def center_of_mass(self, q) -> np.ndarray:
+        return self.function("center_of_mass")(q)[0]
+
+    def com_jacobian(self, q) -> np.ndarray:
+        return self.function("center_of_mass")(q)[1]
+
+    def __repr__(self) -> str:
+        return f"<generated model '{self.name}': n={self.n}, m={self.m}, {len(self.functions)} functions>"
+
+
+def load(name: str) -> Model:
+    """Load generated model `name` ("vision60", "human", or any model built with `python -m codegen`)."""
+    models = manifest()["models"]
+    if name not in models:
+        raise UnknownName(
+            f"no generated model '{name}'; generated models: {sorted(models)} "
+            f"(run `make codegen`, or `python -m codegen <file.urdf> --name {name}`)"
+        )
+    info = models[name]
+    path = HERE / info["library"]
+    if not path.exists():
+        raise GeneratedLibraryMissing(f"{path} not found: run `make codegen`")
+    urdf = HERE.parent / info["urdf"]
+    if urdf.exists() and hashlib.sha256(urdf.read_bytes()).hexdigest() != info["urdf_sha256"]:
+        warnings.warn(
+            f"generated model '{name}' was built from an older {info['urdf']}; run `make codegen`", stacklevel=2
+        )
+    lib = _LIBS.get(str(path))
+    if lib is None:
+        lib = _LIBS[str(path)] = ctypes.CDLL(str(path))
+    return Model(name, info, lib)
