@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup codegen run test test-slow bench clean
+.PHONY: setup codegen gaits run test test-slow bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -16,6 +16,9 @@ setup: $(STAMP)
 
 codegen: $(STAMP)
 	$(BIN)/python -m codegen
+
+gaits: $(STAMP)
+	$(BIN)/python -m codegen.gaits $(GAITS_ARGS)
 
 run: codegen
 	$(BIN)/python -m runtime.summary
