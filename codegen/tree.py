@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from xml.etree import ElementTree
 
 import numpy as np
 
@@ -123,6 +124,12 @@ def load_urdf(path: str | Path):
     path = Path(path)
     if not path.is_file():
         raise ModelError(path, "file not found")
+    try:  # strict XML first: yourdfpy silently "recovers" malformed files
+        root = ElementTree.parse(path).getroot()
+    except ElementTree.ParseError as exc:
+        raise ModelError(path, f"not a valid URDF: malformed XML: {exc}") from None
+    if root.tag != "robot":
+        raise ModelError(path, f"not a valid URDF: the root element is <{root.tag}>, not <robot>")
     try:
         urdf = yourdfpy.URDF.load(
             str(path), build_scene_graph=False, build_collision_scene_graph=False, load_meshes=False,

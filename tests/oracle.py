@@ -24,13 +24,16 @@ class Oracle:
         self.data = self.model.createData()
         self.coordinates = coordinates
         perm = list(range(6))
-        for name in coordinates[6:]:
+        self.q_slots = [(k, k, False) for k in range(6)]  # (our index, pinocchio idx_q, continuous?)
+        for k, name in enumerate(coordinates[6:], start=6):
             jid = self.model.getJointId(name)
             assert jid < self.model.njoints, f"Pinocchio has no joint {name}"
-            assert self.model.joints[jid].nv == 1
-            perm.append(self.model.joints[jid].idx_v)
+            j = self.model.joints[jid]
+            assert j.nv == 1
+            perm.append(j.idx_v)
+            self.q_slots.append((k, j.idx_q, j.nq == 2))  # continuous joints: q = (cos, sin)
         self.perm = np.array(perm)
-        assert self.model.nq == self.model.nv == len(coordinates)
+        assert self.model.nv == len(coordinates)
         # one extra Pinocchio frame per named point (link frame composed with the point offset)
         self.point_frames: dict[str, tuple[int, np.ndarray]] = {}
         for name, d in (points or {}).items():
@@ -43,8 +46,18 @@ class Oracle:
         self.data = self.model.createData()
 
     def to_pin(self, x: np.ndarray) -> np.ndarray:
+        """A velocity-like vector in Pinocchio's order."""
         out = np.zeros(self.model.nv)
         out[self.perm] = x
+        return out
+
+    def to_pin_q(self, q: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.model.nq)
+        for k, iq, continuous in self.q_slots:
+            if continuous:
+                out[iq:iq + 2] = np.cos(q[k]), np.sin(q[k])
+            else:
+                out[iq] = q[k]
         return out
 
     def from_pin_vec(self, x: np.ndarray) -> np.ndarray:
@@ -55,20 +68,20 @@ class Oracle:
 
     # ---------------------------------------------------------------- terms
     def D(self, q):
-        M = pin.crba(self.model, self.data, self.to_pin(q))
+        M = pin.crba(self.model, self.data, self.to_pin_q(q))
         M = np.triu(M) + np.triu(M, 1).T
         return M[np.ix_(self.perm, self.perm)]
 
     def H(self, q, dq):
-        return self.from_pin_vec(pin.nonLinearEffects(self.model, self.data, self.to_pin(q), self.to_pin(dq)))
+        return self.from_pin_vec(pin.nonLinearEffects(self.model, self.data, self.to_pin_q(q), self.to_pin(dq)))
 
     def G(self, q):
-        return self.from_pin_vec(pin.computeGeneralizedGravity(self.model, self.data, self.to_pin(q)))
+        return self.from_pin_vec(pin.computeGeneralizedGravity(self.model, self.data, self.to_pin_q(q)))
 
     def point(self, name, q, dq=None):
         """(position, rotation, 3 x n Jacobian, dJ dq) of a named point, world frame."""
         fid, woff = self.point_frames[name]
-        qp = self.to_pin(q)
+        qp = self.to_pin_q(q)
         vp = self.to_pin(dq if dq is not None else np.zeros(len(q)))
         pin.forwardKinematics(self.model, self.data, qp, vp, np.zeros(self.model.nv))
         pin.updateFramePlacements(self.model, self.data)
@@ -79,20 +92,20 @@ class Oracle:
         return M.translation + woff, M.rotation.copy(), self.from_pin_cols(J), np.array(acc.linear)
 
     def com(self, q):
-        qp = self.to_pin(q)
+        qp = self.to_pin_q(q)
         c = pin.centerOfMass(self.model, self.data, qp)
         Jc = pin.jacobianCenterOfMass(self.model, self.data, qp)
         return np.array(c), self.from_pin_cols(Jc)
 
     def energy(self, q, dq):
-        qp, vp = self.to_pin(q), self.to_pin(dq)
+        qp, vp = self.to_pin_q(q), self.to_pin(dq)
         T = pin.computeKineticEnergy(self.model, self.data, qp, vp)
         V = pin.computePotentialEnergy(self.model, self.data, qp)
         return T, V
 
     def momentum(self, q, dq):
         """Linear momentum and angular momentum about the world origin."""
-        qp, vp = self.to_pin(q), self.to_pin(dq)
+        qp, vp = self.to_pin_q(q), self.to_pin(dq)
         h = pin.computeCentroidalMomentum(self.model, self.data, qp, vp)  # about the COM
         c = self.data.com[0]
         return np.array(h.linear), np.array(h.angular) + np.cross(c, h.linear)
@@ -124,7 +137,7 @@ class Oracle:
         J, _ = self.stacked(names, q, dq)
         Jp = np.zeros_like(J)
         Jp[:, self.perm] = J
-        dq_plus = pin.impulseDynamics(self.model, self.data, self.to_pin(q), self.to_pin(dq), Jp, 0.0, 0.0)
+        dq_plus = pin.impulseDynamics(self.model, self.data, self.to_pin_q(q), self.to_pin(dq), Jp, 0.0, 0.0)
         return self.from_pin_vec(dq_plus), np.array(self.data.impulse_c).copy()
 
 

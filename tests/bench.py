@@ -1,0 +1,149 @@
+"""`make bench`: medians of the generated functions against baselines measured in the same run.
+
+    python tests/bench.py [--quick] [--only codegen,dynamics,...] [--json out.json]
+
+Sections: `dynamics` (generated vs Pinocchio from Python), `codegen` (clean build and no-change
+rerun, in a temporary folder); later issues add simulation sections.  Nothing here asserts a
+time: the numbers are printed (and optionally saved) for people to read.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import timeit
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests"))
+sys.path.insert(0, str(REPO))
+
+RESULTS: dict[str, dict] = {}
+
+
+def median_us(fn, number: int = 2000, repeat: int = 15) -> float:
+    fn()  # warm up
+    times = timeit.repeat(fn, number=number, repeat=repeat)
+    return statistics.median(times) / number * 1e6
+
+
+def row(section: str, name: str, value: float, unit: str = "us", baseline: float | None = None,
+        note: str = "") -> None:
+    ratio = f"{value / baseline:6.2f}x" if baseline else "       "
+    print(f"  {name:<52s} {value:10.3f} {unit:<4s} {ratio}  {note}")
+    RESULTS.setdefault(section, {})[name] = {"value": value, "unit": unit,
+                                             "ratio": (value / baseline) if baseline else None}
+
+
+def bench_dynamics(quick: bool) -> None:
+    import pinocchio as pin
+
+    import generated
+    from oracle import Oracle, random_state
+
+    n_call = 500 if quick else 2000
+    print("\n[dynamics] per-call median from Python (ratio = generated / Pinocchio)")
+    for name in ("vision60", "human"):
+        model = generated.load(name)
+        ora = Oracle(REPO / model.info["urdf"], model.coordinates, model.info["frame_defs"])
+        rng = np.random.default_rng(1)
+        q, dq = random_state(model, rng)
+        u = rng.uniform(-5, 5, model.m)
+        F = np.zeros(3)
+        qp, vp, up = ora.to_pin_q(q), ora.to_pin(dq), ora.to_pin(model.input_matrix() @ u)
+        pm, pd = ora.model, ora.data
+        t_crba = median_us(lambda: pin.crba(pm, pd, qp), n_call)
+        t_nle = median_us(lambda: pin.nonLinearEffects(pm, pd, qp, vp), n_call)
+        t_aba = median_us(lambda: pin.aba(pm, pd, qp, vp, up), n_call)
+        print(f" {name} (n = {model.n})")
+        row(name, "pinocchio crba", t_crba)
+        row(name, "pinocchio nonLinearEffects", t_nle)
+        row(name, "pinocchio crba + nonLinearEffects", t_crba + t_nle)
+        row(name, "pinocchio aba (unconstrained forward dynamics)", t_aba)
+        D, H = model.function("mass_matrix"), model.function("bias_forces")
+        t_D = median_us(lambda: D(q), n_call)
+        t_H = median_us(lambda: H(q, dq), n_call)
+        row(name, "generated mass_matrix", t_D, baseline=t_crba)
+        row(name, "generated bias_forces", t_H, baseline=t_nle)
+        row(name, "generated mass_matrix + bias_forces", t_D + t_H, baseline=t_crba + t_nle)
+        fl = model.function("dynamics_flight")
+        row(name, "generated dynamics_flight (vs aba)", median_us(lambda: fl(q, dq, u, F), n_call), baseline=t_aba)
+        # constrained dynamics against Pinocchio's KKT forwardDynamics on the same contacts
+        for cset, feet in model.contact_sets.items():
+            if not feet:
+                continue
+            fn = model.function("dynamics_" + cset)
+            t = median_us(lambda: fn(q, dq, u, F), n_call)
+            J, a = ora.stacked([model.feet[f] for f in feet], q, dq)
+            Jp = np.zeros_like(J)
+            Jp[:, ora.perm] = J
+            t_pin = median_us(lambda: pin.forwardDynamics(pm, pd, qp, vp, up, Jp, a, 0.0), n_call)
+            row(name, f"generated dynamics_{cset} ({len(feet)} contacts)", t, baseline=t_pin,
+                note="vs pin.forwardDynamics (KKT, J given)")
+            raw = model.function("dynamics_" + cset, private=True)
+            row(name, f"  same, raw eval() on private buffers", median_us(raw.eval, n_call))
+            if len(feet) == len(model.feet):
+                imp = model.function("impact_" + cset)
+                t_imp = median_us(lambda: imp(q, dq), n_call)
+                t_pimp = median_us(lambda: pin.impulseDynamics(pm, pd, qp, vp, Jp, 0.0, 0.0), n_call)
+                row(name, f"generated impact_{cset}", t_imp, baseline=t_pimp, note="vs pin.impulseDynamics")
+            if quick:
+                break
+        fj = model.function("frame_jacobians")
+        row(name, f"generated frame_jacobians (all {len(model.frames)} frames)", median_us(lambda: fj(q), n_call))
+
+
+def bench_codegen(quick: bool) -> None:
+    print("\n[codegen] `python -m codegen` into a temporary folder (wall time)")
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "codegen", "--out", tmp]
+        t0 = time.perf_counter()
+        res = subprocess.run(cmd + ["--force"], capture_output=True, text=True, cwd=REPO)
+        t_clean = time.perf_counter() - t0
+        if res.returncode != 0:
+            print(res.stderr)
+            raise SystemExit("codegen failed")
+        t0 = time.perf_counter()
+        subprocess.run(cmd, capture_output=True, text=True, cwd=REPO, check=True)
+        t_rerun = time.perf_counter() - t0
+        man = json.loads((Path(tmp) / "manifest.json").read_text())
+    row("codegen", "make codegen from a clean tree (all models)", t_clean, "s", note="target <= 60 s on 2 cores")
+    row("codegen", "make codegen, no change", t_rerun, "s", note="target <= 2 s")
+    for name, info in man["models"].items():
+        t = info["timings_s"]
+        print(f"    {name}: symbolic {t['symbolic']:.1f} s, C emission {t['c_emission']:.1f} s, gcc {t['gcc']:.1f} s, "
+              f"{sum(f['instructions'] for f in info['functions'].values())} SX instructions")
+
+
+SECTIONS = {"dynamics": bench_dynamics, "codegen": bench_codegen}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions, fewer cases")
+    ap.add_argument("--only", default="", help="comma-separated sections: " + ", ".join(SECTIONS))
+    ap.add_argument("--json", type=Path, help="also write the numbers to this JSON file")
+    args = ap.parse_args()
+    chosen = [s for s in args.only.split(",") if s] or list(SECTIONS)
+    for s in chosen:
+        if s not in SECTIONS:
+            ap.error(f"unknown section '{s}'; sections: {', '.join(SECTIONS)}")
+    import platform
+
+    print(f"guidedog bench — {platform.processor() or platform.machine()}, Python {platform.python_version()}, "
+          f"numpy {np.__version__}")
+    for s in chosen:
+        SECTIONS[s](args.quick)
+    if args.json:
+        args.json.write_text(json.dumps(RESULTS, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

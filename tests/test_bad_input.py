@@ -1,0 +1,157 @@
+"""Bad input gets a clear error naming the file and the link / joint at fault (issue 2)."""
+from __future__ import annotations
+
+import importlib.util
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import REPO
+
+import generated
+from codegen.errors import ModelError
+from codegen.spec import load_spec
+from codegen.tree import build_tree
+
+LINK = '<link name="{0}"><inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+
+
+def joint(name, parent, child, jtype="revolute"):
+    lim = '<limit lower="-1" upper="1" effort="10" velocity="10"/>' if jtype in ("revolute", "prismatic") else ""
+    return (f'<joint name="{name}" type="{jtype}"><parent link="{parent}"/><child link="{child}"/>'
+            f'<axis xyz="0 1 0"/>{lim}</joint>')
+
+
+def urdf(tmp_path, body: str, name="bad.urdf"):
+    p = tmp_path / name
+    p.write_text(f'<?xml version="1.0"?><robot name="r">{body}</robot>')
+    return p
+
+
+def error_of(path) -> str:
+    with pytest.raises(ModelError) as e:
+        build_tree(path)
+    assert str(path) in str(e.value)
+    return str(e.value)
+
+
+def test_unparseable(tmp_path):
+    p = tmp_path / "broken.urdf"
+    p.write_text("<robot name='r'><link name='a'></robot")
+    assert "not a valid URDF" in error_of(p)
+
+
+def test_missing_file(tmp_path):
+    assert "file not found" in error_of(tmp_path / "nope.urdf")
+
+
+def test_loop(tmp_path):
+    p = urdf(tmp_path, LINK.format("a") + LINK.format("b") + LINK.format("c")
+             + joint("j1", "a", "b") + joint("j2", "b", "c") + joint("j3", "a", "c"))
+    msg = error_of(p)
+    assert "loop" in msg and "'c'" in msg and "j3" in msg
+
+
+def test_disconnected_link(tmp_path):
+    p = urdf(tmp_path, LINK.format("a") + LINK.format("b") + LINK.format("island") + joint("j1", "a", "b"))
+    msg = error_of(p)
+    assert "not connected" in msg and "island" in msg
+
+
+def test_unsupported_joint_type(tmp_path):
+    p = urdf(tmp_path, LINK.format("a") + LINK.format("b") + joint("wobble", "a", "b", "planar"))
+    msg = error_of(p)
+    assert "wobble" in msg and "unsupported type 'planar'" in msg
+
+
+def test_missing_inertial_on_moving_link(tmp_path):
+    p = urdf(tmp_path, LINK.format("a") + '<link name="ghost"/>' + joint("j1", "a", "ghost"))
+    msg = error_of(p)
+    assert "'ghost'" in msg and "no <inertial>" in msg and "j1" in msg
+
+
+def test_unphysical_inertia(tmp_path):
+    bad = ('<link name="b"><inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.5" '
+           'ixy="0" ixz="0" iyz="0"/></inertial></link>')
+    p = urdf(tmp_path, LINK.format("a") + bad + joint("j1", "a", "b"))
+    assert "triangle inequality" in error_of(p)
+
+
+def test_unknown_joint_link(tmp_path):
+    p = urdf(tmp_path, LINK.format("a") + joint("j1", "a", "nowhere"))
+    assert "unknown link 'nowhere'" in error_of(p)
+
+
+def test_spec_unknown_key(tmp_path):
+    s = tmp_path / "r.toml"
+    s.write_text(f'urdf = "{REPO / "urdf/human.urdf"}"\nlegs = 2\n')
+    with pytest.raises(ModelError, match=r"unknown key\(s\) \['legs'\].*valid keys"):
+        load_spec(s)
+
+
+def test_cli_reports_error_and_exit_code(tmp_path):
+    p = urdf(tmp_path, LINK.format("a") + LINK.format("b") + joint("wobble", "a", "b", "floating"))
+    res = subprocess.run([sys.executable, "-m", "codegen", str(p), "--name", "x", "--out", str(tmp_path / "out")],
+                         capture_output=True, text=True, cwd=REPO)
+    assert res.returncode == 2
+    assert "codegen: error:" in res.stderr and "wobble" in res.stderr and "floating" in res.stderr
+
+
+def test_unknown_frame_and_contact_set(dog):
+    with pytest.raises(generated.UnknownName, match=r"no frame 'nose'.*frames: \['FL_foot'"):
+        dog.frame_position("nose", np.zeros(dog.n))
+    with pytest.raises(generated.UnknownName, match="contact sets"):
+        dog.dynamics("FL_FR", np.zeros(18), np.zeros(18), np.zeros(12))
+    with pytest.raises(generated.UnknownName, match="no foot 'XX'"):
+        dog.contact_set(["FL", "XX"])
+    with pytest.raises(generated.UnknownName, match="generated models"):
+        generated.load("cat")
+
+
+def test_wrong_shapes(dog):
+    with pytest.raises(ValueError, match=r"mass_matrix: input 'q' must have shape \(18,\), got \(17,\)"):
+        dog.mass_matrix(np.zeros(17))
+    with pytest.raises(ValueError, match=r"input 'dq' must have shape \(18,\), got \(\)"):
+        dog.bias_forces(np.zeros(18), 0.0)
+    with pytest.raises(TypeError, match="takes 2 arguments"):
+        dog.function("bias_forces")(np.zeros(18))
+    with pytest.raises(TypeError, match="array of numbers"):
+        dog.mass_matrix(["a"] * 18)
+    # lists and column vectors of the right size are accepted
+    assert np.allclose(dog.mass_matrix([0.0] * 18), dog.mass_matrix(np.zeros((18, 1))))
+
+
+def _wrapper_in(tmp_path, with_manifest: dict | None):
+    d = tmp_path / "gen"
+    d.mkdir()
+    shutil.copy(REPO / "generated" / "__init__.py", d / "__init__.py")
+    if with_manifest is not None:
+        (d / "manifest.json").write_text(json.dumps(with_manifest))
+    spec = importlib.util.spec_from_file_location(f"gen_{tmp_path.name}", d / "__init__.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_call_before_codegen_says_make_codegen(tmp_path):
+    mod = _wrapper_in(tmp_path, None)
+    with pytest.raises(mod.GeneratedLibraryMissing, match="run `make codegen`"):
+        mod.load("vision60")
+    assert mod.available() == []
+
+
+def test_missing_library_says_make_codegen(tmp_path):
+    info = json.loads((REPO / "generated" / "manifest.json").read_text())
+    mod = _wrapper_in(tmp_path, info)  # manifest but no .so next to it
+    with pytest.raises(mod.GeneratedLibraryMissing, match="libvision60.so not found: run `make codegen`"):
+        mod.load("vision60")
+
+
+def test_committed_wrapper_is_generator_output():
+    """generated/__init__.py is written by codegen, never by hand."""
+    from codegen.emit import wrapper_text
+
+    assert (REPO / "generated" / "__init__.py").read_text() == wrapper_text()
