@@ -27,6 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder (default: generated/)")
     ap.add_argument("--force", action="store_true", help="rebuild even if up to date")
     ap.add_argument("--jobs", type=int, default=None, help="parallel gcc jobs (default: all cores)")
+    ap.add_argument("--gravity", type=float, default=None, help="gravity for a bare URDF (default 9.81 m/s^2)")
     ap.add_argument("--opt", default=DEFAULT_CFLAGS[0], help="gcc optimisation flag (default: -O2)")
     args = ap.parse_args(argv)
     sources = [Path(s) for s in args.source] or sorted(ROBOTS.glob("*.toml"))
@@ -41,7 +42,8 @@ def main(argv: list[str] | None = None) -> int:
             elif src.suffix == ".urdf":
                 if not src.is_file():
                     raise ModelError(src, "file not found")
-                spec = RobotSpec(name=args.name or src.stem, urdf=src.resolve())
+                spec = RobotSpec(name=args.name or src.stem, urdf=src.resolve(),
+                                 gravity=9.81 if args.gravity is None else args.gravity)
             else:
                 raise ModelError(src, "expected a robot spec (.toml) or a URDF (.urdf)")
             generate_model(spec, args.out, force=args.force, cflags=cflags, jobs=args.jobs)

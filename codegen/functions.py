@@ -11,6 +11,8 @@ manifest records names and shapes so that nobody relies on an implicit order.
   center_of_mass(q) -> (c, J_c)        energy(q, dq) -> (T, V)      momentum(q, dq) -> (p, L)
   dynamics_<set>(q, dq, u, F) -> (ddq, lambda)   (eq. EL_equations_02 / coupled_dyn)
   impact_<set>(q, dq) -> (dq_plus, impulse)      (eq. impact; <set> = the post-impact contacts)
+  step_<set>(x, u, F, h, anchors) -> (x_next, lambda_start, lambda_end, feet_p, feet_v, stats)   RK4
+  feet_kinematics(q, dq) -> (p, v)               feet positions / velocities (3 x #feet)
 """
 from __future__ import annotations
 
@@ -43,6 +45,56 @@ def _fn(name: str, ins: list[tuple[str, ca.SX]], outs: list[tuple[str, ca.SX]]) 
     )
 
 
+STEP_STATS = ("drift", "min_stance_fz", "max_friction_ratio", "min_swing_z", "sum_x", "max_speed")
+
+
+def rk4_step(dyn: ca.Function, feet_kin: ca.Function, n: int, m: int, name: str,
+             stance: list[int]) -> ca.Function:
+    """x = (q, dq) -> x after one classical RK4 step of length h with u, F held (zero-order hold).
+
+    Also returns what the runtime's event detection and monitoring need, so that Python does
+    no array work per step: contact forces at the start and the end of the step, feet positions
+    and velocities at the end, and `stats` (see STEP_STATS): largest stance-foot distance from
+    its anchor (touchdown point), smallest stance normal force, largest friction ratio
+    |f_t| / f_n, lowest swing foot, sum(x) (NaN check) and max |dq|.
+    Built as MX calling the SX dynamics function: its code is emitted once, called 5 times.
+    """
+    k = len(stance)
+    nf = feet_kin.size_out(0)[1]
+    x = ca.MX.sym("x", 2 * n)
+    u = ca.MX.sym("u", m)
+    F = ca.MX.sym("F", 3)
+    h = ca.MX.sym("h")
+    anchors = ca.MX.sym("anchors", 3, k)
+
+    def f(xx):
+        ddq, lam = dyn(xx[:n], xx[n:], u, F)
+        return ca.vertcat(xx[n:], ddq), lam
+
+    k1, lam0 = f(x)
+    k2, _ = f(x + 0.5 * h * k1)
+    k3, _ = f(x + 0.5 * h * k2)
+    k4, _ = f(x + h * k3)
+    xn = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    _, lam1 = f(xn)
+    p, v = feet_kin(xn[:n], xn[n:])
+    big = ca.DM(1e30)
+    if k:
+        drift = ca.mmax(ca.fabs(ca.horzcat(*[p[:, i] for i in stance]) - anchors))
+        fz = ca.vertcat(*[lam1[3 * j + 2] for j in range(k)])
+        ft = ca.vertcat(*[ca.sqrt(lam1[3 * j] ** 2 + lam1[3 * j + 1] ** 2) for j in range(k)])
+        fmin = ca.mmin(fz)
+        ratio = ca.mmax(ft / ca.fmax(fz, 1e-9))
+    else:
+        drift, fmin, ratio = ca.MX(0), big, ca.MX(0)
+    swing = [i for i in range(nf) if i not in stance]
+    zmin = ca.mmin(ca.vertcat(*[p[2, i] for i in swing])) if swing else big
+    stats = ca.vertcat(drift, fmin, ratio, zmin, ca.sum1(xn), ca.mmax(ca.fabs(xn[n:])))
+    return ca.Function(name, [x, u, F, h, anchors], [xn, lam0, lam1, p, v, stats],
+                       ["x", "u", "F", "h", "anchors"], ["x_next", "lambda_start", "lambda_end", "feet_p", "feet_v",
+                                                         "stats"])
+
+
 def named_frames(tree: KinematicTree, spec: RobotSpec) -> list[PointFrame]:
     if spec.frames is None:
         return [PointFrame(link, link) for link in tree.link_frames]
@@ -58,7 +110,7 @@ def named_frames(tree: KinematicTree, spec: RobotSpec) -> list[PointFrame]:
 
 def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generated], dict]:
     """All casadi Functions of one model plus the model facts for the manifest."""
-    m = SymbolicModel(tree)
+    m = SymbolicModel(tree, gravity=spec.gravity)
     n = tree.n
     act = tree.actuated
     q, dq = m.q, m.dq
@@ -104,6 +156,12 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
     ]
     sets = {}
     feet = list(spec.feet)
+    fp = [P[fidx[spec.feet[f]]] for f in feet]
+    feet_kin = _fn("feet_kinematics", [("q", q), ("dq", dq)],
+                   [("p", ca.horzcat(*fp) if fp else ca.SX(3, 0)),
+                    ("v", ca.horzcat(*[Jcat[3 * fidx[spec.feet[f]]:3 * fidx[spec.feet[f]] + 3, :] @ dq for f in feet])
+                     if fp else ca.SX(3, 0))])
+    out.append(Generated("feet_kinematics", "kinematics", feet_kin, "world positions and velocities of the feet"))
     leash_J = None
     if spec.leash_frame is not None:
         leash_J = Jcat[3 * fidx[spec.leash_frame]:3 * fidx[spec.leash_frame] + 3, :]
@@ -121,10 +179,14 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
             tau = tau + spec.leash_sign * (leash_J.T @ F)
         ddq, lam = solver.forward_dynamics(tau, ac)
         group = f"contact_{cname}"
+        dyn = _fn(f"dynamics_{cname}", [("q", q), ("dq", dq), ("u", u), ("F", F)], [("ddq", ddq), ("lambda", lam)])
         out.append(Generated(
-            f"dynamics_{cname}", group,
-            _fn(f"dynamics_{cname}", [("q", q), ("dq", dq), ("u", u), ("F", F)], [("ddq", ddq), ("lambda", lam)]),
+            f"dynamics_{cname}", group, dyn,
             f"constrained forward dynamics with feet {list(cset)} on the ground (eq. EL_equations, coupled_dyn)",
+        ))
+        out.append(Generated(
+            f"step_{cname}", group, rk4_step(dyn, feet_kin, n, len(act), f"step_{cname}", [feet.index(f) for f in cset]),
+            f"one RK4 step of length h in contact set {list(cset)} with inputs held (zero-order hold)",
         ))
         if rows:
             dqp, imp = solver.impact(dq)
@@ -135,6 +197,8 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
             ))
         sets[cname] = list(cset)
     facts = {
+        "gravity": spec.gravity,
+        "step_stats": list(STEP_STATS),
         "frames": [f.name for f in frames],
         "frame_defs": {f.name: {"link": f.link, "offset": list(f.offset), "world_offset": list(f.world_offset)}
                        for f in frames},

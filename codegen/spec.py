@@ -5,6 +5,7 @@ A spec is a small TOML file (`codegen/robots/<name>.toml`).  Schema (all keys op
 
     name = "vision60"                  # model name (default: the file stem)
     urdf = "../../urdf/vision60.urdf"  # relative to the spec file
+    gravity = 9.81                     # m/s^2 along -z (0 for momentum checks)
     [frames.<frame>]                   # named points (default: every URDF link, no offsets)
     link = "FL_toe"                    #   URDF link the point is fixed to
     offset = [0, 0, 0]                 #   in the link frame
@@ -29,7 +30,7 @@ from pathlib import Path
 from .dynamics import PointFrame
 from .errors import ModelError
 
-_TOP_KEYS = {"name", "urdf", "frames", "contacts", "leash", "gait"}
+_TOP_KEYS = {"name", "urdf", "gravity", "frames", "contacts", "leash", "gait"}
 _FRAME_KEYS = {"link", "offset", "world_offset"}
 _CONTACT_KEYS = {"feet", "extra_sets"}
 _LEASH_KEYS = {"frame", "sign"}
@@ -47,6 +48,7 @@ class RobotSpec:
     leash_sign: float = 1.0
     cycle: list[tuple[str, ...]] = field(default_factory=list)
     liftoff: str = "force"
+    gravity: float = 9.81
     source: Path | None = None
 
     def contact_sets(self) -> list[tuple[str, ...]]:
@@ -65,6 +67,7 @@ class RobotSpec:
         if self.source is not None:
             h.update(self.source.read_bytes())
         h.update(self.name.encode())
+        h.update(repr(self.gravity).encode())
         return h.hexdigest()
 
 
@@ -100,7 +103,8 @@ def load_spec(path: str | Path) -> RobotSpec:
     _check_keys(path, "the spec", data, _TOP_KEYS)
     if "urdf" not in data:
         raise ModelError(path, "missing key 'urdf'")
-    spec = RobotSpec(name=str(data.get("name", path.stem)), urdf=(path.parent / data["urdf"]).resolve(), source=path)
+    spec = RobotSpec(name=str(data.get("name", path.stem)), urdf=(path.parent / data["urdf"]).resolve(), source=path,
+                     gravity=float(data.get("gravity", 9.81)))
     if "frames" in data:
         spec.frames = []
         for fname, f in data["frames"].items():

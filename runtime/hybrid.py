@@ -1,0 +1,195 @@
+"""Hybrid models as directed graphs (paper: Directed Cycles, Complex Graph; DESIGN section 5).
+
+A `HybridGraph` has domains (vertices; each a contact set) and edges (guard + reset).  It is
+built from a declarative contact sequence (`graph_from_sequence`): consecutive contact sets
+become edges whose kind follows from what changes:
+
+  * a foot is added   -> touchdown: guard = the landing foot's height crosses 0 going down,
+                         reset = rigid impact into the new contact set (eq. impact);
+  * a foot is removed -> liftoff:   guard = the leaving foot's normal force reaches 0 (or the
+                         domain's designed end, guard "time"), reset = identity.
+
+`strong_product` builds the complex graph G^d [x] G^h of the paper for any two graphs: vertices
+V^d x V^h, an edge when one agent switches while the other stays, or both switch at once; the
+reset of a product edge is the decoupled pair of resets (eq. complex_impact).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterable, Sequence
+
+TOUCHDOWN = "touchdown"
+LIFTOFF = "liftoff"
+
+
+@dataclass(frozen=True)
+class Domain:
+    name: str
+    contacts: tuple[str, ...]  # feet on the ground
+    contact_set: str  # canonical generated-function suffix ("FL_HR", "flight")
+
+
+@dataclass(frozen=True)
+class Edge:
+    source: str
+    target: str
+    kind: str  # TOUCHDOWN | LIFTOFF
+    feet: tuple[str, ...]  # landing feet (touchdown) or leaving feet (liftoff)
+    guard: str  # "height" | "force" | "time"
+    duration: float | None = None  # for guard "time": designed domain duration
+
+    @property
+    def name(self) -> str:
+        return f"{self.source}->{self.target}"
+
+    @property
+    def impact(self) -> bool:
+        return self.kind == TOUCHDOWN
+
+
+@dataclass
+class HybridGraph:
+    name: str
+    domains: dict[str, Domain]
+    edges: list[Edge]
+    feet: tuple[str, ...] = ()
+    _out: dict[str, list[Edge]] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        self._out = {v: [] for v in self.domains}
+        for e in self.edges:
+            if e.source not in self.domains or e.target not in self.domains:
+                raise ValueError(f"graph {self.name}: edge {e.name} joins unknown domains")
+            self._out[e.source].append(e)
+
+    @property
+    def vertices(self) -> list[str]:
+        return list(self.domains)
+
+    def out_edges(self, v: str) -> list[Edge]:
+        return self._out[v]
+
+    def is_cycle(self) -> bool:
+        """True if the graph is one directed cycle through every domain."""
+        if any(len(self._out[v]) != 1 for v in self.domains) or not self.domains:
+            return False
+        start = next(iter(self.domains))
+        seen, v = [], start
+        while v not in seen:
+            seen.append(v)
+            v = self._out[v][0].target
+        return v == start and len(seen) == len(self.domains)
+
+
+def canonical_set(feet: Iterable[str], order: Sequence[str]) -> tuple[tuple[str, ...], str]:
+    s = tuple(sorted(set(feet), key=list(order).index))
+    return s, ("_".join(s) if s else "flight")
+
+
+def graph_from_sequence(
+    name: str,
+    sequence: Sequence[Sequence[str]],
+    feet: Sequence[str],
+    cycle: bool = True,
+    liftoff: str = "force",
+    durations: Sequence[float] | None = None,
+    domain_names: Sequence[str] | None = None,
+) -> HybridGraph:
+    """Domains visited in order (closing into a cycle when `cycle`), edges inferred.
+
+    A transition that both adds and removes feet (the human's step: right stance -> left
+    stance, instantaneous double support) is a touchdown of the added feet; the removed feet
+    leave with the impact.  `liftoff` is "force" or "time" (then `durations` gives the
+    designed duration of each domain).
+    """
+    if not sequence:
+        raise ValueError(f"graph {name}: empty contact sequence")
+    for s in sequence:
+        for f in s:
+            if f not in feet:
+                raise ValueError(f"graph {name}: unknown foot '{f}' (feet: {list(feet)})")
+    if liftoff not in ("force", "time"):
+        raise ValueError(f"graph {name}: liftoff guard must be 'force' or 'time', got '{liftoff}'")
+    if liftoff == "time" and (durations is None or len(durations) != len(sequence)):
+        raise ValueError(f"graph {name}: liftoff='time' needs one duration per domain")
+    names = list(domain_names) if domain_names else [f"{i}:{canonical_set(s, feet)[1]}" for i, s in enumerate(sequence)]
+    if len(set(names)) != len(names) or len(names) != len(sequence):
+        raise ValueError(f"graph {name}: domain names must be unique, one per domain")
+    domains = {}
+    for nm, s in zip(names, sequence):
+        contacts, cname = canonical_set(s, feet)
+        domains[nm] = Domain(nm, contacts, cname)
+    edges = []
+    pairs = list(zip(range(len(names)), list(range(1, len(names))) + ([0] if cycle and len(names) > 1 else [])))
+    for i, j in pairs:
+        a, b = set(sequence[i]), set(sequence[j])
+        added, removed = b - a, a - b
+        if added:
+            edges.append(Edge(names[i], names[j], TOUCHDOWN, canonical_set(added, feet)[0], "height"))
+        elif removed:
+            guard = "force" if liftoff == "force" else "time"
+            dur = float(durations[i]) if liftoff == "time" else None
+            edges.append(Edge(names[i], names[j], LIFTOFF, canonical_set(removed, feet)[0], guard, dur))
+        else:
+            raise ValueError(f"graph {name}: consecutive domains {names[i]} and {names[j]} have the same contacts")
+    return HybridGraph(name, domains, edges, tuple(feet))
+
+
+@dataclass(frozen=True)
+class ProductEdge:
+    """Edge of the complex graph: each component is an agent's edge or None (that agent stays)."""
+
+    source: tuple[str, ...]
+    target: tuple[str, ...]
+    parts: tuple[Edge | None, ...]
+
+    @property
+    def name(self) -> str:
+        return "(" + ", ".join(self.source) + ")->(" + ", ".join(self.target) + ")"
+
+
+@dataclass
+class ProductGraph:
+    graphs: tuple[HybridGraph, ...]
+    vertices: list[tuple[str, ...]]
+    edges: list[ProductEdge]
+    _index: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        self._index = {(e.source, e.parts): e for e in self.edges}
+
+    def edge(self, source: tuple[str, ...], parts: tuple[Edge | None, ...]) -> ProductEdge:
+        """The product edge leaving `source` in which exactly the agents with a part switch."""
+        try:
+            return self._index[(tuple(source), tuple(parts))]
+        except KeyError:
+            raise KeyError(f"no complex edge from {source} with switches {[p and p.name for p in parts]}") from None
+
+    def out_edges(self, v: tuple[str, ...]) -> list[ProductEdge]:
+        return [e for e in self.edges if e.source == tuple(v)]
+
+
+def strong_product(g1: HybridGraph, g2: HybridGraph) -> ProductGraph:
+    """G1 [x] G2 (paper, Complex Graph): (v, w) -> (v', w') iff v = v' and w -> w' in E2, or
+    v -> v' in E1 and w = w', or both v -> v' in E1 and w -> w' in E2."""
+    vertices = [(v, w) for v in g1.vertices for w in g2.vertices]
+    edges = []
+    for v, w in vertices:
+        for e2 in g2.out_edges(w):
+            edges.append(ProductEdge((v, w), (v, e2.target), (None, e2)))
+        for e1 in g1.out_edges(v):
+            edges.append(ProductEdge((v, w), (e1.target, w), (e1, None)))
+            for e2 in g2.out_edges(w):
+                edges.append(ProductEdge((v, w), (e1.target, e2.target), (e1, e2)))
+    return ProductGraph((g1, g2), vertices, edges)
+
+
+def product_of(graphs: Sequence[HybridGraph]) -> ProductGraph:
+    """Strong product of one or more graphs (one graph: itself as a 1-tuple product)."""
+    if len(graphs) == 1:
+        g = graphs[0]
+        return ProductGraph((g,), [(v,) for v in g.vertices],
+                            [ProductEdge((e.source,), (e.target,), (e,)) for e in g.edges])
+    if len(graphs) == 2:
+        return strong_product(graphs[0], graphs[1])
+    raise NotImplementedError("strong product of more than two agents")

@@ -1,0 +1,218 @@
+"""Scenarios: TOML files with built-in defaults (`runtime/scenarios/<name>.toml`).
+
+Schema (every key optional unless marked; unknown keys are errors that list the valid ones):
+
+    description = "..."
+    duration = 2.0                 # s
+    control_period = 0.001         # s, zero-order hold of the controller output
+
+    [agents.<name>]                # one or two agents, e.g. [agents.dog], [agents.human]
+    model = "vision60"             # (required) a generated model
+    sequence = [[], ["FL", "FR", "HL", "HR"]]   # contact sets visited; default: the model's gait cycle
+    cycle = false                  # close the sequence into a cycle (default: true for the gait cycle)
+    liftoff = "force"              # liftoff guard: "force" (normal force reaches 0) or "time"
+    durations = [0.1, 0.2]         # designed domain durations (liftoff = "time")
+    initial_domain = 0             # index into the sequence
+    pose = "stand"                 # "zero" (all coordinates 0) or "stand" (feet under the hips)
+    height = 0.45                  # base height of the "stand" pose (m); default: the model's natural one
+    lift = 0.0                     # raise the whole body by this much after posing (m)
+    q0 = { yaw = 0.1 }             # coordinate values set after the pose (by name)
+    dq0 = { x = 0.5 }              # initial velocities by name (others 0)
+    fall_height = 0.1              # stop when the base drops below this (m)
+
+    [agents.<name>.controller]
+    type = "joint_pd"              # "zero" | "joint_pd" (holds the initial joint angles)
+    kp = 150.0
+    kd = 3.0
+
+    [options]                      # simulator options (runtime/simulator.py: SimOptions)
+    drift_tol = 1e-9  ...
+"""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from .controllers import JointPD, PerAgent
+from .hybrid import graph_from_sequence
+from .plant import Plant, load_model
+from .poses import standing_pose
+from .simulator import SimOptions, Simulator
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run; the message says what and where."""
+
+
+@dataclass
+class ControllerSpec:
+    type: str = "zero"
+    kp: float = 150.0
+    kd: float = 3.0
+
+
+@dataclass
+class AgentSpec:
+    model: str = ""
+    sequence: list | None = None
+    cycle: bool | None = None
+    liftoff: str = "force"
+    durations: list | None = None
+    initial_domain: int = 0
+    pose: str = "zero"
+    height: float | None = None
+    lift: float = 0.0
+    q0: dict = field(default_factory=dict)
+    dq0: dict = field(default_factory=dict)
+    fall_height: float | None = None
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
+
+
+@dataclass
+class Scenario:
+    name: str
+    description: str = ""
+    duration: float = 2.0
+    control_period: float = 0.001
+    agents: dict = field(default_factory=dict)
+    options: dict = field(default_factory=dict)
+    source: str = ""
+
+
+def builtin_names() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def _keys(cls) -> set[str]:
+    return {f.name for f in fields(cls)}
+
+
+def _check(where: str, table: dict, allowed: set[str]) -> None:
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key(s) {unknown}; valid keys: {sorted(allowed)}")
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """A built-in scenario name or a path to a .toml file."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        path = p
+    else:
+        path = SCENARIO_DIR / f"{name_or_path}.toml"
+        if not path.exists():
+            raise ScenarioError(f"unknown scenario '{name_or_path}'; built-in scenarios: {builtin_names()} "
+                                "(or give a path to a .toml file)")
+    if not path.exists():
+        raise ScenarioError(f"scenario file {path} not found")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    return parse_scenario(data, path.stem, str(path))
+
+
+def parse_scenario(data: dict, name: str, source: str = "") -> Scenario:
+    where = source or name
+    top = _keys(Scenario) - {"name", "source"}
+    _check(where, data, top)
+    sc = Scenario(name=name, source=source)
+    for k in ("description", "duration", "control_period", "options"):
+        if k in data:
+            setattr(sc, k, data[k])
+    _check(f"{where} [options]", sc.options, _keys(SimOptions) - {"fall_height"})
+    if not isinstance(data.get("agents"), dict) or not data["agents"]:
+        raise ScenarioError(f"{where}: needs at least one [agents.<name>] table")
+    if len(data["agents"]) > 2:
+        raise ScenarioError(f"{where}: at most two agents (a dog and a human)")
+    for an, ad in data["agents"].items():
+        _check(f"{where} [agents.{an}]", ad, _keys(AgentSpec))
+        spec = AgentSpec(**{k: v for k, v in ad.items() if k != "controller"})
+        if "controller" in ad:
+            _check(f"{where} [agents.{an}.controller]", ad["controller"], _keys(ControllerSpec))
+            spec.controller = ControllerSpec(**ad["controller"])
+        if not spec.model:
+            raise ScenarioError(f"{where} [agents.{an}]: 'model' is required")
+        if spec.pose not in ("zero", "stand"):
+            raise ScenarioError(f"{where} [agents.{an}]: pose must be 'zero' or 'stand', got '{spec.pose}'")
+        if spec.controller.type not in ("zero", "joint_pd"):
+            raise ScenarioError(f"{where} [agents.{an}.controller]: type must be 'zero' or 'joint_pd', "
+                                f"got '{spec.controller.type}'")
+        sc.agents[an] = spec
+    if float(sc.duration) <= 0 or float(sc.control_period) <= 0:
+        raise ScenarioError(f"{where}: duration and control_period must be positive")
+    return sc
+
+
+@dataclass
+class Built:
+    scenario: Scenario
+    simulator: Simulator
+    initial: dict
+    plants: dict
+
+
+def build(sc: Scenario) -> Built:
+    plants, initial, laws, falls = {}, {}, {}, {}
+    for an, spec in sc.agents.items():
+        model = load_model(spec.model)
+        feet = list(model.feet)
+        if spec.sequence is None:
+            if not model.gait:
+                raise ScenarioError(f"[agents.{an}]: model '{spec.model}' has no gait cycle; give a 'sequence'")
+            seq, cycle = model.gait["cycle"], True if spec.cycle is None else bool(spec.cycle)
+        else:
+            seq, cycle = spec.sequence, bool(spec.cycle) if spec.cycle is not None else False
+        try:
+            graph = graph_from_sequence(an, seq, feet, cycle=cycle, liftoff=spec.liftoff, durations=spec.durations)
+        except ValueError as exc:
+            raise ScenarioError(f"[agents.{an}]: {exc}") from None
+        plant = Plant(an, model, graph)
+        q = np.zeros(model.n)
+        if spec.pose == "stand":
+            q = natural_stand(model, spec.height)
+        q[2] += spec.lift
+        for cname, v in spec.q0.items():
+            q[_coord(model, an, cname)] = v
+        dq = np.zeros(model.n)
+        for cname, v in spec.dq0.items():
+            dq[_coord(model, an, cname)] = v
+        if not 0 <= spec.initial_domain < len(graph.vertices):
+            raise ScenarioError(f"[agents.{an}]: initial_domain {spec.initial_domain} is not in 0..{len(graph.vertices) - 1}")
+        plants[an] = plant
+        initial[an] = (graph.vertices[spec.initial_domain], np.concatenate([q, dq]))
+        if spec.controller.type == "joint_pd":
+            laws[an] = JointPD(model, q, spec.controller.kp, spec.controller.kd)
+        else:
+            zero = np.zeros(model.m)
+            laws[an] = lambda x, zero=zero: zero
+        if spec.fall_height is not None:
+            falls[an] = float(spec.fall_height)
+    opts = SimOptions(control_period=float(sc.control_period), fall_height=falls, **sc.options)
+    sim = Simulator(plants, PerAgent(laws), opts)
+    states = {an: sim.initial_state(an, d, x0) for an, (d, x0) in initial.items()}
+    return Built(sc, sim, states, plants)
+
+
+def _coord(model, agent: str, name: str) -> int:
+    if name not in model.coordinates:
+        raise ScenarioError(f"[agents.{agent}]: unknown coordinate '{name}'; coordinates: {model.coordinates}")
+    return model.coordinates.index(name)
+
+
+def natural_stand(model, height: float | None) -> np.ndarray:
+    """Stand pose: at `height` by IK (started from the middle of the joint ranges, which picks
+    the knee branch), or with all joints at zero and the lowest foot on the ground."""
+    if height is None:
+        q = np.zeros(model.n)
+        q[2] = -min(model.frame_position(f, q)[2] for f in model.feet.values())
+        return q
+    finite = np.isfinite(model.lower) & np.isfinite(model.upper)
+    mid = 0.5 * (np.where(finite, model.lower, 0.0) + np.where(finite, model.upper, 0.0))
+    guess = {c: float(mid[i]) for i, c in enumerate(model.coordinates) if i >= 6}
+    return standing_pose(model, height, guess)

@@ -1,0 +1,326 @@
+"""Event-located hybrid simulation of one or two agents on their complex graph (DESIGN section 5).
+
+Per control tick (default 1 ms) the controller is called once with the time, the domains and
+the full states and returns the inputs u (per agent) and the leash force F, held constant over
+the tick (zero-order hold).  Each agent is advanced by one compiled RK4 step; the guards of the
+outgoing edges are checked at every step and, when one crosses, located by Brent's method on
+the step length to `event_tol` (1e-12 s by default), the reset is applied and integration
+restarts at the event in the next domain.  Events of different agents closer than
+`simultaneity_tol` are one edge of the strong product (both agents switch together).
+
+After every tick the stance-foot drift from the touchdown points is measured; above
+`drift_tol` the state is projected back (positions: Gauss-Newton, velocities: impact map).
+Runs stop (keeping everything computed) on NaN, a base below its fall height, a runaway
+velocity, a controller error or a non-simultaneous multi-foot touchdown.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .hybrid import Edge, ProductGraph, product_of
+from .log import SimulationLog
+from .plant import Plant
+
+
+class Controller(Protocol):
+    def __call__(self, t: float, domains: dict[str, str], x: dict[str, np.ndarray]) \
+            -> tuple[dict[str, np.ndarray], np.ndarray]: ...
+
+
+def zero_controller(plants: dict[str, Plant]) -> Controller:
+    zeros = {n: np.zeros(p.m) for n, p in plants.items()}
+    F0 = np.zeros(3)
+
+    def ctrl(t, domains, x):
+        return zeros, F0
+
+    return ctrl
+
+
+class Stop(Exception):
+    """Raised inside the loop to end a run with a reason (the log keeps what was computed)."""
+
+
+@dataclass
+class AgentState:
+    domain: str
+    x: np.ndarray
+    t_enter: float
+    anchors: np.ndarray  # 3 x nfeet: where each stance foot touched down
+    armed: np.ndarray  # per foot: has the swing foot risen above `arm_height` in this domain
+
+
+@dataclass
+class SimOptions:
+    control_period: float = 1e-3
+    event_tol: float = 1e-12  # s, Brent tolerance of the located event time
+    simultaneity_tol: float = 1e-9  # s, events closer than this are one complex edge
+    touchdown_tol: float = 1e-6  # m, all feet of a multi-foot touchdown must be this close to the ground
+    arm_height: float = 2e-3  # m, a swing foot arms its touchdown guard once above this
+    drift_tol: float = 1e-9  # m, project back onto the contacts above this drift
+    project: bool = True
+    penetration_tol: float = 1e-3  # m, a swing foot deeper than this is reported
+    negative_force_tol: float = 1e-6  # N, a stance foot pulling harder than this is reported
+    friction_mu: float = 0.6  # friction ratio above which stance feet are reported as slipping
+    max_speed: float = 200.0  # |dq| above this stops the run
+    fall_height: dict = field(default_factory=dict)  # agent -> minimum base height
+    progress: bool = True
+
+
+class Simulator:
+    def __init__(self, plants: dict[str, Plant], controller: Controller | None = None,
+                 options: SimOptions | None = None) -> None:
+        self.plants = plants
+        self.names = list(plants)
+        self.controller = controller or zero_controller(plants)
+        self.opt = options or SimOptions()
+        self.product: ProductGraph = product_of([p.graph for p in plants.values()])
+
+    # ------------------------------------------------------------------ helpers
+    def initial_state(self, name: str, domain: str, x0: np.ndarray) -> AgentState:
+        p = self.plants[name]
+        if domain not in p.graph.domains:
+            raise ValueError(f"{name}: unknown initial domain '{domain}'; domains: {p.graph.vertices}")
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (2 * p.n,):
+            raise ValueError(f"{name}: initial state must have shape ({2 * p.n},), got {x0.shape}")
+        fp, fv = p.feet_kinematics(x0)
+        contacts = p.graph.domains[domain].contacts
+        for f in contacts:
+            z = fp[2, p.foot_index[f]]
+            if abs(z) > self.opt.touchdown_tol:
+                raise ValueError(f"{name}: initial domain '{domain}' has foot {f} on the ground, but it is at "
+                                 f"height {z:.4g} m")
+        x = x0.copy()
+        if contacts and np.max(np.abs(fv[:, [p.foot_index[f] for f in contacts]])) > 1e-12:
+            x = p.project(domain, x, fp)  # initial velocities consistent with the contacts
+        return AgentState(domain, x, 0.0, fp.copy(), fp[2] > self.opt.arm_height)
+
+    def _event_time(self, p: Plant, st: AgentState, e: Edge, res, u, F, h: float, tau: float) -> float | None:
+        """Step length in [0, h] at which edge e's guard is hit, or None."""
+        if e.guard == "time":
+            left = e.duration - (tau - st.t_enter)
+            return max(left, 0.0) if left <= h else None
+        if e.guard == "height":
+            g_end = p.guard_value(e, res, 0.0)
+            if g_end > 0.0 or not all(st.armed[p.foot_index[f]] for f in e.feet) or not p.descending(e, res):
+                return None
+            g0 = min(st_height(p, st, f) for f in e.feet)
+            if g0 <= 0.0:
+                return 0.0
+        else:  # force
+            g0 = p.guard_start(e, res, 0.0)
+            if g0 <= 0.0:
+                return 0.0
+            g_end = p.guard_value(e, res, 0.0)
+            if g_end > 0.0:
+                return None
+
+        def g(hh: float) -> float:
+            return p.guard_value(e, p.step(st.domain, st.x, u, F, hh, st.anchors), 0.0)
+
+        return brentq(g, 0.0, h, xtol=self.opt.event_tol, rtol=4 * np.finfo(float).eps, maxiter=200)
+
+    # ------------------------------------------------------------------ main loop
+    def run(self, initial: dict[str, AgentState], duration: float, meta: dict | None = None,
+            log_every: float = 2.0) -> SimulationLog:
+        opt = self.opt
+        dt = opt.control_period
+        n_ticks = int(round(duration / dt))
+        log = SimulationLog.allocate(n_ticks + 1, self.plants, meta)
+        log.meta.setdefault("control_period", dt)
+        diag = log.diagnostics
+        diag.update({"projections": {n: 0 for n in self.names}, "negative_normal_force": {},
+                     "slipping": {}, "penetration": {}})
+        states = {n: initial[n] for n in self.names}
+        plants = self.plants
+        t0 = time.perf_counter()
+        last_print = t0
+        k = 0
+        try:
+            for k in range(n_ticks + 1):
+                t = k * dt
+                domains = {n: states[n].domain for n in self.names}
+                xs = {n: states[n].x for n in self.names}
+                try:
+                    us, F = self.controller(t, domains, xs)
+                except Stop:
+                    raise
+                except Exception as exc:  # a controller bug must not lose the run
+                    raise Stop(f"t = {t:.4f} s: controller raised {type(exc).__name__}: {exc}") from exc
+                F = np.asarray(F, dtype=float)
+                self._check_inputs(t, us, F)
+                log.t[k] = t
+                log.F[k] = F
+                for n in self.names:
+                    a, st = log.agents[n], states[n]
+                    p = plants[n]
+                    a.domain[k] = p.domain_index[st.domain]
+                    a.q[k] = st.x[:p.n]
+                    a.dq[k] = st.x[p.n:]
+                    a.u[k] = us[n]
+                if k == n_ticks:
+                    break
+                self._tick(t, dt, states, us, F, log, k)
+                if opt.progress and time.perf_counter() - last_print > log_every:
+                    last_print = time.perf_counter()
+                    rtf = (t + dt) / (last_print - t0)
+                    print(f"  t = {t + dt:7.3f} / {duration:.3f} s ({100 * (t + dt) / duration:3.0f} %), "
+                          f"{len(log.events)} events, {rtf:.2f}x real time", flush=True)
+        except Stop as exc:
+            log.status, log.reason = "stopped", str(exc)
+            log.truncate(k + 1)
+        except KeyboardInterrupt:
+            log.status, log.reason = "stopped", f"interrupted by the user at t = {k * dt:.4f} s"
+            log.truncate(k + 1)
+        log.wall_time = time.perf_counter() - t0
+        return log
+
+    def _check_inputs(self, t: float, us: dict, F: np.ndarray) -> None:
+        """Cheap per-tick validation (a sum is finite iff every entry is)."""
+        if F.shape != (3,) or not np.isfinite(F.sum()):
+            raise Stop(f"t = {t:.4f} s: the controller's leash force F must be 3 finite numbers, got {F}")
+        for n, p in self.plants.items():
+            u = us.get(n) if isinstance(us, dict) else None
+            if u is None or getattr(u, "shape", None) != (p.m,) or not np.isfinite(u.sum()):
+                raise Stop(f"t = {t:.4f} s: the controller's input for {n} must be {p.m} finite numbers, got {u}")
+
+    def _tick(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log: SimulationLog, k: int) -> None:
+        """Advance every agent over one control period, locating and applying events."""
+        opt = self.opt
+        plants = self.plants
+        remaining, tau = dt, t
+        first = True
+        while True:
+            results = {}
+            hits = []
+            for n in self.names:
+                p, st = plants[n], states[n]
+                res = results[n] = p.step(st.domain, st.x, us[n], F, remaining, st.anchors)
+                if first:
+                    log.agents[n].lam[k, p.lam_cols[p.graph.domains[st.domain].contact_set]] = res.lam_start
+                for e in p.graph.out_edges(st.domain):
+                    h = self._event_time(p, st, e, res, us[n], F, remaining, tau)
+                    if h is not None:
+                        hits.append((h, n, e))
+            first = False
+            if not hits:
+                for n in self.names:
+                    self._accept(n, states[n], results[n], tau + remaining, log, k)
+                return
+            hmin = min(h for h, _, _ in hits)
+            switching = {}
+            for h, n, e in sorted(hits, key=lambda z: z[0]):
+                if h <= hmin + opt.simultaneity_tol and n not in switching:
+                    switching[n] = e
+            for n in self.names:  # advance everybody to the event
+                st = states[n]
+                if hmin > 0.0:
+                    res = plants[n].step(st.domain, st.x, us[n], F, hmin, st.anchors)
+                    st.x = res.x.copy()
+                    st.armed |= res.feet_p[2] > opt.arm_height
+            tau += hmin
+            remaining -= hmin
+            source = tuple(states[n].domain for n in self.names)
+            cedge = self.product.edge(source, tuple(switching.get(n) for n in self.names))
+            for n, e in switching.items():
+                self._switch(n, states[n], e, tau, log, cedge.name)
+            if remaining <= 1e-14:
+                for n in self.names:  # the tick ended exactly at the event
+                    p, st = plants[n], states[n]
+                    self._accept(n, st, p.step(st.domain, st.x, us[n], F, 0.0, st.anchors), tau, log, k)
+                return
+
+    def _accept(self, n: str, st: AgentState, res, t_end: float, log: SimulationLog, k: int) -> None:
+        """Take the step: record drift, report anomalies, project, check for divergence."""
+        opt = self.opt
+        p = self.plants[n]
+        st.x = res.x.copy()
+        st.armed |= res.feet_p[2] > opt.arm_height
+        drift, fmin, ratio, zmin, sx, vmax = res.stats.tolist()
+        a = log.agents[n]
+        a.drift[min(k + 1, len(a.drift) - 1)] = drift
+        if fmin < -opt.negative_force_tol or ratio > opt.friction_mu or zmin < -opt.penetration_tol:
+            self._report(n, p, st, res, t_end, log)
+        if opt.project and drift > opt.drift_tol:
+            st.x = p.project(st.domain, st.x, st.anchors)
+            log.diagnostics["projections"][n] += 1
+        if not np.isfinite(sx):
+            raise Stop(f"t = {t_end:.4f} s: {n}: the state became NaN/Inf in domain {st.domain}")
+        fall = opt.fall_height.get(n)
+        if fall is not None and st.x[2] < fall:
+            raise Stop(f"t = {t_end:.4f} s: {n} fell: base height {st.x[2]:.3f} m is below {fall:.3f} m "
+                       f"(domain {st.domain})")
+        if vmax > opt.max_speed:
+            i = int(np.argmax(np.abs(st.x[p.n:])))
+            raise Stop(f"t = {t_end:.4f} s: {n}: runaway velocity d{p.model.coordinates[i]} = {st.x[p.n + i]:.3g} "
+                       f"(limit {opt.max_speed:g})")
+
+    def _report(self, n: str, p: Plant, st: AgentState, res, t: float, log: SimulationLog) -> None:
+        """Report, never silently ignore: pulling stance feet, slipping, swing feet in the ground."""
+        d = p.graph.domains[st.domain]
+        leaving = {f for e in p.graph.out_edges(st.domain) if e.guard == "force" for f in e.feet}
+        lam = res.lam_end
+        diag = log.diagnostics
+        for i, f in enumerate(d.contacts):
+            fz = lam[3 * i + 2]
+            if f not in leaving and fz < -self.opt.negative_force_tol:
+                _note(diag["negative_normal_force"], f"{n}:{f}", t, fz, min)
+            if fz > 0:
+                ratio = float(np.hypot(lam[3 * i], lam[3 * i + 1]) / fz)
+                if ratio > self.opt.friction_mu:
+                    _note(diag["slipping"], f"{n}:{f}", t, ratio, max)
+        for f in p.feet:
+            if f not in d.contacts:
+                z = res.feet_p[2, p.foot_index[f]]
+                if z < -self.opt.penetration_tol:
+                    _note(diag["penetration"], f"{n}:{f}", t, z, min)
+
+    def _switch(self, n: str, st: AgentState, e: Edge, tau: float, log: SimulationLog, cedge: str) -> None:
+        p = self.plants[n]
+        if e.kind == "touchdown" and len(e.feet) > 1:
+            fp, _ = p.feet_kinematics(st.x)
+            hs = {f: float(fp[2, p.foot_index[f]]) for f in e.feet}
+            far = {f: z for f, z in hs.items() if abs(z) > self.opt.touchdown_tol}
+            if far:
+                raise Stop(f"t = {tau:.6f} s: {n}: touchdown of {list(e.feet)} ({e.name}) was designed to be "
+                           f"simultaneous, but at the first contact the feet heights are "
+                           f"{ {f: round(z, 6) for f, z in hs.items()} } m")
+        x_minus = st.x
+        st.x, impulse = p.reset(e, x_minus)
+        st.domain = e.target
+        st.t_enter = tau
+        fp, fv = p.feet_kinematics(st.x)
+        new = p.graph.domains[e.target]
+        for f in new.contacts:
+            st.anchors[:, p.foot_index[f]] = fp[:, p.foot_index[f]]
+        st.armed = fp[2] > self.opt.arm_height
+        ev = {"time": tau, "agent": n, "edge": e.name, "kind": e.kind, "feet": list(e.feet),
+              "complex_edge": cedge, "domain_after": e.target}
+        if impulse is not None:
+            ev["impulse"] = impulse.tolist()
+            ev["landing_foot_speed"] = float(max(np.linalg.norm(fv[:, p.foot_index[f]]) for f in e.feet))
+            D = p.model.function("mass_matrix")(x_minus[:p.n])
+            ev["kinetic_energy"] = [0.5 * float(x_minus[p.n:] @ D @ x_minus[p.n:]),
+                                    0.5 * float(st.x[p.n:] @ D @ st.x[p.n:])]
+        log.events.append(ev)
+
+
+def st_height(p: Plant, st: AgentState, foot: str) -> float:
+    fp, _ = p.feet_kinematics(st.x)
+    return float(fp[2, p.foot_index[foot]])
+
+
+def _note(table: dict, key: str, t: float, value: float, worst: Callable) -> None:
+    e = table.get(key)
+    if e is None:
+        table[key] = {"count": 1, "first_time": t, "worst": float(value)}
+    else:
+        e["count"] += 1
+        e["worst"] = float(worst(e["worst"], value))
+
