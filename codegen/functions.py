@@ -65,7 +65,7 @@ def rk4_step(dyn: ca.Function, feet_kin: ca.Function, n: int, m: int, name: str,
     u = ca.MX.sym("u", m)
     F = ca.MX.sym("F", 3)
     h = ca.MX.sym("h")
-    anchors = ca.MX.sym("anchors", 3, k)
+    anchors = ca.MX.sym("anchors", 3, nf)  # touchdown points of all feet; the stance columns are used
 
     def f(xx):
         ddq, lam = dyn(xx[:n], xx[n:], u, F)
@@ -80,7 +80,7 @@ def rk4_step(dyn: ca.Function, feet_kin: ca.Function, n: int, m: int, name: str,
     p, v = feet_kin(xn[:n], xn[n:])
     big = ca.DM(1e30)
     if k:
-        drift = ca.mmax(ca.fabs(ca.horzcat(*[p[:, i] for i in stance]) - anchors))
+        drift = ca.mmax(ca.fabs(ca.horzcat(*[p[:, i] - anchors[:, i] for i in stance])))
         fz = ca.vertcat(*[lam1[3 * j + 2] for j in range(k)])
         ft = ca.vertcat(*[ca.sqrt(lam1[3 * j] ** 2 + lam1[3 * j + 1] ** 2) for j in range(k)])
         fmin = ca.mmin(fz)

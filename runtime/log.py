@@ -16,11 +16,22 @@ class AgentLog:
     feet: list[str]
     domains: list[str]
     domain: np.ndarray  # (N,) index into `domains`
-    q: np.ndarray  # (N, n)
-    dq: np.ndarray  # (N, n)
-    u: np.ndarray  # (N, m)
+    x: np.ndarray  # (N, 2n) state (q, dq) at the start of each tick
+    u: np.ndarray  # (N, m) input held over the tick
     lam: np.ndarray  # (N, 3 * nfeet), world-frame force per foot, NaN when the foot is not in contact
     drift: np.ndarray  # (N,) largest stance-foot distance from its touchdown point (before projection)
+
+    @property
+    def n(self) -> int:
+        return len(self.coordinates)
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.x[:, :self.n]
+
+    @property
+    def dq(self) -> np.ndarray:
+        return self.x[:, self.n:]
 
     def coordinate(self, name: str) -> np.ndarray:
         return self.q[:, self.coordinates.index(name)]
@@ -48,7 +59,7 @@ class SimulationLog:
             nf = len(p.feet)
             agents[name] = AgentLog(
                 name, p.model.name, list(p.model.coordinates), list(p.feet), list(p.graph.vertices),
-                np.zeros(n_ticks, dtype=np.int16), np.full((n_ticks, p.n), np.nan), np.full((n_ticks, p.n), np.nan),
+                np.zeros(n_ticks, dtype=np.int16), np.full((n_ticks, 2 * p.n), np.nan),
                 np.full((n_ticks, p.m), np.nan), np.full((n_ticks, 3 * nf), np.nan), np.zeros(n_ticks),
             )
         return cls(np.full(n_ticks, np.nan), np.full((n_ticks, 3), np.nan), agents, meta=dict(meta or {}))
@@ -57,18 +68,21 @@ class SimulationLog:
         self.t = self.t[:n]
         self.F = self.F[:n]
         for a in self.agents.values():
-            for k in ("domain", "q", "dq", "u", "lam", "drift"):
+            for k in ("domain", "x", "u", "lam", "drift"):
                 setattr(a, k, getattr(a, k)[:n])
 
     # ------------------------------------------------------------------ summary / io
     def summary(self) -> dict:
         counts: dict[str, int] = {}
         complex_counts: dict[str, int] = {}
+        seen = set()
         for ev in self.events:
             key = f"{ev['agent']}:{ev['edge']}"
             counts[key] = counts.get(key, 0) + 1
-            if "complex_edge" in ev:
-                complex_counts[ev["complex_edge"]] = complex_counts.get(ev["complex_edge"], 0) + 1
+            ce = (ev["time"], ev.get("complex_edge"))
+            if ce[1] and ce not in seen:  # agents switching together share one complex edge
+                seen.add(ce)
+                complex_counts[ce[1]] = complex_counts.get(ce[1], 0) + 1
         duration = float(self.t[-1] - self.t[0]) if len(self.t) > 1 else 0.0
         drift = {n: float(np.max(a.drift, initial=0.0)) for n, a in self.agents.items()}
         return {
@@ -112,8 +126,9 @@ class SimulationLog:
         data = np.load(out / "log.npz")
         agents = {}
         for n, a in meta["agents"].items():
-            agents[n] = AgentLog(n, a["model"], a["coordinates"], a["feet"], a["domains"],
-                                 *(data[f"{n}/{k}"] for k in ("domain", "q", "dq", "u", "lam", "drift")))
+            x = np.hstack([data[f"{n}/q"], data[f"{n}/dq"]])
+            agents[n] = AgentLog(n, a["model"], a["coordinates"], a["feet"], a["domains"], data[f"{n}/domain"], x,
+                                 *(data[f"{n}/{k}"] for k in ("u", "lam", "drift")))
         log = cls(data["t"], data["F"], agents, meta["event_list"], meta["diagnostics"], meta["status"],
                   meta["reason"], meta["wall_time"], meta.get("meta", {}))
         return log

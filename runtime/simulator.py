@@ -15,6 +15,7 @@ velocity, a controller error or a non-simultaneous multi-foot touchdown.
 """
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
@@ -53,6 +54,14 @@ class AgentState:
     t_enter: float
     anchors: np.ndarray  # 3 x nfeet: where each stance foot touched down
     armed: np.ndarray  # per foot: has the swing foot risen above `arm_height` in this domain
+    arm_idx: list = field(default_factory=list)  # feet whose touchdown guards leave this domain
+    arming: bool = False  # some of them are not armed yet
+
+    def rearm(self, plant: Plant, feet_z: np.ndarray, arm_height: float) -> None:
+        self.armed = feet_z > arm_height
+        self.arm_idx = [plant.foot_index[f] for e in plant.graph.out_edges(self.domain) if e.guard == "height"
+                        for f in e.feet]
+        self.arming = bool(self.arm_idx) and not self.armed[self.arm_idx].all()
 
 
 @dataclass
@@ -99,7 +108,9 @@ class Simulator:
         x = x0.copy()
         if contacts and np.max(np.abs(fv[:, [p.foot_index[f] for f in contacts]])) > 1e-12:
             x = p.project(domain, x, fp)  # initial velocities consistent with the contacts
-        return AgentState(domain, x, 0.0, fp.copy(), fp[2] > self.opt.arm_height)
+        st = AgentState(domain, x, 0.0, fp.copy(), fp[2] > self.opt.arm_height)
+        st.rearm(p, fp[2], self.opt.arm_height)
+        return st
 
     def _event_time(self, p: Plant, st: AgentState, e: Edge, res, u, F, h: float, tau: float) -> float | None:
         """Step length in [0, h] at which edge e's guard is hit, or None."""
@@ -137,16 +148,19 @@ class Simulator:
         diag = log.diagnostics
         diag.update({"projections": {n: 0 for n in self.names}, "negative_normal_force": {},
                      "slipping": {}, "penetration": {}})
-        states = {n: initial[n] for n in self.names}
-        plants = self.plants
+        states = {n: copy.deepcopy(initial[n]) for n in self.names}  # the caller's states stay as given
+        names = self.names
+        agents = log.agents
+        dindex = {n: p.domain_index for n, p in self.plants.items()}
         t0 = time.perf_counter()
         last_print = t0
         k = 0
         try:
+            xs = {n: states[n].x for n in names}  # the states are updated in place
+            domains = {n: states[n].domain for n in names}
+            self._domains = domains
             for k in range(n_ticks + 1):
                 t = k * dt
-                domains = {n: states[n].domain for n in self.names}
-                xs = {n: states[n].x for n in self.names}
                 try:
                     us, F = self.controller(t, domains, xs)
                 except Stop:
@@ -157,12 +171,10 @@ class Simulator:
                 self._check_inputs(t, us, F)
                 log.t[k] = t
                 log.F[k] = F
-                for n in self.names:
-                    a, st = log.agents[n], states[n]
-                    p = plants[n]
-                    a.domain[k] = p.domain_index[st.domain]
-                    a.q[k] = st.x[:p.n]
-                    a.dq[k] = st.x[p.n:]
+                for n in names:
+                    a, st = agents[n], states[n]
+                    a.domain[k] = dindex[n][st.domain]
+                    a.x[k] = st.x
                     a.u[k] = us[n]
                 if k == n_ticks:
                     break
@@ -179,15 +191,28 @@ class Simulator:
             log.status, log.reason = "stopped", f"interrupted by the user at t = {k * dt:.4f} s"
             log.truncate(k + 1)
         log.wall_time = time.perf_counter() - t0
+        self._finish_forces(log)
         return log
 
-    def _check_inputs(self, t: float, us: dict, F: np.ndarray) -> None:
-        """Cheap per-tick validation (a sum is finite iff every entry is)."""
-        if F.shape != (3,) or not np.isfinite(F.sum()):
+    def _finish_forces(self, log: SimulationLog) -> None:
+        """Ticks stored the contact forces in contact-set order; spread them to per-foot columns."""
+        for n, p in self.plants.items():
+            a = log.agents[n]
+            raw = a.lam.copy()
+            a.lam[:] = np.nan
+            for v, i in p.domain_index.items():
+                rows = a.domain == i
+                cols = p.lam_cols[p.graph.domains[v].contact_set]
+                if rows.any() and len(cols):
+                    a.lam[np.ix_(rows, cols)] = raw[rows, :len(cols)]
+
+    def _check_inputs(self, t: float, us: dict, F: np.ndarray, full: bool = False) -> None:
+        """Per-tick shape check; values are checked when the state turns non-finite (`full`)."""
+        if F.shape != (3,) or (full and not np.all(np.isfinite(F))):
             raise Stop(f"t = {t:.4f} s: the controller's leash force F must be 3 finite numbers, got {F}")
         for n, p in self.plants.items():
             u = us.get(n) if isinstance(us, dict) else None
-            if u is None or getattr(u, "shape", None) != (p.m,) or not np.isfinite(u.sum()):
+            if u is None or getattr(u, "shape", None) != (p.m,) or (full and not np.all(np.isfinite(u))):
                 raise Stop(f"t = {t:.4f} s: the controller's input for {n} must be {p.m} finite numbers, got {u}")
 
     def _tick(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log: SimulationLog, k: int) -> None:
@@ -196,6 +221,7 @@ class Simulator:
         plants = self.plants
         remaining, tau = dt, t
         first = True
+        self._last_inputs = (us, F, t)
         while True:
             results = {}
             hits = []
@@ -203,7 +229,8 @@ class Simulator:
                 p, st = plants[n], states[n]
                 res = results[n] = p.step(st.domain, st.x, us[n], F, remaining, st.anchors)
                 if first:
-                    log.agents[n].lam[k, p.lam_cols[p.graph.domains[st.domain].contact_set]] = res.lam_start
+                    lam0 = res.lam_start
+                    log.agents[n].lam[k, :lam0.size] = lam0
                 for e in p.graph.out_edges(st.domain):
                     h = self._event_time(p, st, e, res, us[n], F, remaining, tau)
                     if h is not None:
@@ -222,7 +249,7 @@ class Simulator:
                 st = states[n]
                 if hmin > 0.0:
                     res = plants[n].step(st.domain, st.x, us[n], F, hmin, st.anchors)
-                    st.x = res.x.copy()
+                    st.x[...] = res.x
                     st.armed |= res.feet_p[2] > opt.arm_height
             tau += hmin
             remaining -= hmin
@@ -240,17 +267,21 @@ class Simulator:
         """Take the step: record drift, report anomalies, project, check for divergence."""
         opt = self.opt
         p = self.plants[n]
-        st.x = res.x.copy()
-        st.armed |= res.feet_p[2] > opt.arm_height
+        st.x[...] = res.x
+        if st.arming:
+            st.armed |= res.feet_p[2] > opt.arm_height
+            st.arming = not st.armed[st.arm_idx].all()
         drift, fmin, ratio, zmin, sx, vmax = res.stats.tolist()
         a = log.agents[n]
         a.drift[min(k + 1, len(a.drift) - 1)] = drift
         if fmin < -opt.negative_force_tol or ratio > opt.friction_mu or zmin < -opt.penetration_tol:
             self._report(n, p, st, res, t_end, log)
         if opt.project and drift > opt.drift_tol:
-            st.x = p.project(st.domain, st.x, st.anchors)
+            st.x[...] = p.project(st.domain, st.x, st.anchors)
             log.diagnostics["projections"][n] += 1
         if not np.isfinite(sx):
+            us, F, t_tick = self._last_inputs
+            self._check_inputs(t_tick, us, F, full=True)
             raise Stop(f"t = {t_end:.4f} s: {n}: the state became NaN/Inf in domain {st.domain}")
         fall = opt.fall_height.get(n)
         if fall is not None and st.x[2] < fall:
@@ -291,17 +322,20 @@ class Simulator:
                 raise Stop(f"t = {tau:.6f} s: {n}: touchdown of {list(e.feet)} ({e.name}) was designed to be "
                            f"simultaneous, but at the first contact the feet heights are "
                            f"{ {f: round(z, 6) for f, z in hs.items()} } m")
-        x_minus = st.x
-        st.x, impulse = p.reset(e, x_minus)
+        x_minus = st.x.copy()
+        x_plus, impulse = p.reset(e, x_minus)
+        st.x[...] = x_plus
         st.domain = e.target
+        self._domains[n] = e.target
         st.t_enter = tau
         fp, fv = p.feet_kinematics(st.x)
         new = p.graph.domains[e.target]
         for f in new.contacts:
             st.anchors[:, p.foot_index[f]] = fp[:, p.foot_index[f]]
-        st.armed = fp[2] > self.opt.arm_height
+        st.rearm(p, fp[2], self.opt.arm_height)
         ev = {"time": tau, "agent": n, "edge": e.name, "kind": e.kind, "feet": list(e.feet),
-              "complex_edge": cedge, "domain_after": e.target}
+              "complex_edge": cedge, "domain_after": e.target,
+              "x_minus": x_minus.tolist(), "x_plus": st.x.tolist()}
         if impulse is not None:
             ev["impulse"] = impulse.tolist()
             ev["landing_foot_speed"] = float(max(np.linalg.norm(fv[:, p.foot_index[f]]) for f in e.feet))

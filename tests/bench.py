@@ -121,7 +121,49 @@ def bench_codegen(quick: bool) -> None:
               f"{sum(f['instructions'] for f in info['functions'].values())} SX instructions")
 
 
-SECTIONS = {"dynamics": bench_dynamics, "codegen": bench_codegen}
+def static_inputs(model, q, feet):
+    """Torques holding a standing pose in equilibrium: B u + J^T lam = G(q), min-norm."""
+    J = np.vstack([model.frame_jacobian(model.feet[f], q) for f in feet])
+    A = np.hstack([model.input_matrix(), J.T])
+    sol = np.linalg.lstsq(A, model.gravity_forces(q), rcond=None)[0]
+    return sol[:model.m]
+
+
+def bench_simulation(quick: bool) -> None:
+    from runtime.controllers import PerAgent
+    from runtime.hybrid import graph_from_sequence
+    from runtime.plant import Plant, load_model
+    from runtime.scenario import natural_stand
+    from runtime.simulator import SimOptions, Simulator
+
+    print("\n[simulation] dog (4 feet) + human (2 feet) standing, fixed inputs, no controller work")
+    dog, human = load_model("vision60"), load_model("human")
+    qd, qh = natural_stand(dog, 0.45), natural_stand(human, None)
+    ud = static_inputs(dog, qd, list(dog.feet))
+    uh = static_inputs(human, qh, list(human.feet))
+    plants = {"dog": Plant("dog", dog, graph_from_sequence("dog", [list(dog.feet)], list(dog.feet), cycle=False)),
+              "human": Plant("human", human, graph_from_sequence("human", [list(human.feet)], list(human.feet),
+                                                                 cycle=False))}
+    ctrl = PerAgent({"dog": lambda x: ud, "human": lambda x: uh})
+    for n, p in plants.items():
+        st = p._step[p.graph.domains[p.graph.vertices[0]].contact_set]
+        row("simulation", f"compiled RK4 step ({n}, {p.graph.vertices[0]}), raw eval()", median_us(st.eval, 500))
+    duration = 0.5 if quick else 1.0
+    per_tick = []
+    for _ in range(3 if quick else 7):
+        sim = Simulator(plants, ctrl, SimOptions(progress=False))
+        init = {"dog": sim.initial_state("dog", plants["dog"].graph.vertices[0], np.concatenate([qd, np.zeros(18)])),
+                "human": sim.initial_state("human", plants["human"].graph.vertices[0],
+                                           np.concatenate([qh, np.zeros(12)]))}
+        log = sim.run(init, duration)
+        assert log.status == "ok", log.reason
+        per_tick.append(log.wall_time / (len(log.t) - 1) * 1e6)
+    t_tick = statistics.median(per_tick)
+    row("simulation", "one 1 ms control tick, dog + human, from Python", t_tick, note="target <= 30 us")
+    row("simulation", "real-time factor (simulated s per wall s)", 1e3 / t_tick, "x", note="baseline: real time = 1x")
+
+
+SECTIONS = {"dynamics": bench_dynamics, "simulation": bench_simulation, "codegen": bench_codegen}
 
 
 def main() -> int:
