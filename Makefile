@@ -22,6 +22,7 @@ gaits: $(STAMP)
 
 run: codegen
 	$(BIN)/python -m runtime.summary
+	$(BIN)/python -m runtime.simulate
 
 test: codegen
 	$(BIN)/python -m pytest -q
