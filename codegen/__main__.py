@@ -28,7 +28,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--force", action="store_true", help="rebuild even if up to date")
     ap.add_argument("--jobs", type=int, default=None, help="parallel gcc jobs (default: all cores)")
     ap.add_argument("--gravity", type=float, default=None, help="gravity for a bare URDF (default 9.81 m/s^2)")
-    ap.add_argument("--opt", default=DEFAULT_CFLAGS[0], help="gcc optimisation flag (default: -O2)")
+    ap.add_argument("--opt", default=DEFAULT_CFLAGS[0], help="gcc optimisation flag (default: -O1)")
     args = ap.parse_args(argv)
     sources = [Path(s) for s in args.source] or sorted(ROBOTS.glob("*.toml"))
     if args.name and (len(sources) != 1 or sources[0].suffix != ".urdf"):

@@ -12,6 +12,9 @@ manifest records names and shapes so that nobody relies on an implicit order.
   dynamics_<set>(q, dq, u, F) -> (ddq, lambda)   (eq. EL_equations_02 / coupled_dyn)
   impact_<set>(q, dq) -> (dq_plus, impulse)      (eq. impact; <set> = the post-impact contacts)
   step_<set>(x, u, F, h, anchors) -> (x_next, lambda_start, lambda_end, feet_p, feet_v, stats)   RK4
+  control_<set>(q, dq, H0, alpha, alpha_v, alpha_u, theta_limits, gains)
+                                              -> (tau, dtau, y, dy, A, b0, b1, Gamma0, Gamma1)
+                                                 virtual constraints + HZD controller (virtual_constraints.py)
   feet_kinematics(q, dq) -> (p, v)               feet positions / velocities (3 x #feet)
 """
 from __future__ import annotations
@@ -25,6 +28,7 @@ from .dynamics import PointFrame, SymbolicModel
 from .errors import ModelError
 from .spec import RobotSpec, contact_set_name
 from .tree import KinematicTree
+from .virtual_constraints import PHASE_DEFINITION, controller_function, phase
 
 
 @dataclass
@@ -45,18 +49,19 @@ def _fn(name: str, ins: list[tuple[str, ca.SX]], outs: list[tuple[str, ca.SX]]) 
     )
 
 
-STEP_STATS = ("drift", "min_stance_fz", "max_friction_ratio", "min_swing_z", "sum_x", "max_speed")
+STEP_STATS = ("drift", "min_stance_fz", "max_friction_ratio", "min_swing_z", "sum_x", "max_speed", "theta")
 
 
 def rk4_step(dyn: ca.Function, feet_kin: ca.Function, n: int, m: int, name: str,
-             stance: list[int]) -> ca.Function:
+             stance: list[int], phase: ca.Function | None = None) -> ca.Function:
     """x = (q, dq) -> x after one classical RK4 step of length h with u, F held (zero-order hold).
 
     Also returns what the runtime's event detection and monitoring need, so that Python does
     no array work per step: contact forces at the start and the end of the step, feet positions
     and velocities at the end, and `stats` (see STEP_STATS): largest stance-foot distance from
     its anchor (touchdown point), smallest stance normal force, largest friction ratio
-    |f_t| / f_n, lowest swing foot, sum(x) (NaN check) and max |dq|.
+    |f_t| / f_n, lowest swing foot, sum(x) (NaN check), max |dq| and the phase theta(q) of the
+    contact set (virtual_constraints.phase; 0 in flight) for phase-based guards.
     Built as MX calling the SX dynamics function: its code is emitted once, called 5 times.
     """
     k = len(stance)
@@ -89,10 +94,19 @@ def rk4_step(dyn: ca.Function, feet_kin: ca.Function, n: int, m: int, name: str,
         drift, fmin, ratio = ca.MX(0), big, ca.MX(0)
     swing = [i for i in range(nf) if i not in stance]
     zmin = ca.mmin(ca.vertcat(*[p[2, i] for i in swing])) if swing else big
-    stats = ca.vertcat(drift, fmin, ratio, zmin, ca.sum1(xn), ca.mmax(ca.fabs(xn[n:])))
+    th = phase(xn[:n]) if phase is not None else ca.MX(0)
+    stats = ca.vertcat(drift, fmin, ratio, zmin, ca.sum1(xn), ca.mmax(ca.fabs(xn[n:])), th)
     return ca.Function(name, [x, u, F, h, anchors], [xn, lam0, lam1, p, v, stats],
                        ["x", "u", "F", "h", "anchors"], ["x_next", "lambda_start", "lambda_end", "feet_p", "feet_v",
                                                          "stats"])
+
+
+def holonomic_outputs(spec: RobotSpec, cname: str, n: int, m: int, k: int) -> int:
+    """Rows of H0 in contact set `cname`: from the spec, else min(m, n - 3k - [k == 2]) - 1 (one
+    output is the phase rate; two point contacts leave the rotation about their line free)."""
+    if cname in spec.holonomic_outputs:
+        return spec.holonomic_outputs[cname]
+    return min(m, n - 3 * k - (1 if k == 2 else 0)) - 1
 
 
 def named_frames(tree: KinematicTree, spec: RobotSpec) -> list[PointFrame]:
@@ -155,6 +169,7 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
                   "centre of mass and its Jacobian"),
     ]
     sets = {}
+    controls = {}
     feet = list(spec.feet)
     fp = [P[fidx[spec.feet[f]]] for f in feet]
     feet_kin = _fn("feet_kinematics", [("q", q), ("dq", dq)],
@@ -185,9 +200,22 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
             f"constrained forward dynamics with feet {list(cset)} on the ground (eq. EL_equations, coupled_dyn)",
         ))
         out.append(Generated(
-            f"step_{cname}", group, rk4_step(dyn, feet_kin, n, len(act), f"step_{cname}", [feet.index(f) for f in cset]),
+            f"step_{cname}", group, rk4_step(dyn, feet_kin, n, len(act), f"step_{cname}", [feet.index(f) for f in cset],
+                                             ca.Function("theta", [q], [phase(m, [frames[fidx[spec.feet[f]]] for f in cset])])
+                                             if cset else None),
             f"one RK4 step of length h in contact set {list(cset)} with inputs held (zero-order hold)",
         ))
+        if rows and tuple(cset) in [tuple(sorted(c, key=feet.index)) for c in spec.cycle]:
+            ddq_free, _ = solver.forward_dynamics(-H, ac)
+            n_h = holonomic_outputs(spec, cname, n, len(act), len(cset))
+            out.append(Generated(
+                f"control_{cname}", f"control_{cname}",
+                controller_function(f"control_{cname}", m, solver, ddq_free, B, leash_J, spec.leash_sign,
+                                    [frames[fidx[spec.feet[f]]] for f in cset], n_h, spec.bezier_degree),
+                f"virtual constraints, A_v, b_v = b0 + b1 F and Gamma = Gamma0 + Gamma1 F with feet {list(cset)} down "
+                "(eqs. virtual_constraint_outputs, output_dyn_0, HZD_controllers)",
+            ))
+            controls[cname] = {"holonomic_outputs": n_h, "outputs": 1 + n_h}
         if rows:
             dqp, imp = solver.impact(dq)
             out.append(Generated(
@@ -206,5 +234,7 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
         "contact_sets": sets,
         "leash": {"frame": spec.leash_frame, "sign": spec.leash_sign} if spec.leash_frame else None,
         "gait": {"cycle": [list(s) for s in spec.cycle], "liftoff": spec.liftoff} if spec.cycle else None,
+        "control": {"bezier_degree": spec.bezier_degree, "phase": PHASE_DEFINITION, "contact_sets": controls}
+        if controls else None,
     }
     return out, facts

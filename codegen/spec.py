@@ -19,6 +19,9 @@ A spec is a small TOML file (`codegen/robots/<name>.toml`).  Schema (all keys op
     [gait]
     cycle = [["FL", "FR", "HL", "HR"], ["FL", "HL", "HR"], ...]   # the directed cycle of contact sets
     liftoff = "force"                  # liftoff guard: "force" (normal force reaches 0) or "phase"
+    [control]                          # virtual-constraint controllers (codegen/virtual_constraints.py)
+    bezier_degree = 6                  # degree M of the Bezier polynomials
+    holonomic_outputs = { FL_HR = 10 } # rows of H0 per contact set (default: min(m, n - 3k - [k == 2]) - 1)
 """
 from __future__ import annotations
 
@@ -30,11 +33,12 @@ from pathlib import Path
 from .dynamics import PointFrame
 from .errors import ModelError
 
-_TOP_KEYS = {"name", "urdf", "gravity", "frames", "contacts", "leash", "gait"}
+_TOP_KEYS = {"name", "urdf", "gravity", "frames", "contacts", "leash", "gait", "control"}
 _FRAME_KEYS = {"link", "offset", "world_offset"}
 _CONTACT_KEYS = {"feet", "extra_sets"}
 _LEASH_KEYS = {"frame", "sign"}
 _GAIT_KEYS = {"cycle", "liftoff"}
+_CONTROL_KEYS = {"bezier_degree", "holonomic_outputs"}
 
 
 @dataclass
@@ -49,6 +53,8 @@ class RobotSpec:
     cycle: list[tuple[str, ...]] = field(default_factory=list)
     liftoff: str = "force"
     gravity: float = 9.81
+    bezier_degree: int = 6
+    holonomic_outputs: dict[str, int] = field(default_factory=dict)
     source: Path | None = None
 
     def contact_sets(self) -> list[tuple[str, ...]]:
@@ -67,7 +73,7 @@ class RobotSpec:
         if self.source is not None:
             h.update(self.source.read_bytes())
         h.update(self.name.encode())
-        h.update(repr(self.gravity).encode())
+        h.update(repr((self.gravity, self.bezier_degree, sorted(self.holonomic_outputs.items()))).encode())
         return h.hexdigest()
 
 
@@ -133,6 +139,10 @@ def load_spec(path: str | Path) -> RobotSpec:
     _check_keys(path, "[gait]", gait, _GAIT_KEYS)
     spec.cycle = [tuple(s) for s in gait.get("cycle", [])]
     spec.liftoff = str(gait.get("liftoff", "force"))
+    control = data.get("control", {})
+    _check_keys(path, "[control]", control, _CONTROL_KEYS)
+    spec.bezier_degree = int(control.get("bezier_degree", 6))
+    spec.holonomic_outputs = {str(k): int(v) for k, v in control.get("holonomic_outputs", {}).items()}
     validate_spec(spec)
     return spec
 

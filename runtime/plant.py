@@ -40,7 +40,7 @@ class StepResult:
     stats: np.ndarray  # see STATS
 
 
-STATS = ("drift", "min_stance_fz", "max_friction_ratio", "min_swing_z", "sum_x", "max_speed")
+STATS = ("drift", "min_stance_fz", "max_friction_ratio", "min_swing_z", "sum_x", "max_speed", "theta")
 
 
 class Plant:

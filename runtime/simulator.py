@@ -271,7 +271,7 @@ class Simulator:
         if st.arming:
             st.armed |= res.feet_p[2] > opt.arm_height
             st.arming = not st.armed[st.arm_idx].all()
-        drift, fmin, ratio, zmin, sx, vmax = res.stats.tolist()
+        drift, fmin, ratio, zmin, sx, vmax, _ = res.stats.tolist()
         a = log.agents[n]
         a.drift[min(k + 1, len(a.drift) - 1)] = drift
         if fmin < -opt.negative_force_tol or ratio > opt.friction_mu or zmin < -opt.penetration_tol:

@@ -1,0 +1,134 @@
+"""Virtual constraints, their Lie derivatives and the HZD baseline controller (paper eqs.
+virtual_constraint_outputs, output_dyn_0, output_dyn, HZD_controllers).
+
+Per contact set v, with the state-based phase (codegen/gait_phase.py)
+
+    theta(q) = [cos yaw, sin yaw] . (p_base_xy - mean of the stance feet xy),
+    tau = (theta - theta_plus) / (theta_minus - theta_plus),
+
+the outputs are
+
+    y1 = dtheta/dt - b_v(tau)                 relative degree 1 (phase-rate / speed regulation)
+    y2 = H0 q - alpha b(tau)                  relative degree 2 (Bezier b of degree M)
+
+and, since the constrained dynamics are affine in (u, F) (ddq = ddq_0 + Phi (B u + s J_l^T F),
+Phi the projected inverse of D on the contact constraints, symmetric),
+
+    [dy1; ddy2] = A u + b0 + b1 F                                               (output_dyn_0)
+    Gamma = u_ff - A^T (A A^T)^-1 (A u_ff + b0 + b1 F + l),  l = [kv y1; kd dy2 + kp y2]
+          = Gamma0 + Gamma1 F                                                    (HZD_controllers)
+
+u_ff(tau) (Bezier, the designed gait's torques) only acts in the null space of A: with u_ff = 0
+this is exactly the paper's eq. HZD_controllers; on the orbit (y = dy = 0, A u* + b0 = 0) it
+returns the designed torques u*, so the over-actuated domains (four or three feet on the
+ground) reproduce the designed contact forces and hence the designed force-based liftoffs.
+
+H0, the Bezier coefficients alpha and b_v, theta_plus / theta_minus and the gains are inputs of
+the generated function, so a new gait or a new output design needs no recompile.  A = L Phi B
+is built from Phi L^T (one constrained solve per output, no n x n inverse).
+"""
+from __future__ import annotations
+
+from math import comb
+
+import casadi as ca
+
+from .contact import ConstrainedSolver, _dense_ldl_solve
+from .dynamics import PointFrame, SymbolicModel
+
+PHASE_DEFINITION = ("theta(q) = cos(q_yaw) (q_x - xs) + sin(q_yaw) (q_y - ys), (xs, ys) = mean xy of the stance "
+                    "feet; tau = (theta - theta_plus) / (theta_minus - theta_plus)")
+
+
+def bernstein(tau: ca.SX, M: int) -> list:
+    return [comb(M, k) * tau ** k * (1 - tau) ** (M - k) for k in range(M + 1)]
+
+
+def bezier(alpha: ca.SX, tau: ca.SX, M: int) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """b(tau), db/dtau, d2b/dtau2 for coefficients alpha (rows x (M+1))."""
+    b = sum((alpha[:, k] * c for k, c in enumerate(bernstein(tau, M))), ca.SX.zeros(alpha.shape[0]))
+    d1 = M * (alpha[:, 1:] - alpha[:, :-1])
+    db = sum((d1[:, k] * c for k, c in enumerate(bernstein(tau, M - 1))), ca.SX.zeros(alpha.shape[0]))
+    if M >= 2:
+        d2 = (M - 1) * (d1[:, 1:] - d1[:, :-1])
+        ddb = sum((d2[:, k] * c for k, c in enumerate(bernstein(tau, M - 2))), ca.SX.zeros(alpha.shape[0]))
+    else:
+        ddb = ca.SX.zeros(alpha.shape[0])
+    return b, db, ddb
+
+
+def phase(m: SymbolicModel, stance_points: list[PointFrame]) -> ca.SX:
+    """theta(q) of PHASE_DEFINITION (translation- and yaw-invariant)."""
+    c = sum((m.point_position(f)[0:2] for f in stance_points), ca.SX.zeros(2)) / len(stance_points)
+    yaw = m.q[3]
+    return ca.cos(yaw) * (m.q[0] - c[0]) + ca.sin(yaw) * (m.q[1] - c[1])
+
+
+def controller_function(
+    name: str,
+    m: SymbolicModel,
+    solver: ConstrainedSolver,
+    ddq_free: ca.SX,
+    B: ca.SX,
+    leash_J: ca.SX | None,
+    leash_sign: float,
+    stance_points: list[PointFrame],
+    n_holonomic: int,
+    M: int,
+) -> ca.Function:
+    """The generated `control_<set>` function (see the module docstring)."""
+    n = m.n
+    q, dq = m.q, m.dq
+    ny = 1 + n_holonomic
+    H0 = ca.SX.sym("H0", n_holonomic, n)
+    alpha = ca.SX.sym("alpha", n_holonomic, M + 1)
+    alpha_v = ca.SX.sym("alpha_v", 1, M + 1)
+    lim = ca.SX.sym("theta_limits", 2)  # theta_plus, theta_minus
+    gains = ca.SX.sym("gains", 3)  # kp, kd, kv
+    alpha_u = ca.SX.sym("alpha_u", B.shape[1], M + 1)  # feed-forward torques (null space of A)
+    theta = phase(m, stance_points)
+    J_th = ca.jacobian(theta, q)  # 1 x n
+    dtheta = J_th @ dq
+    dJ_th = ca.jtimes(dtheta, q, dq)  # d/dt (J_th) dq
+    span = lim[1] - lim[0]
+    tau = (theta - lim[0]) / span
+    dtau = dtheta / span
+    b, db, ddb = bezier(alpha, tau, M)
+    bv, dbv, _ = bezier(alpha_v, tau, M)
+    y1 = dtheta - bv[0]
+    y2 = H0 @ q - b
+    dy2 = H0 @ dq - db * dtau
+    # rows of L (outputs' second / first derivative = L ddq + c)
+    L1 = J_th
+    c1 = dJ_th - dbv[0] * dtau
+    L2 = H0 - db @ (J_th / span)
+    c2 = -ddb * dtau ** 2 - db * (dJ_th / span)
+    L = ca.vertcat(L1, L2)
+    c = ca.vertcat(c1, c2)
+    # Phi L^T, one constrained solve per output row: D x = L_i^T + J^T lam, J x = 0
+    PhiLt = []
+    for i in range(ny):
+        x, _ = solver._solve_full([L[i, j] for j in range(n)], [ca.SX(0)] * solver.k)
+        PhiLt.append(ca.vertcat(*x))
+    PhiLt = ca.horzcat(*PhiLt)  # n x ny
+    A = (B.T @ PhiLt).T  # ny x m
+    b0 = L @ ddq_free + c
+    if leash_J is not None:
+        b1 = leash_sign * (leash_J @ PhiLt).T  # ny x 3
+    else:
+        b1 = ca.SX.zeros(ny, 3)
+    ell = ca.vertcat(gains[2] * y1, gains[1] * dy2 + gains[0] * y2)
+    AAt = A @ A.T
+    S = [[AAt[i, j] for j in range(ny)] for i in range(ny)]
+    u_ff = bezier(alpha_u, tau, M)[0]
+    r0 = A @ u_ff + b0 + ell
+    rhs = [[r0[i] for i in range(ny)]] + [[b1[i, j] for i in range(ny)] for j in range(3)]
+    sol = _dense_ldl_solve(S, rhs)
+    Z = ca.horzcat(*[ca.vertcat(*col) for col in sol])  # ny x 4
+    G = ca.horzcat(u_ff, ca.SX.zeros(B.shape[1], 3)) - A.T @ Z
+    ins = [("q", q), ("dq", dq), ("H0", H0), ("alpha", alpha), ("alpha_v", alpha_v), ("alpha_u", alpha_u),
+           ("theta_limits", lim), ("gains", gains)]
+    outs = [("tau", tau), ("dtau", dtau), ("y", ca.vertcat(y1, y2)), ("dy", dy2), ("A", A), ("b0", b0), ("b1", b1),
+            ("Gamma0", G[:, 0]), ("Gamma1", G[:, 1:4])]
+    return ca.Function(name, [s for _, s in ins], [ca.densify(e) for _, e in outs], [k for k, _ in ins],
+                       [k for k, _ in outs])
