@@ -35,8 +35,9 @@ class Edge:
     target: str
     kind: str  # TOUCHDOWN | LIFTOFF
     feet: tuple[str, ...]  # landing feet (touchdown) or leaving feet (liftoff)
-    guard: str  # "height" | "force" | "time"
+    guard: str  # "height" | "force" | "time" | "phase"
     duration: float | None = None  # for guard "time": designed domain duration
+    phase_end: float | None = None  # for guard "phase": the domain ends when theta(q) reaches this
 
     @property
     def name(self) -> str:
@@ -94,13 +95,15 @@ def graph_from_sequence(
     liftoff: str = "force",
     durations: Sequence[float] | None = None,
     domain_names: Sequence[str] | None = None,
+    phase_ends: Sequence[float] | None = None,
 ) -> HybridGraph:
     """Domains visited in order (closing into a cycle when `cycle`), edges inferred.
 
     A transition that both adds and removes feet (the human's step: right stance -> left
     stance, instantaneous double support) is a touchdown of the added feet; the removed feet
-    leave with the impact.  `liftoff` is "force" or "time" (then `durations` gives the
-    designed duration of each domain).
+    leave with the impact.  `liftoff` is "force", "time" (then `durations` gives the designed
+    duration of each domain) or "phase" (the domain ends when the phase theta(q) of its contact
+    set reaches `phase_ends[i]`, the designed theta_minus).
     """
     if not sequence:
         raise ValueError(f"graph {name}: empty contact sequence")
@@ -108,10 +111,12 @@ def graph_from_sequence(
         for f in s:
             if f not in feet:
                 raise ValueError(f"graph {name}: unknown foot '{f}' (feet: {list(feet)})")
-    if liftoff not in ("force", "time"):
-        raise ValueError(f"graph {name}: liftoff guard must be 'force' or 'time', got '{liftoff}'")
+    if liftoff not in ("force", "time", "phase"):
+        raise ValueError(f"graph {name}: liftoff guard must be 'force', 'time' or 'phase', got '{liftoff}'")
     if liftoff == "time" and (durations is None or len(durations) != len(sequence)):
         raise ValueError(f"graph {name}: liftoff='time' needs one duration per domain")
+    if liftoff == "phase" and (phase_ends is None or len(phase_ends) != len(sequence)):
+        raise ValueError(f"graph {name}: liftoff='phase' needs one phase end (theta_minus) per domain")
     names = list(domain_names) if domain_names else [f"{i}:{canonical_set(s, feet)[1]}" for i, s in enumerate(sequence)]
     if len(set(names)) != len(names) or len(names) != len(sequence):
         raise ValueError(f"graph {name}: domain names must be unique, one per domain")
@@ -127,9 +132,9 @@ def graph_from_sequence(
         if added:
             edges.append(Edge(names[i], names[j], TOUCHDOWN, canonical_set(added, feet)[0], "height"))
         elif removed:
-            guard = "force" if liftoff == "force" else "time"
             dur = float(durations[i]) if liftoff == "time" else None
-            edges.append(Edge(names[i], names[j], LIFTOFF, canonical_set(removed, feet)[0], guard, dur))
+            pend = float(phase_ends[i]) if liftoff == "phase" else None
+            edges.append(Edge(names[i], names[j], LIFTOFF, canonical_set(removed, feet)[0], liftoff, dur, pend))
         else:
             raise ValueError(f"graph {name}: consecutive domains {names[i]} and {names[j]} have the same contacts")
     return HybridGraph(name, domains, edges, tuple(feet))

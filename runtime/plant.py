@@ -97,6 +97,11 @@ class Plant:
         fn.eval()
         return res
 
+    def theta(self, domain: str, x: np.ndarray) -> float:
+        """Phase theta(q) of the domain's contact set (a zero-length step; 0 in flight)."""
+        z = np.zeros
+        return float(self.step(domain, x, z(self.m), z(3), 0.0, z((3, len(self.feet)))).stats[6])
+
     def feet_kinematics(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         fn = self._feet_kin
         fn.inputs[0][...] = x[:self.n]
@@ -115,6 +120,8 @@ class Plant:
             return float(min(res.lam_end[3 * cs.index(f) + 2] for f in edge.feet))
         if edge.guard == "time":
             return float(edge.duration - t_in_domain)
+        if edge.guard == "phase":
+            return float(edge.phase_end - res.stats[6])
         raise ValueError(f"unknown guard {edge.guard}")
 
     def guard_start(self, edge: Edge, res: StepResult, t_in_domain: float) -> float:

@@ -56,6 +56,7 @@ class AgentState:
     armed: np.ndarray  # per foot: has the swing foot risen above `arm_height` in this domain
     arm_idx: list = field(default_factory=list)  # feet whose touchdown guards leave this domain
     arming: bool = False  # some of them are not armed yet
+    theta: float = 0.0  # phase theta(q) of the current contact set (from the last step)
 
     def rearm(self, plant: Plant, feet_z: np.ndarray, arm_height: float) -> None:
         self.armed = feet_z > arm_height
@@ -110,6 +111,7 @@ class Simulator:
             x = p.project(domain, x, fp)  # initial velocities consistent with the contacts
         st = AgentState(domain, x, 0.0, fp.copy(), fp[2] > self.opt.arm_height)
         st.rearm(p, fp[2], self.opt.arm_height)
+        st.theta = p.theta(domain, x)
         return st
 
     def _event_time(self, p: Plant, st: AgentState, e: Edge, res, u, F, h: float, tau: float) -> float | None:
@@ -123,6 +125,12 @@ class Simulator:
                 return None
             g0 = min(st_height(p, st, f) for f in e.feet)
             if g0 <= 0.0:
+                return 0.0
+        elif e.guard == "phase":
+            g_end = p.guard_value(e, res, 0.0)
+            if g_end > 0.0:
+                return None
+            if e.phase_end - st.theta <= 0.0:
                 return 0.0
         else:  # force
             g0 = p.guard_start(e, res, 0.0)
@@ -271,7 +279,7 @@ class Simulator:
         if st.arming:
             st.armed |= res.feet_p[2] > opt.arm_height
             st.arming = not st.armed[st.arm_idx].all()
-        drift, fmin, ratio, zmin, sx, vmax, _ = res.stats.tolist()
+        drift, fmin, ratio, zmin, sx, vmax, st.theta = res.stats.tolist()
         a = log.agents[n]
         a.drift[min(k + 1, len(a.drift) - 1)] = drift
         if fmin < -opt.negative_force_tol or ratio > opt.friction_mu or zmin < -opt.penetration_tol:
@@ -333,6 +341,7 @@ class Simulator:
         for f in new.contacts:
             st.anchors[:, p.foot_index[f]] = fp[:, p.foot_index[f]]
         st.rearm(p, fp[2], self.opt.arm_height)
+        st.theta = p.theta(st.domain, st.x)
         ev = {"time": tau, "agent": n, "edge": e.name, "kind": e.kind, "feet": list(e.feet),
               "complex_edge": cedge, "domain_after": e.target,
               "x_minus": x_minus.tolist(), "x_plus": st.x.tolist()}
