@@ -101,12 +101,15 @@ def rk4_step(dyn: ca.Function, feet_kin: ca.Function, n: int, m: int, name: str,
                                                          "stats"])
 
 
-def holonomic_outputs(spec: RobotSpec, cname: str, n: int, m: int, k: int) -> int:
-    """Rows of H0 in contact set `cname`: from the spec, else min(m, n - 3k - [k == 2]) - 1 (one
-    output is the phase rate; two point contacts leave the rotation about their line free)."""
-    if cname in spec.holonomic_outputs:
-        return spec.holonomic_outputs[cname]
-    return min(m, n - 3 * k - (1 if k == 2 else 0)) - 1
+def output_counts(spec: RobotSpec, cname: str, n: int, m: int, k: int) -> tuple[int, bool]:
+    """(rows of H0, velocity output?) in contact set `cname`, from the spec or by default: the
+    free DOF are n - 3k, minus 1 for two point contacts (the rotation about their line is not
+    actuated).  If they fit in the m inputs, one output is the phase rate and the rest are
+    holonomic; otherwise (point-foot single support) all m outputs are holonomic."""
+    free = n - 3 * k - (1 if k == 2 else 0)
+    vel = spec.velocity_output.get(cname, free <= m)
+    n_h = spec.holonomic_outputs.get(cname, min(m, free) - int(vel))
+    return n_h, bool(vel)
 
 
 def named_frames(tree: KinematicTree, spec: RobotSpec) -> list[PointFrame]:
@@ -207,15 +210,15 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
         ))
         if rows and tuple(cset) in [tuple(sorted(c, key=feet.index)) for c in spec.cycle]:
             ddq_free, _ = solver.forward_dynamics(-H, ac)
-            n_h = holonomic_outputs(spec, cname, n, len(act), len(cset))
+            n_h, vel = output_counts(spec, cname, n, len(act), len(cset))
             out.append(Generated(
                 f"control_{cname}", f"control_{cname}",
                 controller_function(f"control_{cname}", m, solver, ddq_free, B, leash_J, spec.leash_sign,
-                                    [frames[fidx[spec.feet[f]]] for f in cset], n_h, spec.bezier_degree),
+                                    [frames[fidx[spec.feet[f]]] for f in cset], n_h, spec.bezier_degree, vel),
                 f"virtual constraints, A_v, b_v = b0 + b1 F and Gamma = Gamma0 + Gamma1 F with feet {list(cset)} down "
                 "(eqs. virtual_constraint_outputs, output_dyn_0, HZD_controllers)",
             ))
-            controls[cname] = {"holonomic_outputs": n_h, "outputs": 1 + n_h}
+            controls[cname] = {"holonomic_outputs": n_h, "velocity_output": vel, "outputs": int(vel) + n_h}
         if rows:
             dqp, imp = solver.impact(dq)
             out.append(Generated(

@@ -21,7 +21,8 @@ A spec is a small TOML file (`codegen/robots/<name>.toml`).  Schema (all keys op
     liftoff = "force"                  # liftoff guard: "force" (normal force reaches 0) or "phase"
     [control]                          # virtual-constraint controllers (codegen/virtual_constraints.py)
     bezier_degree = 6                  # degree M of the Bezier polynomials
-    holonomic_outputs = { FL_HR = 10 } # rows of H0 per contact set (default: min(m, n - 3k - [k == 2]) - 1)
+    holonomic_outputs = { FL_HR = 10 } # rows of H0 per contact set (default: functions.output_counts)
+    velocity_output = { R = false }    # phase-rate output per contact set (default: if the free DOF fit in m)
 """
 from __future__ import annotations
 
@@ -38,7 +39,7 @@ _FRAME_KEYS = {"link", "offset", "world_offset"}
 _CONTACT_KEYS = {"feet", "extra_sets"}
 _LEASH_KEYS = {"frame", "sign"}
 _GAIT_KEYS = {"cycle", "liftoff"}
-_CONTROL_KEYS = {"bezier_degree", "holonomic_outputs"}
+_CONTROL_KEYS = {"bezier_degree", "holonomic_outputs", "velocity_output"}
 
 
 @dataclass
@@ -55,6 +56,7 @@ class RobotSpec:
     gravity: float = 9.81
     bezier_degree: int = 6
     holonomic_outputs: dict[str, int] = field(default_factory=dict)
+    velocity_output: dict[str, bool] = field(default_factory=dict)
     source: Path | None = None
 
     def contact_sets(self) -> list[tuple[str, ...]]:
@@ -73,7 +75,8 @@ class RobotSpec:
         if self.source is not None:
             h.update(self.source.read_bytes())
         h.update(self.name.encode())
-        h.update(repr((self.gravity, self.bezier_degree, sorted(self.holonomic_outputs.items()))).encode())
+        h.update(repr((self.gravity, self.bezier_degree, sorted(self.holonomic_outputs.items()),
+                       sorted(self.velocity_output.items()))).encode())
         return h.hexdigest()
 
 
@@ -143,6 +146,7 @@ def load_spec(path: str | Path) -> RobotSpec:
     _check_keys(path, "[control]", control, _CONTROL_KEYS)
     spec.bezier_degree = int(control.get("bezier_degree", 6))
     spec.holonomic_outputs = {str(k): int(v) for k, v in control.get("holonomic_outputs", {}).items()}
+    spec.velocity_output = {str(k): bool(v) for k, v in control.get("velocity_output", {}).items()}
     validate_spec(spec)
     return spec
 

@@ -75,11 +75,14 @@ def controller_function(
     stance_points: list[PointFrame],
     n_holonomic: int,
     M: int,
+    velocity_output: bool = True,
 ) -> ca.Function:
-    """The generated `control_<set>` function (see the module docstring)."""
+    """The generated `control_<set>` function (see the module docstring).  Without the velocity
+    output (underactuated point-foot stance, where dtheta/dt is set by the zero dynamics) the
+    outputs are y2 only and alpha_v is not an input."""
     n = m.n
     q, dq = m.q, m.dq
-    ny = 1 + n_holonomic
+    ny = int(velocity_output) + n_holonomic
     H0 = ca.SX.sym("H0", n_holonomic, n)
     alpha = ca.SX.sym("alpha", n_holonomic, M + 1)
     alpha_v = ca.SX.sym("alpha_v", 1, M + 1)
@@ -103,8 +106,8 @@ def controller_function(
     c1 = dJ_th - dbv[0] * dtau
     L2 = H0 - db @ (J_th / span)
     c2 = -ddb * dtau ** 2 - db * (dJ_th / span)
-    L = ca.vertcat(L1, L2)
-    c = ca.vertcat(c1, c2)
+    L = ca.vertcat(L1, L2) if velocity_output else L2
+    c = ca.vertcat(c1, c2) if velocity_output else c2
     # Phi L^T, one constrained solve per output row: D x = L_i^T + J^T lam, J x = 0
     PhiLt = []
     for i in range(ny):
@@ -117,7 +120,9 @@ def controller_function(
         b1 = leash_sign * (leash_J @ PhiLt).T  # ny x 3
     else:
         b1 = ca.SX.zeros(ny, 3)
-    ell = ca.vertcat(gains[2] * y1, gains[1] * dy2 + gains[0] * y2)
+    ell = gains[1] * dy2 + gains[0] * y2
+    if velocity_output:
+        ell = ca.vertcat(gains[2] * y1, ell)
     AAt = A @ A.T
     S = [[AAt[i, j] for j in range(ny)] for i in range(ny)]
     u_ff = bezier(alpha_u, tau, M)[0]
@@ -126,9 +131,9 @@ def controller_function(
     sol = _dense_ldl_solve(S, rhs)
     Z = ca.horzcat(*[ca.vertcat(*col) for col in sol])  # ny x 4
     G = ca.horzcat(u_ff, ca.SX.zeros(B.shape[1], 3)) - A.T @ Z
-    ins = [("q", q), ("dq", dq), ("H0", H0), ("alpha", alpha), ("alpha_v", alpha_v), ("alpha_u", alpha_u),
-           ("theta_limits", lim), ("gains", gains)]
-    outs = [("tau", tau), ("dtau", dtau), ("y", ca.vertcat(y1, y2)), ("dy", dy2), ("A", A), ("b0", b0), ("b1", b1),
-            ("Gamma0", G[:, 0]), ("Gamma1", G[:, 1:4])]
+    ins = [("q", q), ("dq", dq), ("H0", H0), ("alpha", alpha)] + ([("alpha_v", alpha_v)] if velocity_output else []) \
+        + [("alpha_u", alpha_u), ("theta_limits", lim), ("gains", gains)]
+    outs = [("tau", tau), ("dtau", dtau), ("y", ca.vertcat(y1, y2) if velocity_output else y2), ("dy", dy2),
+            ("A", A), ("b0", b0), ("b1", b1), ("Gamma0", G[:, 0]), ("Gamma1", G[:, 1:4])]
     return ca.Function(name, [s for _, s in ins], [ca.densify(e) for _, e in outs], [k for k, _ in ins],
                        [k for k, _ in outs])

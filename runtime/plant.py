@@ -151,9 +151,11 @@ class Plant:
     def _stance_idx(self, domain: str) -> list[int]:
         return self._stance[domain]
 
-    def project(self, domain: str, x: np.ndarray, anchors: np.ndarray, iters: int = 3) -> np.ndarray:
+    def project(self, domain: str, x: np.ndarray, anchors: np.ndarray, iters: int = 3,
+                free: np.ndarray | None = None) -> np.ndarray:
         """Project x back onto the contact constraints: feet at their anchors (Gauss-Newton,
-        minimum-norm q correction) and J dq = 0 (mass-orthogonal, via the impact map)."""
+        minimum-norm correction of the coordinates `free`, default all) and J dq = 0
+        (mass-orthogonal, via the impact map)."""
         d = self.graph.domains[domain]
         if not d.contacts:
             return x
@@ -161,14 +163,17 @@ class Plant:
         q = x[:self.n].copy()
         Jall = self.model.function("frame_jacobians")
         fr = [self.model.frame_index(self.model.feet[f]) for f in d.contacts]
-        for _ in range(iters):
+        for _ in range(iters if free is None else 3 * iters):
             p, _ = self.feet_kinematics(np.concatenate([q, x[self.n:]]))
             r = (p[:, idx] - anchors[:, idx]).T.ravel()
             if np.max(np.abs(r)) < 1e-13:
                 break
             J = Jall(q)
             Jc = np.vstack([J[3 * k:3 * k + 3] for k in fr])
-            q -= Jc.T @ np.linalg.solve(Jc @ Jc.T, r)
+            if free is None:
+                q -= Jc.T @ np.linalg.solve(Jc @ Jc.T, r)
+            else:
+                q[free] -= np.linalg.lstsq(Jc[:, free], r, rcond=None)[0]
         xp = np.concatenate([q, x[self.n:]])
         fn = self._impact[d.contact_set]
         fn.inputs[0][...] = q

@@ -47,6 +47,10 @@ class Stop(Exception):
     """Raised inside the loop to end a run with a reason (the log keeps what was computed)."""
 
 
+class Done(Exception):
+    """Raised when the `stop_on` predicate accepts an event: the run ends normally there."""
+
+
 @dataclass
 class AgentState:
     domain: str
@@ -90,6 +94,7 @@ class Simulator:
         self.controller = controller or zero_controller(plants)
         self.opt = options or SimOptions()
         self.product: ProductGraph = product_of([p.graph for p in plants.values()])
+        self._stop_on = None
 
     # ------------------------------------------------------------------ helpers
     def initial_state(self, name: str, domain: str, x0: np.ndarray) -> AgentState:
@@ -147,8 +152,10 @@ class Simulator:
 
     # ------------------------------------------------------------------ main loop
     def run(self, initial: dict[str, AgentState], duration: float, meta: dict | None = None,
-            log_every: float = 2.0) -> SimulationLog:
+            log_every: float = 2.0, stop_on: Callable[[dict], bool] | None = None) -> SimulationLog:
+        """Simulate `duration` seconds (or until `stop_on(event)` is true for an event)."""
         opt = self.opt
+        self._stop_on = stop_on
         dt = opt.control_period
         n_ticks = int(round(duration / dt))
         log = SimulationLog.allocate(n_ticks + 1, self.plants, meta)
@@ -194,6 +201,9 @@ class Simulator:
                           f"{len(log.events)} events, {rtf:.2f}x real time", flush=True)
         except Stop as exc:
             log.status, log.reason = "stopped", str(exc)
+            log.truncate(k + 1)
+        except Done:
+            log.reason = f"ended at the requested event ({log.events[-1]['edge']} at t = {log.events[-1]['time']:.6f} s)"
             log.truncate(k + 1)
         except KeyboardInterrupt:
             log.status, log.reason = "stopped", f"interrupted by the user at t = {k * dt:.4f} s"
@@ -352,6 +362,8 @@ class Simulator:
             ev["kinetic_energy"] = [0.5 * float(x_minus[p.n:] @ D @ x_minus[p.n:]),
                                     0.5 * float(st.x[p.n:] @ D @ st.x[p.n:])]
         log.events.append(ev)
+        if self._stop_on is not None and self._stop_on(ev):
+            raise Done()
 
 
 def st_height(p: Plant, st: AgentState, foot: str) -> float:

@@ -1,0 +1,96 @@
+"""HZD baseline controllers with force feedback (paper eqs. virtual_constraint_outputs ..
+HZD_controllers), evaluated through the generated `control_<contact set>` functions.
+
+Per domain the controller holds its parameters (H0, Bezier coefficients of the outputs, of the
+phase rate and of the feed-forward torques, theta_plus / theta_minus, gains) in the private
+input buffers of its compiled function, so one control tick writes only (q, dq) and reads
+Gamma0 (m) and Gamma1 (m x 3): u = sat(Gamma0 + Gamma1 F).  Saturations are counted.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class DomainParams:
+    """Virtual-constraint parameters of one domain (all arrays numeric)."""
+
+    contact_set: str
+    H0: np.ndarray  # n_h x n
+    alpha: np.ndarray  # n_h x (M+1): Bezier coefficients of H0 q*(tau)
+    alpha_v: np.ndarray | None  # 1 x (M+1): phase rate dtheta/dt on the orbit (None: no velocity output)
+    alpha_u: np.ndarray  # m x (M+1): designed torques (null-space feed-forward)
+    theta_limits: np.ndarray  # (theta_plus, theta_minus)
+    gains: np.ndarray  # (kp, kd, kv)
+
+
+@dataclass
+class ControlStats:
+    saturated_ticks: int = 0
+    saturated_joints: dict = field(default_factory=dict)
+    min_sigma_A: float = np.inf
+
+
+class HZDController:
+    """Gamma_v(x, F) = Gamma0(x) + Gamma1(x) F for every domain of one agent."""
+
+    def __init__(self, model, params: dict[str, DomainParams], saturate: bool = True) -> None:
+        self.model = model
+        self.params = params
+        self.n, self.m = model.n, model.m
+        self.limit = model.effort[[model.coordinate_index(j) for j in model.actuated]]
+        self.saturate = saturate
+        self.stats = ControlStats()
+        self._fn = {}
+        for dom, p in params.items():
+            fn = model.function("control_" + p.contact_set, private=True)
+            names = fn.input_names
+            vals = {"H0": p.H0, "alpha": p.alpha, "alpha_v": p.alpha_v, "alpha_u": p.alpha_u,
+                    "theta_limits": p.theta_limits, "gains": p.gains}
+            for k, nm in enumerate(names):
+                if nm in vals and vals[nm] is not None:
+                    buf = fn.inputs[k]
+                    v = np.asarray(vals[nm], dtype=float)
+                    if v.size != buf.size:
+                        raise ValueError(f"{model.name} domain {dom}: '{nm}' has {v.size} entries, "
+                                         f"control_{p.contact_set} expects shape {fn.input_shapes[k]}")
+                    buf[...] = v.reshape(buf.shape, order="F") if buf.ndim == 2 else v.reshape(buf.shape)
+            self._fn[dom] = fn
+            self._ig0, self._ig1 = fn.output_names.index("Gamma0"), fn.output_names.index("Gamma1")
+        self._u = np.zeros(self.m)
+
+    def evaluate(self, domain: str, x: np.ndarray) -> dict[str, np.ndarray]:
+        """All outputs of the generated function (copies), e.g. for analysis and tests."""
+        fn = self._fn[domain]
+        fn.inputs[0][...] = x[:self.n]
+        fn.inputs[1][...] = x[self.n:]
+        fn.eval()
+        return {nm: o.copy() for nm, o in zip(fn.output_names, fn.outputs)}
+
+    def gamma(self, domain: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(Gamma0, Gamma1) views at x (valid until the next call for this domain)."""
+        fn = self._fn[domain]
+        fn.inputs[0][...] = x[:self.n]
+        fn.inputs[1][...] = x[self.n:]
+        fn.eval()
+        return fn.outputs[self._ig0], fn.outputs[self._ig1]
+
+    def __call__(self, domain: str, x: np.ndarray, F: np.ndarray | None = None) -> np.ndarray:
+        g0, g1 = self.gamma(domain, x)
+        u = self._u
+        if F is None:
+            u[...] = g0
+        else:
+            np.dot(g1, F, out=u)
+            u += g0
+        if self.saturate:
+            over = np.abs(u) > self.limit
+            if over.any():
+                self.stats.saturated_ticks += 1
+                for j in np.flatnonzero(over):
+                    name = self.model.actuated[j]
+                    self.stats.saturated_joints[name] = self.stats.saturated_joints.get(name, 0) + 1
+                np.clip(u, -self.limit, self.limit, out=u)
+        return u.copy()

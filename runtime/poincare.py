@@ -1,0 +1,191 @@
+"""Poincare return maps, fixed points and Floquet multipliers (paper Theorem 1, Assumption 1;
+reference/hzd_output_design.md section 1.3).
+
+The section is the set of states right after a chosen touchdown (the impact of `section_edge`):
+the new stance feet are on the ground and at rest.  Chart on the section around a reference
+state x*: perturbations of q tangent to the stance-foot height constraints and of dq in the
+null space of the stance-foot Jacobian, minus the directions that are invariant by symmetry
+(planar translation x, y; for an agent whose controller ignores the heading, also yaw).  Those
+invariant directions are removed from every returned state (translate / rotate it back about
+the vertical) and named in the result: each contributes a multiplier 1.
+
+    P(xi) = chart(return(x(xi)))        DP by central differences,   fixed point by Newton.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import null_space
+
+from .hybrid import Edge
+from .plant import Plant
+from .simulator import SimOptions, Simulator
+
+
+@dataclass
+class PoincareResult:
+    fixed_point: np.ndarray
+    fixed_point_residual: float
+    period: float
+    jacobian: np.ndarray
+    multipliers: np.ndarray  # of the map restricted to the non-invariant directions
+    invariant_directions: list[str]
+    spectral_radius: float
+    newton_iterations: int
+    dimension: int
+
+    def as_json(self) -> dict:
+        all_mult = [[float(z.real), float(z.imag)] for z in self.multipliers] + [[1.0, 0.0]] * len(
+            self.invariant_directions)
+        return {
+            "fixed_point_residual": self.fixed_point_residual,
+            "multipliers": all_mult,
+            "multipliers_restricted": [[float(z.real), float(z.imag)] for z in self.multipliers],
+            "invariant_directions": [
+                {"name": d, "multiplier": [1.0, 0.0]} for d in self.invariant_directions],
+            "spectral_radius": self.spectral_radius,
+            "section_dimension": self.dimension,
+            "period": self.period,
+            "newton_iterations": self.newton_iterations,
+            "fixed_point": self.fixed_point.tolist(),
+        }
+
+
+class ReturnMap:
+    """x+ (just after `section_edge`) -> x+ at the next occurrence of `section_edge`."""
+
+    def __init__(self, plant: Plant, law, section_edge: Edge, yaw_invariant: bool,
+                 options: SimOptions | None = None, max_time: float = 5.0) -> None:
+        self.plant = plant
+        self.law = law  # (domain, x) -> u
+        self.edge = section_edge
+        self.yaw_invariant = yaw_invariant
+        self.max_time = max_time
+        opts = options or SimOptions()
+        opts.progress = False
+        name = plant.name
+
+        def ctrl(t, domains, xs):
+            return {name: law(domains[name], xs[name])}, np.zeros(3)
+
+        self.sim = Simulator({name: plant}, ctrl, opts)
+        self.n = plant.n
+        self.domain = section_edge.target
+        self.stance = [plant.foot_index[f] for f in plant.graph.domains[self.domain].contacts]
+        self.evaluations = 0
+
+    def __call__(self, x0: np.ndarray) -> tuple[np.ndarray, float]:
+        name = self.plant.name
+        st = self.sim.initial_state(name, self.domain, x0)
+        edge = self.edge.name
+        log = self.sim.run({name: st}, self.max_time, stop_on=lambda ev: ev["edge"] == edge)
+        self.evaluations += 1
+        if log.status != "ok" or not log.events or log.events[-1]["edge"] != edge:
+            raise RuntimeError(f"return map: no return to the section {edge} within {self.max_time} s "
+                               f"({log.status}: {log.reason})")
+        ev = log.events[-1]
+        return np.array(ev["x_plus"]), float(ev["time"])
+
+    # ------------------------------------------------------------------ symmetry
+    def centroid(self, x: np.ndarray) -> np.ndarray:
+        fp, _ = self.plant.feet_kinematics(x)
+        return fp[:2, self.stance].mean(axis=1)
+
+    def reduce(self, x: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """x moved by the symmetry group so that its stance-feet centroid (and, when invariant,
+        its yaw) equal those of `ref`."""
+        x = x.copy()
+        n = self.n
+        if self.yaw_invariant:
+            c = self.centroid(x)
+            d = x[3] - ref[3]
+            R = np.array([[np.cos(-d), -np.sin(-d)], [np.sin(-d), np.cos(-d)]])
+            x[0:2] = c + R @ (x[0:2] - c)
+            x[n:n + 2] = R @ x[n:n + 2]
+            x[3] -= d
+        x[0:2] += self.centroid(ref) - self.centroid(x)
+        return x
+
+
+class SectionChart:
+    """Coordinates xi on the section around x*: x = project(x* + B xi), xi = B^T (reduce(x) - x*)."""
+
+    def __init__(self, rmap: ReturnMap, x_ref: np.ndarray) -> None:
+        self.rmap = rmap
+        p = rmap.plant
+        n = p.n
+        self.n = n
+        self.x_ref = x_ref.copy()
+        q = x_ref[:n]
+        fr = [p.model.frame_index(p.model.feet[f]) for f in p.graph.domains[rmap.domain].contacts]
+        J = p.model.function("frame_jacobians")(q)
+        Jc = np.vstack([J[3 * k:3 * k + 3] for k in fr])
+        Jh = Jc[2::3]  # heights
+        inv = ["x", "y"] + (["yaw"] if rmap.yaw_invariant else [])
+        G = np.zeros((n, len(inv)))
+        for j, name in enumerate(inv):
+            G[p.model.coordinate_index(name), j] = 1.0
+        Nq = null_space(Jh)
+        Nq = Nq - G @ (G.T @ Nq)  # remove the invariant directions
+        U, s, _ = np.linalg.svd(Nq, full_matrices=False)
+        Bq = U[:, s > 1e-9]
+        Bv = null_space(Jc)
+        self.Bq, self.Bv = Bq, Bv
+        self.invariant = inv
+        self.dim = Bq.shape[1] + Bv.shape[1]
+
+    def point(self, xi: np.ndarray) -> np.ndarray:
+        n = self.n
+        kq = self.Bq.shape[1]
+        x = self.x_ref.copy()
+        x[:n] += self.Bq @ xi[:kq]
+        x[n:] += self.Bv @ xi[kq:]
+        p = self.rmap.plant
+        fp, _ = p.feet_kinematics(x)
+        anchors = fp.copy()
+        anchors[2] = 0.0  # stance feet exactly on the ground
+        return p.project(self.rmap.domain, x, anchors)
+
+    def coords(self, x: np.ndarray) -> np.ndarray:
+        d = self.rmap.reduce(x, self.x_ref) - self.x_ref
+        n = self.n
+        return np.concatenate([self.Bq.T @ d[:n], self.Bv.T @ d[n:]])
+
+
+def jacobian(rmap: ReturnMap, chart: SectionChart, xi0: np.ndarray, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """(P(xi0), DP(xi0)) with central differences."""
+    x1, _ = rmap(chart.point(xi0))
+    P0 = chart.coords(x1)
+    D = np.zeros((chart.dim, chart.dim))
+    for i in range(chart.dim):
+        e = np.zeros(chart.dim)
+        e[i] = eps
+        xp, _ = rmap(chart.point(xi0 + e))
+        xm, _ = rmap(chart.point(xi0 - e))
+        D[:, i] = (chart.coords(xp) - chart.coords(xm)) / (2 * eps)
+    return P0, D
+
+
+def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: float = 1e-9,
+            eps: float = 1e-6, log=print) -> PoincareResult:
+    """Fixed point by Newton on the chart, then the multipliers at it."""
+    x_ref = rmap.reduce(x_guess, x_guess)
+    chart = SectionChart(rmap, x_ref)
+    xi = np.zeros(chart.dim)
+    it = 0
+    P0, D = jacobian(rmap, chart, xi, eps)
+    res = np.linalg.norm(P0 - xi, np.inf)
+    log(f"  section dimension {chart.dim}; residual |P(x) - x| = {res:.3e} at the guess")
+    while res > tol and it < newton_steps:
+        step = np.linalg.lstsq(D - np.eye(chart.dim), -(P0 - xi), rcond=None)[0]
+        xi = xi + step
+        it += 1
+        P0, D = jacobian(rmap, chart, xi, eps)
+        res = np.linalg.norm(P0 - xi, np.inf)
+        log(f"  Newton {it}: |P(x) - x| = {res:.3e}")
+    x_fp = chart.point(xi)
+    _, T = rmap(x_fp)
+    mult = np.linalg.eigvals(D)
+    mult = mult[np.argsort(-np.abs(mult))]
+    return PoincareResult(x_fp, float(res), T, D, mult, chart.invariant, float(np.max(np.abs(mult))), it, chart.dim)
