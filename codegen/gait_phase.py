@@ -1,0 +1,40 @@
+"""State-based phase variable of a domain (virtual constraints, paper eq. virtual_constraint_outputs).
+
+    theta(q) = [cos(yaw), sin(yaw)] . (p_base_xy(q) - mean_{f in stance} p_f,xy(q))
+    tau(q)   = (theta(q) - theta_plus) / (theta_minus - theta_plus)
+
+p_base_xy = (q_x, q_y) is the root-link origin, p_f the world position of stance foot f (the
+spec's foot frames), yaw = q_yaw.  theta is the forward distance of the base ahead of the
+centre of the stance feet, measured along the current heading, so it is invariant under
+horizontal translations and rotations about the vertical (the human's heading is free:
+reference/hzd_output_design.md section 1.10); theta_plus / theta_minus are its values at the
+start / end of the domain on the designed orbit, so tau runs from 0 to 1.
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+from .gait_model import GaitModel
+
+DEFINITION = ("theta(q) = cos(q_yaw) * (q_x - xs) + sin(q_yaw) * (q_y - ys), (xs, ys) = mean over the "
+              "domain's stance feet of the foot positions p_f(q) (world frame, spec foot frames); "
+              "tau = (theta - theta_plus) / (theta_minus - theta_plus)")
+
+
+def phase_expression(model: GaitModel, stance: tuple[str, ...]) -> tuple[ca.SX, ca.SX]:
+    """(theta(q), dtheta/dt(q, dq)) as SX in the model's symbols."""
+    if not stance:
+        raise ValueError("the phase variable needs at least one stance foot (flight domains are not supported)")
+    q, dq = model.symbols()
+    P = model.feet(q, dq)[0]
+    k = model.foot_index(stance)
+    c = sum(P[0:2, i] for i in k) / len(k)
+    yaw = q[model.yaw_index()]
+    theta = ca.cos(yaw) * (q[0] - c[0]) + ca.sin(yaw) * (q[1] - c[1])
+    return theta, ca.jtimes(theta, q, dq)
+
+
+def phase_function(model: GaitModel, stance: tuple[str, ...]) -> ca.Function:
+    theta, dtheta = phase_expression(model, stance)
+    q, dq = model.symbols()
+    return ca.Function("phase", [q, dq], [theta, dtheta], ["q", "dq"], ["theta", "dtheta"])

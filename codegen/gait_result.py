@@ -1,0 +1,136 @@
+"""From an NLP solution to the stored gait: the full hybrid cycle, the phase variable and the
+virtual-constraint fit (paper eqs. virtual_constraint_outputs, HZD_controllers; format in
+docs/gait_format.md).
+
+* The optimised half cycle is expanded with the mirror: domain H + v is domain v reflected
+  (q -> M q moved forward by speed * T/2, dq -> M dq, feet and forces left <-> right).
+* Per domain: tau(q) of `gait_phase.py`, checked to increase strictly at the collocation
+  points and on the Hermite-cubic interpolant between them, and the Bezier fit q*(tau) of every
+  coordinate (alpha_q, n x (M+1)), with b(0) = q+ and b(1) = q- exactly, so that any output
+  y = H0 q - H0 b(tau) vanishes on the orbit up to the reported fit error (hzd_output_design.md
+  sections 1.2, 1.10, 2); likewise dq*(tau) (alpha_dq).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import bezier
+from .collocation import Collocation
+from .gait_model import GaitModel
+
+S_Y = np.diag([1.0, -1.0, 1.0])
+
+
+def _mirror_forces(lam: np.ndarray, c_src: tuple[str, ...], c_dst: tuple[str, ...], mirror_feet: dict) -> np.ndarray:
+    """Forces (3k x P) of contact set c_src reflected onto the mirrored set c_dst."""
+    out = np.zeros_like(lam)
+    for j, f in enumerate(c_dst):
+        i = c_src.index(mirror_feet[f])
+        out[3 * j:3 * j + 3] = S_Y @ lam[3 * i:3 * i + 3]
+    return out
+
+
+def expand_cycle(col: Collocation, w: np.ndarray) -> tuple[list[dict], list[dict]]:
+    """(domains, transitions) of the whole period as numpy arrays (points along axis 1)."""
+    m, cyc = col.model, col.cycle
+    v = col.unpack(w)
+    K = len(cyc.contacts)
+    doms: list[dict] = []
+    imp: dict[int, np.ndarray] = {}
+    for d in range(col.H):
+        doms.append(dict(contact=cyc.contacts[d], T=float(v[f"d{d}.T"][0, 0]), q=v[f"d{d}.q"], dq=v[f"d{d}.dq"],
+                         ddq=v[f"d{d}.ddq"], u=v[f"d{d}.u"], lam=v[f"d{d}.lambda"], N=col.s.intervals[d]))
+        if f"e{d}.impulse" in v:
+            imp[d] = v[f"e{d}.impulse"][:, 0]
+    if cyc.mirrored:
+        mir = m.mirror
+        M = mir.matrix()
+        act = m.actuated
+        Mu = M[np.ix_(act, act)]
+        ex = np.zeros((m.n, 1))
+        ex[0] = col.shift
+        for d in range(col.H):
+            src = doms[d]
+            c2 = cyc.contacts[col.H + d]
+            doms.append(dict(contact=c2, T=src["T"], q=M @ src["q"] + ex, dq=M @ src["dq"], ddq=M @ src["ddq"],
+                             u=Mu @ src["u"], lam=_mirror_forces(src["lam"], src["contact"], c2, mir.feet),
+                             N=src["N"]))
+            if d in imp:
+                a = cyc.contacts[(d + 1) % K]
+                b = cyc.contacts[(col.H + d + 1) % K]
+                imp[col.H + d] = _mirror_forces(imp[d][:, None], a, b, mir.feet)[:, 0]
+    t0 = 0.0
+    for dm in doms:
+        P = dm["q"].shape[1]
+        dm["t0"] = t0
+        dm["t"] = t0 + dm["T"] * np.arange(P) / (P - 1)
+        t0 += dm["T"]
+    edges = []
+    for i in range(K):
+        added, removed = cyc.edge(i)
+        edges.append(dict(kind="touchdown" if added else "liftoff", added=added, removed=removed,
+                          impulse=imp.get(i)))
+    return doms, edges
+
+
+# ---------------------------------------------------------------------------- phase and fits
+def phase_values(model: GaitModel, stance: tuple[str, ...], q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """theta and dtheta/dt (gait_phase.py) at the columns of q, dq (numpy)."""
+    k = model.foot_index(stance)
+    yi = model.yaw_index()
+    th, dth = np.zeros(q.shape[1]), np.zeros(q.shape[1])
+    for j in range(q.shape[1]):
+        P, J, _ = model.feet(q[:, j], dq[:, j])
+        P, J = np.array(P), np.array(J)
+        c = P[:2, k].mean(axis=1)
+        Jc = sum(J[3 * i:3 * i + 2] for i in k) / len(k)
+        yaw = q[yi, j]
+        e = np.array([np.cos(yaw), np.sin(yaw)])
+        r = q[:2, j] - c
+        th[j] = e @ r
+        vr = dq[:2, j] - Jc @ dq[:, j]
+        dth[j] = e @ vr + dq[yi, j] * np.array([-np.sin(yaw), np.cos(yaw)]) @ r
+    return th, dth
+
+
+def hermite_dense(t: np.ndarray, x: np.ndarray, dx: np.ndarray, per: int) -> tuple[np.ndarray, np.ndarray]:
+    """Cubic Hermite interpolant of x (rows x len(t), derivative dx) on `per` sub-points per knot interval.
+
+    Uses the knots (even columns) only: that is the Hermite-Simpson state cubic; the mid-points
+    lie on it by the collocation constraints.
+    """
+    tk, xk, dk = t[0::2], x[:, 0::2], dx[:, 0::2]
+    ts, xs = [], []
+    for i in range(len(tk) - 1):
+        h = tk[i + 1] - tk[i]
+        s = np.arange(per) / per if i < len(tk) - 2 else np.arange(per + 1) / per
+        h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+        xs.append(np.outer(xk[:, i], h00) + np.outer(h * dk[:, i], h10) + np.outer(xk[:, i + 1], h01)
+                  + np.outer(h * dk[:, i + 1], h11))
+        ts.append(tk[i] + h * s)
+    return np.concatenate(ts), np.hstack(xs)
+
+
+def fit_domain(model: GaitModel, dom: dict, degree: int, dense: int = 10) -> dict:
+    """Phase constants, tau at the points, monotonicity checks and Bezier fits of one domain."""
+    c = dom["contact"]
+    th, dth = phase_values(model, c, dom["q"], dom["dq"])
+    th_p, th_m = float(th[0]), float(th[-1])
+    tau = (th - th_p) / (th_m - th_p)
+    td, qd = hermite_dense(dom["t"], dom["q"], dom["dq"], dense)
+    _, dqd = hermite_dense(dom["t"], dom["dq"], dom["ddq"], dense)
+    thd, dthd = phase_values(model, c, qd, dqd)
+    taud = (thd - th_p) / (th_m - th_p)
+    alpha_q = bezier.fit(taud, qd, degree)
+    alpha_dq = bezier.fit(taud, dqd, degree)
+    err_q_nodes = np.abs(bezier.evaluate(alpha_q, tau) - dom["q"]).max(axis=1)
+    err_q_dense = np.abs(bezier.evaluate(alpha_q, taud) - qd).max(axis=1)
+    err_dq_dense = np.abs(bezier.evaluate(alpha_dq, taud) - dqd).max(axis=1)
+    return dict(
+        theta_plus=th_p, theta_minus=th_m, tau=tau, theta=th, dtheta=dth,
+        monotonic_nodes=bool(np.all(np.diff(tau) > 0) and np.all(dth > 0)),
+        monotonic_dense=bool(np.all(np.diff(taud) > 0) and np.all(dthd > 0)),
+        min_dtheta=float(min(dth.min(), dthd.min())),
+        alpha_q=alpha_q, alpha_dq=alpha_dq, degree=degree,
+        fit_error_q_nodes=err_q_nodes, fit_error_q_dense=err_q_dense, fit_error_dq_dense=err_dq_dense,
+    )
