@@ -510,6 +510,11 @@ class Collocation:
                 out[name] = max(out.get(name, 0.0), float(bv[self.bound_group == name].max(initial=0.0)))
         return out
 
+    # warm start from a stored solution: start the barrier small and keep it monotone, so that IPOPT
+    # polishes the given point (10-15 iterations) instead of wandering to another local optimum
+    warm_options = {"ipopt.mu_init": 1e-6, "ipopt.mu_strategy": "monotone", "ipopt.bound_push": 1e-9,
+                    "ipopt.bound_frac": 1e-9}
+
     def solver(self, warm: bool = False) -> ca.Function:
         s = self.s
         opts = {
@@ -523,9 +528,7 @@ class Collocation:
             "print_time": False,
         }
         if warm:
-            opts["ipopt.mu_init"] = 1e-4
-            opts["ipopt.bound_push"] = 1e-6
-            opts["ipopt.bound_frac"] = 1e-6
+            opts.update(self.warm_options)
         self._tracker = _BestIterate(self)
         opts["iteration_callback"] = self._tracker
         nlp = {"x": self.w, "f": self.J, "g": self.g}

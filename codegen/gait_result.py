@@ -8,7 +8,8 @@ docs/gait_format.md).
   points and on the Hermite-cubic interpolant between them, and the Bezier fit q*(tau) of every
   coordinate (alpha_q, n x (M+1)), with b(0) = q+ and b(1) = q- exactly, so that any output
   y = H0 q - H0 b(tau) vanishes on the orbit up to the reported fit error (hzd_output_design.md
-  sections 1.2, 1.10, 2); likewise dq*(tau) (alpha_dq).
+  sections 1.2, 1.10, 2); likewise dq*(tau) (alpha_dq), the phase rate dtheta/dt (alpha_dtheta,
+  for a relative-degree-1 velocity output) and the designed torques u*(tau) (alpha_u, feed-forward).
 """
 from __future__ import annotations
 
@@ -123,6 +124,9 @@ def fit_domain(model: GaitModel, dom: dict, degree: int, dense: int = 10) -> dic
     taud = (thd - th_p) / (th_m - th_p)
     alpha_q = bezier.fit(taud, qd, degree)
     alpha_dq = bezier.fit(taud, dqd, degree)
+    # phase rate and torques: least squares on the collocation points (u is not a state; no cubic)
+    alpha_dtheta = bezier.fit(tau, dth[None, :], degree)
+    alpha_u = bezier.fit(tau, dom["u"], degree)
     err_q_nodes = np.abs(bezier.evaluate(alpha_q, tau) - dom["q"]).max(axis=1)
     err_q_dense = np.abs(bezier.evaluate(alpha_q, taud) - qd).max(axis=1)
     err_dq_dense = np.abs(bezier.evaluate(alpha_dq, taud) - dqd).max(axis=1)
@@ -131,6 +135,8 @@ def fit_domain(model: GaitModel, dom: dict, degree: int, dense: int = 10) -> dic
         monotonic_nodes=bool(np.all(np.diff(tau) > 0) and np.all(dth > 0)),
         monotonic_dense=bool(np.all(np.diff(taud) > 0) and np.all(dthd > 0)),
         min_dtheta=float(min(dth.min(), dthd.min())),
-        alpha_q=alpha_q, alpha_dq=alpha_dq, degree=degree,
+        alpha_q=alpha_q, alpha_dq=alpha_dq, alpha_dtheta=alpha_dtheta, alpha_u=alpha_u, degree=degree,
+        fit_error_dtheta=float(np.abs(bezier.evaluate(alpha_dtheta, tau) - dth).max()),
+        fit_error_u=np.abs(bezier.evaluate(alpha_u, tau) - dom["u"]).max(axis=1),
         fit_error_q_nodes=err_q_nodes, fit_error_q_dense=err_q_dense, fit_error_dq_dense=err_dq_dense,
     )

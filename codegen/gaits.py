@@ -83,7 +83,7 @@ GAITS = {
         ]),
     "human": GaitConfig(
         name="human_walk", agent="human", robot="human", speed=1.1, period=1.2,
-        intervals=[40], durations=[0.6],
+        intervals=[60], durations=[0.6],
         base_height=0.86, foot_offsets={"R": (0.0, -0.09), "L": (0.0, 0.09)},
         seed={"R_knee": 0.2, "L_knee": 0.2}, bezier_degree=16,
         settings=dict(mu=0.6, clearance=0.05, t_min=0.1, phase_rate_min=0.1, u_ref=50.0, a_ref=10.0,
@@ -103,8 +103,9 @@ GAITS = {
 
 def common_period(cfg_d: GaitConfig, cfg_h: GaitConfig) -> dict:
     """Smallest N^d, N^h with N^d T^d = N^h T^h (paper Assumption 2)."""
-    r = Fraction(cfg_h.period).limit_denominator(1000) / Fraction(cfg_d.period).limit_denominator(1000)
-    return {"N_dog": r.numerator, "N_human": r.denominator, "T": float(r.numerator * cfg_d.period)}
+    Td = Fraction(cfg_d.period).limit_denominator(1000)
+    r = Fraction(cfg_h.period).limit_denominator(1000) / Td
+    return {"N_dog": r.numerator, "N_human": r.denominator, "T": float(r.numerator * Td)}
 
 
 def settings_of(cfg: GaitConfig, args) -> CollocationSettings:
@@ -150,6 +151,8 @@ def gait_data(cfg: GaitConfig, model: GaitModel, col: Collocation, w: np.ndarray
                       "strictly_increasing": fit["monotonic_nodes"] and fit["monotonic_dense"],
                       "min_dtheta": fit["min_dtheta"]},
             "bezier": {"degree": fit["degree"], "alpha_q": fit["alpha_q"], "alpha_dq": fit["alpha_dq"],
+                       "alpha_dtheta": fit["alpha_dtheta"], "alpha_u": fit["alpha_u"],
+                       "fit_error_dtheta": fit["fit_error_dtheta"], "fit_error_u": fit["fit_error_u"],
                        "fit_error_q": fit["fit_error_q_dense"], "fit_error_q_nodes": fit["fit_error_q_nodes"],
                        "fit_error_dq": fit["fit_error_dq_dense"],
                        "max_fit_error_q": float(fit["fit_error_q_dense"].max()),
