@@ -419,3 +419,23 @@ def test_failed_optimisation_keeps_the_stored_gait(tmp_path):
     assert failed["solver"]["success"] is False
     assert "violated:" in r.stderr and "dynamics" in failed["solver"]["violations"]
     assert max(failed["solver"]["violations"].values()) > 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("agent, name, budget", [("human", "human_walk", 180.0), ("dog", "vision60_trot", 600.0)])
+def test_cold_start_reproduces_the_stored_gait(tmp_path, agent, name, budget):
+    """`make gaits` from the documented cold-start guess converges within the time target of the
+    issue (2 cores: human <= 3 min, trot <= 10 min) to the stored gait (same cost, same nodes)."""
+    import subprocess
+    import sys
+
+    good = REPO / "generated" / "gaits" / f"{name}.json"
+    r = subprocess.run([sys.executable, "-m", "codegen.gaits", "--agent", agent, "--quiet", "--out", str(tmp_path)],
+                       cwd=REPO, capture_output=True, text=True, timeout=3 * budget)
+    assert r.returncode == 0, r.stdout + r.stderr
+    new = json.loads((tmp_path / f"{name}.json").read_text())
+    old = json.loads(good.read_text())
+    assert new["solver"]["wall_time_s"] <= budget
+    assert new["cost"]["objective"] == pytest.approx(old["cost"]["objective"], rel=1e-6)
+    for a, b in zip(new["domains"], old["domains"]):
+        assert np.abs(np.array(a["q"]) - np.array(b["q"])).max() <= 1e-4
