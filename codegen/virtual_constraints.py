@@ -45,7 +45,25 @@ def bernstein(tau: ca.SX, M: int) -> list:
 
 
 def bezier(alpha: ca.SX, tau: ca.SX, M: int) -> tuple[ca.SX, ca.SX, ca.SX]:
-    """b(tau), db/dtau, d2b/dtau2 for coefficients alpha (rows x (M+1))."""
+    """b(tau), db/dtau, d2b/dtau2 for coefficients alpha (rows x (M+1)) on [0, 1], continued
+    outside by the second-order Taylor polynomial at the nearest end, so that b is C2 in tau:
+    the controller (which uses b'') stays continuous when a domain starts a little before
+    tau = 0 or runs past tau = 1 (late touchdown), and the return map stays smooth."""
+    b, db, ddb = _bezier_inside(alpha, tau, M)
+    ends = []
+    for t0 in (0.0, 1.0):
+        e = _bezier_inside(alpha, ca.SX(t0), M)
+        ends.append(e)
+    (b0, d0, dd0), (b1, d1, dd1) = ends
+    after, before = tau > 1, tau < 0
+    s1, s0 = tau - 1, tau
+    b = ca.if_else(after, b1 + d1 * s1 + 0.5 * dd1 * s1 ** 2, ca.if_else(before, b0 + d0 * s0 + 0.5 * dd0 * s0 ** 2, b))
+    db = ca.if_else(after, d1 + dd1 * s1, ca.if_else(before, d0 + dd0 * s0, db))
+    ddb = ca.if_else(after, dd1, ca.if_else(before, dd0, ddb))
+    return b, db, ddb
+
+
+def _bezier_inside(alpha: ca.SX, tau: ca.SX, M: int) -> tuple[ca.SX, ca.SX, ca.SX]:
     b = sum((alpha[:, k] * c for k, c in enumerate(bernstein(tau, M))), ca.SX.zeros(alpha.shape[0]))
     d1 = M * (alpha[:, 1:] - alpha[:, :-1])
     db = sum((d1[:, k] * c for k, c in enumerate(bernstein(tau, M - 1))), ca.SX.zeros(alpha.shape[0]))

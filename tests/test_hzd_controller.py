@@ -11,9 +11,22 @@ from oracle import random_state
 from runtime.hzd import DomainParams, HZDController
 
 
+def _bez_in(alpha, tau, d=0):
+    """d-th tau-derivative of the Bezier polynomial on [0, 1]."""
+    a = np.asarray(alpha, float)
+    for _ in range(d):
+        a = (a.shape[1] - 1) * (a[:, 1:] - a[:, :-1])
+    M = a.shape[1] - 1
+    return a @ np.array([comb(M, k) * tau ** k * (1 - tau) ** (M - k) for k in range(M + 1)])
+
+
 def bez(alpha, tau):
-    M = alpha.shape[1] - 1
-    return alpha @ np.array([comb(M, k) * tau ** k * (1 - tau) ** (M - k) for k in range(M + 1)])
+    """b(tau), continued outside [0, 1] by the second-order Taylor polynomial at the nearest end."""
+    if 0.0 <= tau <= 1.0:
+        return _bez_in(alpha, tau)
+    t0 = 0.0 if tau < 0 else 1.0
+    s = tau - t0
+    return _bez_in(alpha, t0) + _bez_in(alpha, t0, 1) * s + 0.5 * _bez_in(alpha, t0, 2) * s * s
 
 
 def theta_num(model, feet, q):

@@ -1,0 +1,117 @@
+"""Designed gaits (generated/gaits/*.json, docs/gait_format.md) as the runtime uses them: the
+hybrid graph of the gait, its initial state, and the Bezier data the controllers need."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from math import comb
+from pathlib import Path
+
+import numpy as np
+
+from .hybrid import HybridGraph, graph_from_sequence
+
+GAIT_DIR = Path(__file__).resolve().parents[1] / "generated" / "gaits"
+
+
+class GaitError(ValueError):
+    """A gait file that is missing or does not fit the model."""
+
+
+@dataclass
+class GaitDomain:
+    index: int
+    name: str
+    contact: tuple[str, ...]
+    duration: float
+    t: np.ndarray  # (P,)
+    q: np.ndarray  # (P, n)
+    dq: np.ndarray
+    u: np.ndarray  # (P, m)
+    lam: np.ndarray  # (P, 3k)
+    theta_plus: float
+    theta_minus: float
+    tau: np.ndarray  # (P,)
+    degree: int
+    alpha_q: np.ndarray  # n x (M+1)
+    alpha_dtheta: np.ndarray  # 1 x (M+1)
+    alpha_u: np.ndarray  # m x (M+1)
+    max_fit_error_q: float
+
+
+@dataclass
+class Gait:
+    name: str
+    agent: str
+    model: str
+    speed: float
+    period: float
+    domains: list[GaitDomain]
+    info: dict
+    path: Path
+
+    @property
+    def sequence(self) -> list[list[str]]:
+        return [list(d.contact) for d in self.domains]
+
+    def domain_names(self) -> list[str]:
+        return [f"{d.index}:{d.name}" for d in self.domains]
+
+    def graph(self, name: str, feet: list[str], liftoff: str = "force") -> HybridGraph:
+        """The gait's directed cycle; liftoff "force" (normal force 0) or "phase" (theta = theta_minus)."""
+        return graph_from_sequence(name, self.sequence, feet, cycle=True, liftoff=liftoff,
+                                   domain_names=self.domain_names(),
+                                   phase_ends=[d.theta_minus for d in self.domains] if liftoff == "phase" else None)
+
+    def state(self, k: int = 0, node: int = 0) -> np.ndarray:
+        d = self.domains[k]
+        return np.concatenate([d.q[node], d.dq[node]])
+
+
+def gait_path(name: str) -> Path:
+    p = Path(name)
+    if p.suffix == ".json" or p.exists():
+        return p
+    return GAIT_DIR / f"{name}.json"
+
+
+def load_gait(name: str) -> Gait:
+    path = gait_path(name)
+    if not path.exists():
+        have = sorted(p.stem for p in GAIT_DIR.glob("*.json"))
+        raise GaitError(f"gait '{name}' not found ({path}); stored gaits: {have} (make gaits writes them)")
+    g = json.loads(path.read_text())
+    doms = []
+    for d in g["domains"]:
+        b, ph = d["bezier"], d["phase"]
+        doms.append(GaitDomain(
+            d["index"], d["name"], tuple(d["contact"]), float(d["duration"]), np.array(d["t"]), np.array(d["q"]),
+            np.array(d["dq"]), np.array(d["u"]), np.array(d["lambda"]), float(ph["theta_plus"]),
+            float(ph["theta_minus"]), np.array(ph["tau"]), int(b["degree"]), np.array(b["alpha_q"]),
+            np.array(b["alpha_dtheta"]), np.array(b["alpha_u"]), float(b["max_fit_error_q"])))
+    return Gait(g["name"], g["agent"], g["robot"]["name"], float(g["gait"]["speed"]), float(g["gait"]["period"]),
+                doms, g, path)
+
+
+def elevate(alpha: np.ndarray, M: int) -> np.ndarray:
+    """Exact degree elevation of Bezier coefficients (rows x (p+1)) to degree M >= p."""
+    a = np.atleast_2d(np.asarray(alpha, float))
+    p = a.shape[1] - 1
+    if M < p:
+        raise GaitError(f"the gait's Bezier degree {p} is above the compiled degree {M}: set [control] "
+                        f"bezier_degree = {p} in the robot spec and run `make codegen`")
+    while p < M:
+        b = np.zeros((a.shape[0], p + 2))
+        b[:, 0], b[:, -1] = a[:, 0], a[:, -1]
+        for i in range(1, p + 1):
+            b[:, i] = i / (p + 1) * a[:, i - 1] + (1 - i / (p + 1)) * a[:, i]
+        a, p = b, p + 1
+    return a
+
+
+def bezier_eval(alpha: np.ndarray, tau) -> np.ndarray:
+    a = np.atleast_2d(alpha)
+    M = a.shape[1] - 1
+    t = np.atleast_1d(np.asarray(tau, float))
+    B = np.stack([comb(M, k) * t ** k * (1 - t) ** (M - k) for k in range(M + 1)], axis=1)
+    return a @ B.T
