@@ -18,7 +18,7 @@ class JointPD:
         self.kp, self.kd = float(kp), float(kd)
         self.limit = model.effort[act]
 
-    def __call__(self, x: np.ndarray) -> np.ndarray:
+    def __call__(self, domain: str, x: np.ndarray) -> np.ndarray:
         u = self.kp * (self.q_ref - x[self.iq]) - self.kd * x[self.idq]
         np.minimum(u, self.limit, out=u)
         np.maximum(u, -self.limit, out=u)
@@ -26,11 +26,11 @@ class JointPD:
 
 
 class PerAgent:
-    """Combine per-agent state feedback laws u_i = law_i(x_i) with a constant leash force."""
+    """Combine per-agent feedback laws u_i = law_i(domain_i, x_i) with a constant leash force."""
 
     def __init__(self, laws: dict, F: np.ndarray | None = None) -> None:
         self.laws = laws
         self.F = np.zeros(3) if F is None else np.asarray(F, dtype=float)
 
     def __call__(self, t, domains, x):
-        return {n: law(x[n]) for n, law in self.laws.items()}, self.F
+        return {n: law(domains[n], x[n]) for n, law in self.laws.items()}, self.F

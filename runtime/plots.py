@@ -48,3 +48,40 @@ def plot_overview(log: SimulationLog, path: str | Path, title: str = "") -> Path
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_walk(log: SimulationLog, path: str | Path, title: str = "") -> Path:
+    """Paper Fig. 3a / 4a-b style: COM paths in the xy plane, yaw and roll vs time, forward speed."""
+    import generated
+
+    fig, ax = plt.subplots(2, 2, figsize=(12, 8))
+    t = log.t
+    for a in log.agents.values():
+        model = generated.load(a.model)
+        com = np.array([model.center_of_mass(q) for q in a.q])
+        ax[0, 0].plot(com[:, 0], com[:, 1], label=f"{a.name} COM")
+        ax[0, 1].plot(t, np.degrees(a.coordinate("yaw")), label=f"{a.name} yaw")
+        ax[1, 0].plot(t, np.degrees(a.coordinate("roll")), label=f"{a.name} roll", lw=0.8)
+        w = max(1, int(round(0.4 / (t[1] - t[0])))) if len(t) > 1 else 1
+        if len(t) > w:
+            v = (com[w:, 0] - com[:-w, 0]) / (t[w:] - t[:-w])
+            ax[1, 1].plot(t[w:], v, label=f"{a.name} (0.4 s average)")
+    ax[0, 0].set_xlabel("x (m)")
+    ax[0, 0].set_ylabel("y (m)")
+    ax[0, 0].set_title("COM path (xy plane)")
+    ax[0, 0].axis("equal")
+    ax[0, 1].set_ylabel("yaw (deg)")
+    ax[1, 0].set_ylabel("roll (deg)")
+    ax[1, 1].set_ylabel("forward COM speed (m/s)")
+    for axx in (ax[0, 1], ax[1, 0], ax[1, 1]):
+        axx.set_xlabel("t (s)")
+    for axx in ax.ravel():
+        axx.grid(alpha=0.3)
+        axx.legend(fontsize=8)
+    status = "" if log.status == "ok" else f"  [STOPPED: {log.reason}]"
+    fig.suptitle(textwrap.fill((title or log.meta.get("scenario", "")) + status, 100), fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -20,10 +20,17 @@ Schema (every key optional unless marked; unknown keys are errors that list the 
     dq0 = { x = 0.5 }              # initial velocities by name (others 0)
     fall_height = 0.1              # stop when the base drops below this (m)
 
+    gait = "vision60_trot"         # a stored gait (generated/gaits): its cycle, and with pose = "gait" its start
+    perturb_q = { yaw = 0.087 }    # added to the initial coordinates (pose "gait"; the legs keep the feet down)
+    perturb_dq = { y = 0.2 }       # added to the initial velocities (then made consistent with the contacts)
+
     [agents.<name>.controller]
-    type = "joint_pd"              # "zero" | "joint_pd" (holds the initial joint angles)
-    kp = 150.0
+    type = "joint_pd"              # "zero" | "joint_pd" (holds the initial joint angles) | "hzd" (needs a gait)
+    kp = 150.0                     # joint_pd gains
     kd = 3.0
+    design = "auto"                # hzd outputs: "auto" (generated/controllers/<gait>.json if present, else the
+                                   # default selection of runtime/outputs.py), "default", or a JSON path
+    saturate = true                # hzd: clip to the URDF effort limits (counted in the summary)
 
     [options]                      # simulator options (runtime/simulator.py: SimOptions)
     drift_tol = 1e-9  ...
@@ -54,6 +61,8 @@ class ControllerSpec:
     type: str = "zero"
     kp: float = 150.0
     kd: float = 3.0
+    design: str = "auto"
+    saturate: bool = True
 
 
 @dataclass
@@ -70,6 +79,9 @@ class AgentSpec:
     q0: dict = field(default_factory=dict)
     dq0: dict = field(default_factory=dict)
     fall_height: float | None = None
+    gait: str | None = None
+    perturb_q: dict = field(default_factory=dict)
+    perturb_dq: dict = field(default_factory=dict)
     controller: ControllerSpec = field(default_factory=ControllerSpec)
 
 
@@ -138,11 +150,13 @@ def parse_scenario(data: dict, name: str, source: str = "") -> Scenario:
             spec.controller = ControllerSpec(**ad["controller"])
         if not spec.model:
             raise ScenarioError(f"{where} [agents.{an}]: 'model' is required")
-        if spec.pose not in ("zero", "stand"):
-            raise ScenarioError(f"{where} [agents.{an}]: pose must be 'zero' or 'stand', got '{spec.pose}'")
-        if spec.controller.type not in ("zero", "joint_pd"):
-            raise ScenarioError(f"{where} [agents.{an}.controller]: type must be 'zero' or 'joint_pd', "
+        if spec.pose not in ("zero", "stand", "gait"):
+            raise ScenarioError(f"{where} [agents.{an}]: pose must be 'zero', 'stand' or 'gait', got '{spec.pose}'")
+        if spec.controller.type not in ("zero", "joint_pd", "hzd"):
+            raise ScenarioError(f"{where} [agents.{an}.controller]: type must be 'zero', 'joint_pd' or 'hzd', "
                                 f"got '{spec.controller.type}'")
+        if (spec.controller.type == "hzd" or spec.pose == "gait") and not spec.gait:
+            raise ScenarioError(f"{where} [agents.{an}]: an hzd controller / pose = 'gait' needs 'gait = <stored gait>'")
         sc.agents[an] = spec
     if float(sc.duration) <= 0 or float(sc.control_period) <= 0:
         raise ScenarioError(f"{where}: duration and control_period must be positive")
@@ -155,48 +169,109 @@ class Built:
     simulator: Simulator
     initial: dict
     plants: dict
+    controllers: dict = field(default_factory=dict)  # agent -> HZDController (saturation counts)
 
 
 def build(sc: Scenario) -> Built:
-    plants, initial, laws, falls = {}, {}, {}, {}
+    plants, initial, laws, falls, controllers = {}, {}, {}, {}, {}
     for an, spec in sc.agents.items():
         model = load_model(spec.model)
         feet = list(model.feet)
-        if spec.sequence is None:
-            if not model.gait:
-                raise ScenarioError(f"[agents.{an}]: model '{spec.model}' has no gait cycle; give a 'sequence'")
-            seq, cycle = model.gait["cycle"], True if spec.cycle is None else bool(spec.cycle)
-        else:
-            seq, cycle = spec.sequence, bool(spec.cycle) if spec.cycle is not None else False
+        gait = _gait(an, spec, model) if spec.gait else None
         try:
-            graph = graph_from_sequence(an, seq, feet, cycle=cycle, liftoff=spec.liftoff, durations=spec.durations)
+            if gait is not None and spec.sequence is None:
+                graph = gait.graph(an, feet, spec.liftoff)
+            else:
+                if spec.sequence is None:
+                    if not model.gait:
+                        raise ScenarioError(f"[agents.{an}]: model '{spec.model}' has no gait cycle; give a 'sequence'")
+                    seq, cycle = model.gait["cycle"], True if spec.cycle is None else bool(spec.cycle)
+                else:
+                    seq, cycle = spec.sequence, bool(spec.cycle) if spec.cycle is not None else False
+                graph = graph_from_sequence(an, seq, feet, cycle=cycle, liftoff=spec.liftoff, durations=spec.durations)
         except ValueError as exc:
             raise ScenarioError(f"[agents.{an}]: {exc}") from None
         plant = Plant(an, model, graph)
-        q = np.zeros(model.n)
-        if spec.pose == "stand":
-            q = natural_stand(model, spec.height)
+        if not 0 <= spec.initial_domain < len(graph.vertices):
+            raise ScenarioError(f"[agents.{an}]: initial_domain {spec.initial_domain} is not in 0..{len(graph.vertices) - 1}")
+        domain = graph.vertices[spec.initial_domain]
+        if spec.pose == "gait":
+            x = gait.state(spec.initial_domain)
+            q, dq = x[:model.n].copy(), x[model.n:].copy()
+        else:
+            q = np.zeros(model.n)
+            if spec.pose == "stand":
+                q = natural_stand(model, spec.height)
+            dq = np.zeros(model.n)
         q[2] += spec.lift
         for cname, v in spec.q0.items():
             q[_coord(model, an, cname)] = v
-        dq = np.zeros(model.n)
         for cname, v in spec.dq0.items():
             dq[_coord(model, an, cname)] = v
-        if not 0 <= spec.initial_domain < len(graph.vertices):
-            raise ScenarioError(f"[agents.{an}]: initial_domain {spec.initial_domain} is not in 0..{len(graph.vertices) - 1}")
+        for cname, v in spec.perturb_q.items():
+            q[_coord(model, an, cname)] += v
+        for cname, v in spec.perturb_dq.items():
+            dq[_coord(model, an, cname)] += v
+        x0 = np.concatenate([q, dq])
+        if spec.perturb_q and graph.domains[domain].contacts:
+            fp, _ = plant.feet_kinematics(x0)
+            target = fp.copy()
+            target[2] = 0.0
+            x0 = plant.project(domain, x0, target, free=np.arange(6, model.n))  # the legs keep the feet down
         plants[an] = plant
-        initial[an] = (graph.vertices[spec.initial_domain], np.concatenate([q, dq]))
-        if spec.controller.type == "joint_pd":
+        initial[an] = (domain, x0)
+        ctype = spec.controller.type
+        if ctype == "joint_pd":
             laws[an] = JointPD(model, q, spec.controller.kp, spec.controller.kd)
+        elif ctype == "hzd":
+            laws[an] = controllers[an] = _hzd(an, spec, model, gait)
         else:
             zero = np.zeros(model.m)
-            laws[an] = lambda x, zero=zero: zero
+            laws[an] = lambda d, x, zero=zero: zero
         if spec.fall_height is not None:
             falls[an] = float(spec.fall_height)
     opts = SimOptions(control_period=float(sc.control_period), fall_height=falls, **sc.options)
     sim = Simulator(plants, PerAgent(laws), opts)
-    states = {an: sim.initial_state(an, d, x0) for an, (d, x0) in initial.items()}
-    return Built(sc, sim, states, plants)
+    try:
+        states = {an: sim.initial_state(an, d, x0) for an, (d, x0) in initial.items()}
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+    return Built(sc, sim, states, plants, controllers)
+
+
+def _gait(agent: str, spec: AgentSpec, model):
+    from .gait import GaitError, load_gait
+
+    try:
+        gait = load_gait(spec.gait)
+    except GaitError as exc:
+        raise ScenarioError(f"[agents.{agent}]: {exc}") from None
+    if gait.model != model.name:
+        raise ScenarioError(f"[agents.{agent}]: gait '{spec.gait}' is for model '{gait.model}', not '{model.name}'")
+    return gait
+
+
+def _hzd(agent: str, spec: AgentSpec, model, gait):
+    from .output_design import CONTROLLER_DIR
+    from .outputs import gait_controller
+
+    design = spec.controller.design
+    H0s = None
+    if design != "default":
+        path = CONTROLLER_DIR / f"{gait.name}.json" if design == "auto" else Path(design)
+        if path.exists():
+            import json
+
+            d = json.loads(path.read_text())
+            if d.get("gait") != gait.name:
+                raise ScenarioError(f"[agents.{agent}]: controller design {path} is for gait {d.get('gait')}")
+            H0s = {k: np.array(v) for k, v in d["H0"].items()}
+        elif design != "auto":
+            raise ScenarioError(f"[agents.{agent}.controller]: design file {path} not found")
+    ctl, _ = gait_controller(model, gait, H0s)
+    ctl.saturate = bool(spec.controller.saturate)
+    ctl.design = "default" if H0s is None else str(design)
+    return ctl
 
 
 def _coord(model, agent: str, name: str) -> int:

@@ -48,15 +48,23 @@ def main(argv: list[str] | None = None) -> int:
           + ", ".join(f"{n} ({p.model.name}, {len(p.graph.domains)} domains)" for n, p in built.plants.items()))
     t0 = time.perf_counter()
     log = built.simulator.run(built.initial, sc.duration, meta={"scenario": sc.name, "description": sc.description})
+    for n, c in built.controllers.items():
+        log.diagnostics.setdefault("controller", {})[n] = {
+            "type": "hzd", "design": getattr(c, "design", "default"), "saturated_ticks": c.stats.saturated_ticks,
+            "saturated_joints": c.stats.saturated_joints}
     log.save(out)
-    from .plots import plot_overview
+    from .plots import plot_overview, plot_walk
 
     plot = plot_overview(log, out / "overview.png", f"{sc.name}: {sc.description}")
+    if built.controllers:
+        plot = plot_walk(log, out / "walk.png", f"{sc.name}: {sc.description}")
     s = log.summary()
     print(f"  status: {s['status']}" + (f" ({s['reason']})" if s["reason"] else ""))
     print(f"  simulated {s['duration']:.3f} s in {s['wall_time']:.2f} s wall "
           f"({s['real_time_factor'] or 0:.2f}x real time), {s['n_events']} events: {json.dumps(s['events'])}")
     print(f"  max contact drift {s['max_constraint_drift']:.2e} m, projections {s['diagnostics']['projections']}")
+    for n, c in s["diagnostics"].get("controller", {}).items():
+        print(f"  {n}: hzd outputs '{c['design']}', torque saturated in {c['saturated_ticks']} ticks")
     for key in ("negative_normal_force", "slipping", "penetration"):
         if s["diagnostics"].get(key):
             print(f"  warning: {key.replace('_', ' ')}: {json.dumps(s['diagnostics'][key])}")

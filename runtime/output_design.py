@@ -1,0 +1,232 @@
+"""Systematic output design (DESIGN section 7, paper "Local Baseline Controllers";
+reference/hzd_output_design.md sections 1.2-1.6): choose the coupling entries of H0 that
+minimise the spectral radius of the Poincare Jacobian restricted to the non-invariant
+directions.
+
+    python -m runtime.output_design --agent human|dog [--iterations N] [--out FILE]
+
+Parameterisation (a documented, finite family; the orbit stays invariant for every value,
+because y = H0 (q - q*(tau))): H0 = H0_sel + sum_i xi_i E_i, where H0_sel is the greedy
+selection of `outputs.py` and each E_i adds coordinate c to output row r in a domain and, with
+the sign of the left/right mirror, the mirrored coordinate to the mirrored row in the mirrored
+domain.  The pairs (r, c) couple the regulated outputs to the coordinates left to the zero
+dynamics (stance-hip angles for the human; roll joints for the dog), i.e. foot placement and
+posture adjustments that vanish on the orbit.
+
+Optimiser: Nelder-Mead on rho(xi) (derivative free: rho is not differentiable where
+eigenvalues cross), DP by central differences at the fixed point, which is re-located by a
+few Newton steps for every candidate.  Writes generated/controllers/<gait>.json with H0 per
+domain, the gains, the history and the final multipliers.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import minimize
+
+from .gait import Gait, load_gait
+from .outputs import DEFAULT_GAINS, gait_controller
+from .plant import Plant, load_model
+from .poincare import ReturnMap, SectionChart, jacobian
+
+CONTROLLER_DIR = Path(__file__).resolve().parents[1] / "generated" / "controllers"
+DEFAULT_GAIT = {"dog": "vision60_trot", "human": "human_walk"}
+
+
+def mirror_of(model, gait: Gait) -> tuple[np.ndarray, np.ndarray]:
+    """(perm, sign) with q_mirror = sign * q[perm]: found from the gait itself (its second half is
+    the reflection of the first), so no naming convention is assumed."""
+    K = len(gait.domains)
+    if K % 2:
+        raise ValueError("mirror: the gait has an odd number of domains")
+    a = np.vstack([d.q for d in gait.domains[:K // 2]])
+    b = np.vstack([d.q for d in gait.domains[K // 2:]])
+    a = a - a.mean(axis=0)
+    b = b - b.mean(axis=0)
+    n = model.n
+    perm, sign = np.zeros(n, int), np.zeros(n)
+    scale = max(np.abs(a).max(), 1e-9)
+    for i in range(n):
+        errs = {(j, s): np.abs(b[:, i] - s * a[:, j]).max() for j in range(n) for s in (1.0, -1.0)}
+        low = min(errs.values())
+        if low > 1e-6 * scale:
+            raise ValueError(f"mirror: coordinate {model.coordinates[i]} of the second half matches no coordinate "
+                             f"of the first half (best error {low:.2g})")
+        ties = [k for k, e in errs.items() if e <= low + 1e-9 * scale]
+        j, s = min(ties, key=lambda k: (k[0] != i, -k[1]))  # prefer itself, then +1, when ambiguous
+        perm[i], sign[i] = j, s
+    return perm, sign
+
+
+@dataclass
+class Family:
+    """The coupling family: pairs (row name, coordinate) in the first half's domains, mirrored."""
+
+    pairs: list[tuple[int, str, str]]  # (domain index in the first half, row name, coordinate)
+
+    def H0s(self, model, gait: Gait, base: dict, xi: np.ndarray, perm, sign) -> dict[str, np.ndarray]:
+        names = gait.domain_names()
+        K = len(names)
+        H = {k: base[k].H0.copy() for k in names}
+        ci = model.coordinate_index
+        for v, (d, row, coord) in zip(xi, self.pairs):
+            r = base[names[d]].rows.index(row)
+            H[names[d]][r, ci(coord)] += v
+            # mirrored domain: row and coordinate mapped by the mirror (q_m = sign * q[perm])
+            dm = d + K // 2
+            rm = base[names[dm]].rows.index(_mirror_row(model, row, perm))
+            cm = int(np.flatnonzero(perm == ci(coord))[0])
+            s = sign[cm] * sign[_row_index(model, row, perm, mirrored=True)]
+            H[names[dm]][rm, cm] += v * s
+        return H
+
+
+def _row_index(model, row: str, perm, mirrored: bool) -> int:
+    i = model.coordinate_index(row)
+    return int(np.flatnonzero(perm == i)[0]) if mirrored else i
+
+
+def _mirror_row(model, row: str, perm) -> str:
+    return model.coordinates[_row_index(model, row, perm, mirrored=True)]
+
+
+DEFAULT_FAMILY = {
+    # human, right stance (domain 0): swing-leg, torso and stance-knee outputs coupled to the stance hip
+    "human": [(0, r, c) for r in ("L_hip_roll", "L_hip_pitch", "L_knee", "pitch", "roll", "R_knee")
+              for c in ("R_hip_roll", "R_hip_pitch")],
+    # dog: swing-leg outputs of the two-foot domain coupled to the stance legs' roll joints
+    "dog": [(2, r, c) for r in ("FR_roll", "FR_pitch", "HL_roll", "HL_pitch") for c in ("FL_roll", "HR_roll")],
+}
+
+
+class Design:
+    def __init__(self, agent: str, gait_name: str | None = None, liftoff: str = "force", log=print) -> None:
+        self.agent = agent
+        self.gait = load_gait(gait_name or DEFAULT_GAIT[agent])
+        self.model = load_model(self.gait.model)
+        _, self.base = gait_controller(self.model, self.gait)
+        self.family = Family(DEFAULT_FAMILY[agent])
+        self.perm, self.sign = mirror_of(self.model, self.gait)
+        self.graph = self.gait.graph(agent, list(self.model.feet), liftoff)
+        self.plant = Plant(agent, self.model, self.graph)
+        self.edge = self.graph.edges[-1]  # the section: the touchdown that starts domain 0
+        if not self.edge.impact:
+            raise ValueError(f"the section edge {self.edge.name} is not a touchdown")
+        self.yaw_invariant = agent == "human"
+        self.log = log
+        self.x_fp = self.gait.state(0)
+        self.evaluations = 0
+        self.history: list[dict] = []
+
+    def controller(self, xi: np.ndarray):
+        H0 = self.family.H0s(self.model, self.gait, self.base, xi, self.perm, self.sign)
+        ctl, _ = gait_controller(self.model, self.gait, H0, DEFAULT_GAINS)
+        return ctl, H0
+
+    def jacobian(self, xi: np.ndarray, newton: int = 2, eps: float = 1e-6):
+        """(rho, DP, fixed-point residual, x) at the fixed point for parameters xi."""
+        ctl, _ = self.controller(xi)
+        rm = ReturnMap(self.plant, lambda d, x: ctl(d, x), self.edge, self.yaw_invariant)
+        x_ref = rm.reduce(self.x_fp, self.x_fp)
+        chart = SectionChart(rm, x_ref)
+        z = np.zeros(chart.dim)
+        P0, D = jacobian(rm, chart, z, eps)
+        res = np.linalg.norm(P0 - z, np.inf)
+        for _ in range(newton):
+            step = np.linalg.lstsq(D - np.eye(chart.dim), -(P0 - z), rcond=None)[0]
+            if np.linalg.norm(step, np.inf) > 0.5:
+                break
+            z2 = z + step
+            P2, D2 = jacobian(rm, chart, z2, eps)
+            r2 = np.linalg.norm(P2 - z2, np.inf)
+            if r2 >= res:
+                break
+            z, P0, D, res = z2, P2, D2, r2
+        self.evaluations += rm.evaluations
+        rho = float(np.max(np.abs(np.linalg.eigvals(D))))
+        return rho, D, res, chart.point(z)
+
+    def objective(self, xi: np.ndarray) -> float:
+        try:
+            rho, _, res, x = self.jacobian(xi)
+        except RuntimeError as exc:  # fell or never returned to the section
+            self.log(f"    xi = {np.round(xi, 3)}: {exc}")
+            return 1e3
+        self.history.append({"xi": xi.tolist(), "rho": rho, "residual": res})
+        self.log(f"    rho = {rho:.4f}  (fixed-point residual {res:.1e})  xi = {np.round(xi, 3)}")
+        return rho
+
+    def run(self, iterations: int = 60, xi0: np.ndarray | None = None) -> dict:
+        t0 = time.perf_counter()
+        xi0 = np.zeros(len(self.family.pairs)) if xi0 is None else xi0
+        r0 = self.objective(xi0)
+        self.log(f"  initial outputs: rho = {r0:.4f}")
+        opt = minimize(self.objective, xi0, method="Nelder-Mead",
+                       options={"maxfev": iterations, "initial_simplex": _simplex(xi0, 0.3), "xatol": 1e-3,
+                                "fatol": 1e-4})
+        xi = opt.x
+        rho, D, res, x = self.jacobian(xi, newton=4)
+        _, H0 = self.controller(xi)
+        return {
+            "format": "guidedog.controller/1",
+            "agent": self.agent,
+            "gait": self.gait.name,
+            "model": self.model.name,
+            "method": "Nelder-Mead on the spectral radius of the finite-difference Poincare Jacobian (runtime/output_design.py)",
+            "family": [list(p) for p in self.family.pairs],
+            "xi": xi.tolist(),
+            "gains": {"kp": DEFAULT_GAINS[0], "kd": DEFAULT_GAINS[1], "kv": DEFAULT_GAINS[2]},
+            "liftoff": self.graph.edges[0].guard if not self.graph.edges[0].impact else "impact",
+            "rho_initial": r0,
+            "rho": rho,
+            "fixed_point_residual": res,
+            "evaluations": self.evaluations,
+            "wall_time_s": time.perf_counter() - t0,
+            "rows": {k: self.base[k].rows for k in H0},
+            "H0": {k: v.tolist() for k, v in H0.items()},
+            "history": self.history,
+        }
+
+
+def _simplex(x0: np.ndarray, step: float) -> np.ndarray:
+    S = [x0]
+    for i in range(len(x0)):
+        e = x0.copy()
+        e[i] += step
+        S.append(e)
+    return np.array(S)
+
+
+def load_design(gait_name: str) -> dict | None:
+    p = CONTROLLER_DIR / f"{gait_name}.json"
+    return json.loads(p.read_text()) if p.exists() else None
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m runtime.output_design", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--agent", choices=sorted(DEFAULT_GAIT), required=True)
+    ap.add_argument("--gait", help="stored gait (default: the agent's)")
+    ap.add_argument("--iterations", type=int, default=80, help="objective evaluations of Nelder-Mead")
+    ap.add_argument("--liftoff", default="force", choices=["force", "phase"])
+    ap.add_argument("--out", type=Path, help="default: generated/controllers/<gait>.json")
+    args = ap.parse_args(argv)
+    d = Design(args.agent, args.gait, args.liftoff)
+    print(f"output design for {args.agent} on gait {d.gait.name}: {len(d.family.pairs)} coupling parameters")
+    out = d.run(args.iterations)
+    path = args.out or CONTROLLER_DIR / f"{d.gait.name}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=1) + "\n")
+    print(f"  rho: {out['rho_initial']:.4f} -> {out['rho']:.4f} in {out['evaluations']} return maps, "
+          f"{out['wall_time_s']:.0f} s; wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
