@@ -189,3 +189,74 @@ def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: fl
     mult = np.linalg.eigvals(D)
     mult = mult[np.argsort(-np.abs(mult))]
     return PoincareResult(x_fp, float(res), T, D, mult, chart.invariant, float(np.max(np.abs(mult))), it, chart.dim)
+
+
+DEFAULT_GAIT = {"dog": "vision60_trot", "human": "human_walk"}
+
+
+def setup(agent: str, gait_name: str | None = None, liftoff: str = "force", design: str = "auto"):
+    """(ReturnMap, gait) of an agent's unleashed gait under its HZD controller; the section is the
+    touchdown that starts domain 0 of the stored gait."""
+    from .scenario import AgentSpec, ControllerSpec, _gait, _hzd
+    from .plant import load_model
+
+    gname = gait_name or DEFAULT_GAIT[agent]
+    gait = _gait(agent, AgentSpec(model="", gait=gname), load_model(_model_of(gname)))
+    model = load_model(gait.model)
+    ctl = _hzd(agent, AgentSpec(model=model.name, gait=gname, controller=ControllerSpec("hzd", design=design)),
+               model, gait)
+    graph = gait.graph(agent, list(model.feet), liftoff)
+    plant = Plant(agent, model, graph)
+    edge = graph.edges[-1]
+    rm = ReturnMap(plant, lambda d, x: ctl(d, x), edge, yaw_invariant=(gait.agent == "human"))
+    rm.controller = ctl
+    return rm, gait
+
+
+def _model_of(gait_name: str) -> str:
+    from .gait import load_gait
+
+    return load_gait(gait_name).model
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+    import json
+    import sys
+
+    ap = argparse.ArgumentParser(prog="python -m runtime.poincare", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--agent", choices=sorted(DEFAULT_GAIT), required=True)
+    ap.add_argument("--gait", help="stored gait (default: the agent's)")
+    ap.add_argument("--design", default="auto", help="'auto' (stored output design if any), 'default', or a file")
+    ap.add_argument("--liftoff", default="force", choices=["force", "phase"])
+    ap.add_argument("--newton", type=int, default=6, help="Newton steps for the fixed point")
+    ap.add_argument("--eps", type=float, default=1e-6, help="finite-difference step on the section")
+    ap.add_argument("--json", action="store_true", help="print one JSON object (no progress output)")
+    args = ap.parse_args(argv)
+    log = (lambda *a: None) if args.json else print
+    try:
+        rm, gait = setup(args.agent, args.gait, args.liftoff, args.design)
+    except Exception as exc:  # missing gait / library: say what to do
+        print(f"poincare: error: {exc}", file=sys.stderr)
+        return 2
+    log(f"Poincare analysis of {gait.name} ({rm.plant.model.name}), section: after {rm.edge.name} "
+        f"({rm.edge.kind} of {list(rm.edge.feet)}), outputs: {rm.controller.design}")
+    res = analyse(rm, gait.state(0), newton_steps=args.newton, eps=args.eps, log=log)
+    out = res.as_json()
+    out.update({"agent": args.agent, "gait": gait.name, "section": rm.edge.name, "design": rm.controller.design,
+                "return_map_evaluations": rm.evaluations})
+    if args.json:
+        out.pop("fixed_point")
+        print(json.dumps(out, indent=1))
+    else:
+        print(f"  fixed point residual {res.fixed_point_residual:.2e}, period {res.period:.4f} s, "
+              f"{rm.evaluations} return maps")
+        print(f"  invariant directions (multiplier 1): {', '.join(res.invariant_directions)}")
+        print(f"  spectral radius of the restricted map: {res.spectral_radius:.4f}")
+        print("  largest multipliers: " + ", ".join(f"{abs(z):.4f}" for z in res.multipliers[:6]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
