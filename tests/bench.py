@@ -163,7 +163,30 @@ def bench_simulation(quick: bool) -> None:
     row("simulation", "real-time factor (simulated s per wall s)", 1e3 / t_tick, "x", note="baseline: real time = 1x")
 
 
-SECTIONS = {"dynamics": bench_dynamics, "simulation": bench_simulation, "codegen": bench_codegen}
+def bench_closed_loop(quick: bool) -> None:
+    from runtime.scenario import build, load_scenario
+
+    print("\n[closed loop] HZD controller + dynamics, per 1 ms tick from Python (scenarios dog, human)")
+    for name in ("dog", "human"):
+        per_tick, ctl_us = [], None
+        for _ in range(2 if quick else 5):
+            b = build(load_scenario(name))
+            b.simulator.opt.progress = False
+            log = b.simulator.run(b.initial, 0.3 if quick else 1.0)
+            per_tick.append(log.wall_time / max(len(log.t) - 1, 1) * 1e6)
+        c = next(iter(b.controllers.values()))
+        dom = next(iter(c.params))
+        fn = c._fn[dom]
+        ctl_us = median_us(fn.eval, 500)
+        t = statistics.median(per_tick)
+        row("closed_loop", f"{name}: compiled control_{c.params[dom].contact_set}, raw eval()", ctl_us)
+        row("closed_loop", f"{name}: one closed-loop tick (controller + RK4 step + events)", t,
+            note=f"{log.status}, {len(log.events)} events in {log.t[-1]:.1f} s")
+        row("closed_loop", f"{name}: real-time factor", 1e3 / t, "x", note="baseline: real time = 1x")
+
+
+SECTIONS = {"dynamics": bench_dynamics, "simulation": bench_simulation, "closed_loop": bench_closed_loop,
+            "codegen": bench_codegen}
 
 
 def main() -> int:
