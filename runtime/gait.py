@@ -60,8 +60,8 @@ class Gait:
     def graph(self, name: str, feet: list[str], liftoff: str = "force") -> HybridGraph:
         """The gait's directed cycle; liftoff "force" (normal force 0) or "phase" (theta = theta_minus)."""
         return graph_from_sequence(name, self.sequence, feet, cycle=True, liftoff=liftoff,
-                                   domain_names=self.domain_names(),
-                                   phase_ends=[d.theta_minus for d in self.domains] if liftoff == "phase" else None)
+                                   domain_names=self.domain_names(), phase_ends=[d.theta_minus for d in self.domains],
+                                   theta_starts=[d.theta_plus for d in self.domains])
 
     def state(self, k: int = 0, node: int = 0) -> np.ndarray:
         d = self.domains[k]

@@ -37,7 +37,9 @@ class Edge:
     feet: tuple[str, ...]  # landing feet (touchdown) or leaving feet (liftoff)
     guard: str  # "height" | "force" | "time" | "phase"
     duration: float | None = None  # for guard "time": designed domain duration
-    phase_end: float | None = None  # for guard "phase": the domain ends when theta(q) reaches this
+    phase_end: float | None = None  # guard "phase": the domain ends when theta(q) reaches this; guard
+    #                                 "height": the designed theta at touchdown (to report overdue steps)
+    phase_start: float | None = None  # the designed theta at the start of the source domain
 
     @property
     def name(self) -> str:
@@ -96,6 +98,7 @@ def graph_from_sequence(
     durations: Sequence[float] | None = None,
     domain_names: Sequence[str] | None = None,
     phase_ends: Sequence[float] | None = None,
+    theta_starts: Sequence[float] | None = None,
 ) -> HybridGraph:
     """Domains visited in order (closing into a cycle when `cycle`), edges inferred.
 
@@ -115,7 +118,9 @@ def graph_from_sequence(
         raise ValueError(f"graph {name}: liftoff guard must be 'force', 'time' or 'phase', got '{liftoff}'")
     if liftoff == "time" and (durations is None or len(durations) != len(sequence)):
         raise ValueError(f"graph {name}: liftoff='time' needs one duration per domain")
-    if liftoff == "phase" and (phase_ends is None or len(phase_ends) != len(sequence)):
+    if phase_ends is not None and len(phase_ends) != len(sequence):
+        raise ValueError(f"graph {name}: one phase end (theta_minus) per domain")
+    if liftoff == "phase" and phase_ends is None:
         raise ValueError(f"graph {name}: liftoff='phase' needs one phase end (theta_minus) per domain")
     names = list(domain_names) if domain_names else [f"{i}:{canonical_set(s, feet)[1]}" for i, s in enumerate(sequence)]
     if len(set(names)) != len(names) or len(names) != len(sequence):
@@ -130,11 +135,15 @@ def graph_from_sequence(
         a, b = set(sequence[i]), set(sequence[j])
         added, removed = b - a, a - b
         if added:
-            edges.append(Edge(names[i], names[j], TOUCHDOWN, canonical_set(added, feet)[0], "height"))
+            pend = float(phase_ends[i]) if phase_ends is not None else None  # designed end, for overrun checks
+            pst = float(theta_starts[i]) if theta_starts is not None else None
+            edges.append(Edge(names[i], names[j], TOUCHDOWN, canonical_set(added, feet)[0], "height", None, pend,
+                              pst))
         elif removed:
             dur = float(durations[i]) if liftoff == "time" else None
             pend = float(phase_ends[i]) if liftoff == "phase" else None
-            edges.append(Edge(names[i], names[j], LIFTOFF, canonical_set(removed, feet)[0], liftoff, dur, pend))
+            pst = float(theta_starts[i]) if theta_starts is not None else None
+            edges.append(Edge(names[i], names[j], LIFTOFF, canonical_set(removed, feet)[0], liftoff, dur, pend, pst))
         else:
             raise ValueError(f"graph {name}: consecutive domains {names[i]} and {names[j]} have the same contacts")
     return HybridGraph(name, domains, edges, tuple(feet))

@@ -21,7 +21,7 @@ from .gait import Gait, GaitDomain, elevate
 from .hzd import DomainParams, HZDController
 
 BASE_ROWS = {"dog": ["z", "yaw", "pitch", "roll"], "human": ["pitch", "roll"]}
-DEFAULT_GAINS = (400.0, 40.0, 20.0)  # kp, kd (omega_n = 20 rad/s, zeta = 1), kv (reference note 2.3 / 3.4)
+DEFAULT_GAINS = (2500.0, 100.0, 50.0)  # kp, kd (omega_n = 50 rad/s, zeta = 1), kv
 
 
 def leg_joints(model, foot: str) -> list[int]:

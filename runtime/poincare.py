@@ -168,22 +168,53 @@ def jacobian(rmap: ReturnMap, chart: SectionChart, xi0: np.ndarray, eps: float =
 
 
 def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: float = 1e-9,
-            eps: float = 1e-6, log=print) -> PoincareResult:
-    """Fixed point by Newton on the chart, then the multipliers at it."""
-    x_ref = rmap.reduce(x_guess, x_guess)
-    chart = SectionChart(rmap, x_ref)
+            eps: float = 1e-6, log=print, warmup: int = 30) -> PoincareResult:
+    """Fixed point, then the multipliers at it.
+
+    The designed gait is only approximately the closed-loop orbit (Bezier fit, zero-order
+    hold), so first iterate the map itself (x <- P(x), which converges when the orbit is
+    stable) while the residual decreases, then polish by damped Newton on the chart
+    (backtracking when a step increases the residual or makes the walker fall).
+    """
+    x = rmap.reduce(x_guess, x_guess)
+    best_x, best_r = x, np.inf
+    for k in range(warmup):
+        try:
+            x1, _ = rmap(x)
+        except RuntimeError:
+            break
+        r = np.max(np.abs(rmap.reduce(x1, x) - x))
+        if r < best_r:
+            best_x, best_r = x, r
+        elif k > 3 and r > 2 * best_r:
+            break
+        x = rmap.reduce(x1, x)
+        if r < tol:
+            break
+    log(f"  map iteration: residual {best_r:.3e} after {k + 1} strides")
+    chart = SectionChart(rmap, best_x)
     xi = np.zeros(chart.dim)
     it = 0
     P0, D = jacobian(rmap, chart, xi, eps)
     res = np.linalg.norm(P0 - xi, np.inf)
-    log(f"  section dimension {chart.dim}; residual |P(x) - x| = {res:.3e} at the guess")
+    log(f"  section dimension {chart.dim}; residual |P(x) - x| = {res:.3e}")
     while res > tol and it < newton_steps:
         step = np.linalg.lstsq(D - np.eye(chart.dim), -(P0 - xi), rcond=None)[0]
-        xi = xi + step
+        accepted = False
+        for _ in range(8):
+            try:
+                P1, D1 = jacobian(rmap, chart, xi + step, eps)
+                r1 = np.linalg.norm(P1 - (xi + step), np.inf)
+            except RuntimeError:
+                r1 = np.inf
+            if r1 < res:
+                xi, P0, D, res, accepted = xi + step, P1, D1, r1, True
+                break
+            step = 0.5 * step
         it += 1
-        P0, D = jacobian(rmap, chart, xi, eps)
-        res = np.linalg.norm(P0 - xi, np.inf)
-        log(f"  Newton {it}: |P(x) - x| = {res:.3e}")
+        log(f"  Newton {it}: |P(x) - x| = {res:.3e}" + ("" if accepted else " (no decrease, stopping)"))
+        if not accepted:
+            break
     x_fp = chart.point(xi)
     _, T = rmap(x_fp)
     mult = np.linalg.eigvals(D)

@@ -82,6 +82,7 @@ class SimOptions:
     negative_force_tol: float = 1e-6  # N, a stance foot pulling harder than this is reported
     friction_mu: float = 0.6  # friction ratio above which stance feet are reported as slipping
     max_speed: float = 200.0  # |dq| above this stops the run
+    overdue_tau: float = 1.5  # a designed touchdown still missing at this phase (tau) stops the run
     fall_height: dict = field(default_factory=dict)  # agent -> minimum base height
     progress: bool = True
 
@@ -106,12 +107,17 @@ class Simulator:
             raise ValueError(f"{name}: initial state must have shape ({2 * p.n},), got {x0.shape}")
         fp, fv = p.feet_kinematics(x0)
         contacts = p.graph.domains[domain].contacts
+        x = x0.copy()
         for f in contacts:
             z = fp[2, p.foot_index[f]]
-            if abs(z) > self.opt.touchdown_tol:
+            if abs(z) > 1e-3:
                 raise ValueError(f"{name}: initial domain '{domain}' has foot {f} on the ground, but it is at "
                                  f"height {z:.4g} m")
-        x = x0.copy()
+        if contacts and np.max(np.abs(fp[2, [p.foot_index[f] for f in contacts]])) > self.opt.touchdown_tol:
+            target = fp.copy()
+            target[2] = 0.0  # put the stance feet exactly on the ground (the legs move, not the base)
+            x = p.project(domain, x, target, free=np.arange(6, p.n))
+            fp, fv = p.feet_kinematics(x)
         if contacts and np.max(np.abs(fv[:, [p.foot_index[f] for f in contacts]])) > 1e-12:
             x = p.project(domain, x, fp)  # initial velocities consistent with the contacts
         st = AgentState(domain, x, 0.0, fp.copy(), fp[2] > self.opt.arm_height)
@@ -294,6 +300,13 @@ class Simulator:
         a.drift[min(k + 1, len(a.drift) - 1)] = drift
         if fmin < -opt.negative_force_tol or ratio > opt.friction_mu or zmin < -opt.penetration_tol:
             self._report(n, p, st, res, t_end, log)
+        for e in p.graph.out_edges(st.domain):
+            if e.guard == "height" and e.phase_end is not None and e.phase_start is not None:
+                tau = (st.theta - e.phase_start) / (e.phase_end - e.phase_start)
+                if tau > opt.overdue_tau:
+                    zs = {f: round(float(res.feet_p[2, p.foot_index[f]]), 4) for f in e.feet}
+                    raise Stop(f"t = {t_end:.4f} s: {n}: touchdown of {list(e.feet)} is overdue (phase tau = {tau:.2f} "
+                               f"in domain {st.domain}; foot height {zs} m): the swing foot did not reach the ground")
         if opt.project and drift > opt.drift_tol:
             st.x[...] = p.project(st.domain, st.x, st.anchors)
             log.diagnostics["projections"][n] += 1
