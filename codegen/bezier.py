@@ -60,27 +60,85 @@ def derivative(alpha, tau, order: int = 1):
     return evaluate(a, tau)
 
 
-def fit(tau: np.ndarray, values: np.ndarray, M: int, fix_ends: bool = True) -> np.ndarray:
+def derivative_basis_matrix(tau: np.ndarray, M: int) -> np.ndarray:
+    """len(tau) x (M+1): d b_k / d tau, so that db/dtau = alpha @ derivative_basis_matrix(tau, M).T."""
+    tau = np.asarray(tau, float).reshape(-1)
+    out = np.zeros((tau.size, M + 1))
+    if M == 0:
+        return out
+    Bm1 = basis_matrix(tau, M - 1)
+    out[:, 1:] += M * Bm1
+    out[:, :-1] -= M * Bm1
+    return out
+
+
+def end_coefficients(derivs: list, M: int) -> np.ndarray:
+    """Coefficients alpha_0..alpha_{k-1} fixed by b(0), b'(0), ..., b^(k-1)(0) (`derivs`, rows each).
+
+    b^(j)(0) = M!/(M-j)! sum_i (-1)^(j-i) C(j, i) alpha_i, solved for alpha_j in turn.  For the
+    end tau = 1 pass (-1)^j b^(j)(1) and read the result backwards (alpha_M, alpha_{M-1}, ...).
+    """
+    out = []
+    for j, d in enumerate(derivs):
+        scale = float(np.prod(np.arange(M - j + 1, M + 1))) if j else 1.0
+        a = np.asarray(d, float) / scale - sum((-1) ** (j - i) * comb(j, i) * out[i] for i in range(j))
+        out.append(a)
+    return np.stack(out, axis=1)
+
+
+def fit(tau: np.ndarray, values: np.ndarray, M: int, fix_ends: bool = True,
+        dvalues: np.ndarray | None = None, dweight: float = 0.0,
+        ends: tuple[list, list] | None = None) -> np.ndarray:
     """Least-squares Bezier coefficients (rows x (M+1)) of samples values (rows x len(tau)).
 
     With `fix_ends` the first and last coefficients equal the samples at the smallest and the
     largest tau (which must be 0 and 1), so that b(0) and b(1) reproduce the domain's
-    boundary states exactly (impact invariance of the fitted outputs).
+    boundary states exactly (impact invariance of the fitted outputs).  `ends` =
+    ([b(0), b'(0), b''(0), ...], [b(1), b'(1), ...]) fixes as many end derivatives exactly
+    instead (each entry one value per row): an output that vanishes on the orbit then also
+    has vanishing derivatives at the domain ends, where the impact / liftoff map starts and
+    ends.  With `dvalues` (samples of d values / d tau at the same tau) the derivative
+    residuals, weighted by `dweight`, join the least-squares problem (Hermite-type fit).
     """
     tau = np.asarray(tau, float).reshape(-1)
     Y = np.atleast_2d(np.asarray(values, float))
     if Y.shape[1] != tau.size:
         raise ValueError(f"values has {Y.shape[1]} samples, tau has {tau.size}")
-    Bm = basis_matrix(tau, M)
-    if not fix_ends:
-        return np.linalg.lstsq(Bm, Y.T, rcond=None)[0].T
-    i0, i1 = int(np.argmin(tau)), int(np.argmax(tau))
-    if abs(tau[i0]) > 1e-12 or abs(tau[i1] - 1.0) > 1e-12:
-        raise ValueError("fix_ends needs samples at tau = 0 and tau = 1")
-    a0, a1 = Y[:, i0], Y[:, i1]
-    rhs = Y.T - np.outer(Bm[:, 0], a0) - np.outer(Bm[:, -1], a1)
-    inner = np.linalg.lstsq(Bm[:, 1:-1], rhs, rcond=None)[0].T if M > 1 else np.zeros((Y.shape[0], 0))
-    return np.hstack([a0[:, None], inner, a1[:, None]])
+    A, R = basis_matrix(tau, M), Y.T
+    if dvalues is not None and dweight > 0:
+        dY = np.atleast_2d(np.asarray(dvalues, float))
+        A = np.vstack([A, dweight * derivative_basis_matrix(tau, M)])
+        R = np.vstack([R, dweight * dY.T])
+    if ends is None and not fix_ends:
+        return np.linalg.lstsq(A, R, rcond=None)[0].T
+    if ends is None:
+        i0, i1 = int(np.argmin(tau)), int(np.argmax(tau))
+        if abs(tau[i0]) > 1e-12 or abs(tau[i1] - 1.0) > 1e-12:
+            raise ValueError("fix_ends needs samples at tau = 0 and tau = 1")
+        ends = ([Y[:, i0]], [Y[:, i1]])
+    k0, k1 = len(ends[0]), len(ends[1])
+    if k0 + k1 > M + 1:
+        raise ValueError(f"degree {M} cannot match {k0} + {k1} end conditions")
+    alpha = np.zeros((Y.shape[0], M + 1))
+    alpha[:, :k0] = end_coefficients(ends[0], M)
+    alpha[:, M - k1 + 1:] = end_coefficients([(-1) ** j * np.asarray(d, float) for j, d in enumerate(ends[1])],
+                                             M)[:, ::-1]
+    free = list(range(k0, M - k1 + 1))
+    if free:
+        fixed = [k for k in range(M + 1) if k not in free]
+        rhs = R - A[:, fixed] @ alpha[:, fixed].T
+        alpha[:, free] = np.linalg.lstsq(A[:, free], rhs, rcond=None)[0].T
+    return alpha
+
+
+def elevate(alpha: np.ndarray, M_new: int) -> np.ndarray:
+    """The same polynomial with degree M_new >= M (exact degree elevation)."""
+    a = np.atleast_2d(np.asarray(alpha, float))
+    while a.shape[1] - 1 < M_new:
+        M = a.shape[1] - 1
+        k = np.arange(1, M + 1) / (M + 1)
+        a = np.hstack([a[:, :1], k * a[:, :-1] + (1 - k) * a[:, 1:], a[:, -1:]])
+    return a
 
 
 def _is_casadi(x) -> bool:

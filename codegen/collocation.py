@@ -24,8 +24,11 @@ Constraints (groups, as reported when the optimisation fails):
   clearance             swing-foot height >= c * 16 s^2 (1 - s)^2, s = normalised swing time
                         (no foot below the ground; apex c at mid-swing)
   phase_rate            d theta/dt >= r_min (gait_phase.py: tau strictly increasing)
-  guard_touchdown       height of the touching foot = 0 and its vertical velocity <= 0 at the domain end
-  guard_liftoff         force of the leaving foot = 0 at the domain end (fixed by bounds)
+  guard_touchdown       height of the touching foot = 0 at the domain end, moving down at >= 0.1 m/s
+                        (touchdown_speed_min: the orbit crosses the guard transversally, paper
+                        Assumption 1; a torque-optimal gait otherwise lands its feet with zero speed)
+  guard_liftoff         force of the leaving foot = 0 at the domain end (fixed by bounds), and at the
+                        last mid-point >= liftoff_rate_min * M g * h/2 (falling through 0: transversality)
   impact                q+ = q-, D (dq+ - dq-) = J_w^T dLambda, J_w dq+ = 0   (eq. impact)
   impulse               impulses unilateral and inside the friction pyramid; feet that leave at an
                         impact move upwards
@@ -119,6 +122,10 @@ class CollocationSettings:
     w_acc: float = 1e-3                # weight of the joint-acceleration regulariser
     w_odd: float = 0.0                 # weight of the knot / mid-point (odd-even) force regulariser
     contact_level: str = "acceleration"  # "acceleration" (FROST, default) or "velocity" (index 2)
+    touchdown_speed_min: float = 0.1   # touching foot's downward speed at touchdown >= this [m/s] (transversality)
+    linear_forces: bool = False        # contact forces at interval mid-points = mean of the knots
+    linear_controls: bool = False      # torques at interval mid-points = mean of the knots
+    liftoff_rate_min: float = 1.0      # leaving foot's normal force falls at >= this x M g per second
     tol: float = 1e-6                  # IPOPT tol (scaled NLP error)
     constr_viol_tol: float = 1e-8      # IPOPT constr_viol_tol (absolute, scaled constraints)
     max_iter: int = 3000
@@ -383,6 +390,12 @@ class Collocation:
             Fk, Fm, Fk1 = F[:, 0:P - 1:2], F[:, 1:P:2], F[:, 2:P:2]
             self._con("collocation", Xm - 0.5 * (Xk + Xk1) - h / 8 * (Fk - Fk1), 0, 0, 1.0, "rad or m (/s)")
             self._con("collocation", Xk1 - Xk - h / 6 * (Fk + 4 * Fm + Fk1), 0, 0, 1.0, "rad or m (/s)")
+            if s.linear_controls:
+                self._con("control_interpolation", u[:, 1:P:2] - 0.5 * (u[:, 0:P - 1:2] + u[:, 2:P:2]), 0, 0,
+                          1.0, "N m")
+            if s.linear_forces and c:  # kills the knot / mid-point force oscillation (see the docstring)
+                self._con("force_interpolation", lam[:, 1:P:2] - 0.5 * (lam[:, 0:P - 1:2] + lam[:, 2:P:2]), 0, 0,
+                          mg / 10, "N")
             # friction pyramid
             added, removed = cyc.edge(d)
             for f in range(len(c)):
@@ -434,7 +447,7 @@ class Collocation:
                 for f in added:
                     i = m.foot_names.index(f)
                     self._con("guard_touchdown", out["pz"][i, last], 0, 0, 0.01, "m")
-                    self._con("guard_touchdown", out["vz"][i, last], -np.inf, 0, 1.0, "m/s")
+                    self._con("guard_touchdown", out["vz"][i, last], -np.inf, -s.touchdown_speed_min, 1.0, "m/s")
                 dl = self.var(f"e{d}.impulse")
                 mom, vel = self._impact_fn[nxt](qm, dqm, dqp, dl)
                 self._con("impact" if not wrap else "periodicity", mom, 0, 0, m.mass * 0.1, "N s")
@@ -447,6 +460,13 @@ class Collocation:
                     self._con("impulse", vz_next[m.foot_names.index(f)], 0, np.inf, 1.0, "m/s")
             else:
                 self._con(rgroup, dqp - dqm, 0, 0, 1.0, "rad/s or m/s")
+                c = self.contact(d)
+                lam = self.var(f"d{d}.lambda")
+                T = self.var(f"d{d}.T")
+                for f in removed:  # the force crosses 0 transversally: finite-difference proxy
+                    fz = lam[3 * c.index(f) + 2, last - 1]
+                    self._con("guard_liftoff", fz - s.liftoff_rate_min * mg * T / (2 * s.intervals[d]), 0, np.inf,
+                              mg / 10, "N")
         self._con("duration", sum(self.var(f"d{d}.T") for d in range(self.H)), self.T_opt, self.T_opt, 0.1, "s")
 
     def _vz_first(self, vz0, mirrored: bool):

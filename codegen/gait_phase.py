@@ -35,6 +35,10 @@ def phase_expression(model: GaitModel, stance: tuple[str, ...]) -> tuple[ca.SX, 
 
 
 def phase_function(model: GaitModel, stance: tuple[str, ...]) -> ca.Function:
+    """(q, dq, ddq) -> (theta, dtheta/dt, d2theta/dt2) of the domain with stance feet `stance`."""
     theta, dtheta = phase_expression(model, stance)
     q, dq = model.symbols()
-    return ca.Function("phase", [q, dq], [theta, dtheta], ["q", "dq"], ["theta", "dtheta"])
+    ddq = ca.SX.sym("ddq", q.shape[0])
+    ddtheta = ca.jtimes(dtheta, q, dq) + ca.jtimes(dtheta, dq, ddq)
+    return ca.Function("phase", [q, dq, ddq], [theta, dtheta, ddtheta], ["q", "dq", "ddq"],
+                       ["theta", "dtheta", "ddtheta"])

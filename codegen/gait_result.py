@@ -18,8 +18,11 @@ import numpy as np
 from . import bezier
 from .collocation import Collocation
 from .gait_model import GaitModel
+from .gait_phase import phase_function
 
 S_Y = np.diag([1.0, -1.0, 1.0])
+DWEIGHT = 0.1  # weight of the dq/dtau residuals in the fit of q*(tau) (Hermite-type least squares)
+END_ORDER = 2  # q*(tau) matches q, dq/dtau and d2q/dtau2 of the orbit exactly at tau = 0 and 1
 
 
 def _mirror_forces(lam: np.ndarray, c_src: tuple[str, ...], c_dst: tuple[str, ...], mirror_feet: dict) -> np.ndarray:
@@ -122,13 +125,31 @@ def fit_domain(model: GaitModel, dom: dict, degree: int, dense: int = 10) -> dic
     _, dqd = hermite_dense(dom["t"], dom["dq"], dom["ddq"], dense)
     thd, dthd = phase_values(model, c, qd, dqd)
     taud = (thd - th_p) / (th_m - th_p)
-    alpha_q = bezier.fit(taud, qd, degree)
+    taudot = dthd / (th_m - th_p)
+    # exact end conditions: on the orbit q(t) = q*(tau(t)), so with tau' = dtheta/span and
+    # tau'' = ddtheta/span:  dq*/dtau = dq / tau',  d2q*/dtau2 = (ddq - dq*/dtau tau'') / tau'^2.
+    # Then y2 = H0 q - H0 b(tau) and its first two time derivatives vanish at both ends of the
+    # domain, for any H0: the orbit's impact / liftoff states lie in the zero dynamics (hzd_output_design.md 1.2).
+    span = th_m - th_p
+    ph = phase_function(model, c)
+    ends_q, ends_th = [], []
+    for j in (0, -1):
+        _, dth_j, ddth_j = (float(v) for v in ph(dom["q"][:, j], dom["dq"][:, j], dom["ddq"][:, j]))
+        td, tdd = dth_j / span, ddth_j / span
+        d1 = dom["dq"][:, j] / td
+        d2 = (dom["ddq"][:, j] - d1 * tdd) / td**2
+        ends_q.append([dom["q"][:, j], d1, d2][:END_ORDER + 1])
+        ends_th.append([np.array([dth_j]), np.array([ddth_j / td])])
+    alpha_q = bezier.fit(taud, qd, degree, dvalues=dqd / taudot, dweight=DWEIGHT, ends=tuple(ends_q))
     alpha_dq = bezier.fit(taud, dqd, degree)
-    # phase rate and torques: least squares on the collocation points (u is not a state; no cubic)
-    alpha_dtheta = bezier.fit(tau, dth[None, :], degree)
+    # phase rate (value and slope exact at the ends) and torques (values exact at the ends):
+    # least squares on the collocation points (u is not a state; no cubic)
+    alpha_dtheta = bezier.fit(tau, dth[None, :], degree, ends=tuple(ends_th))
     alpha_u = bezier.fit(tau, dom["u"], degree)
     err_q_nodes = np.abs(bezier.evaluate(alpha_q, tau) - dom["q"]).max(axis=1)
     err_q_dense = np.abs(bezier.evaluate(alpha_q, taud) - qd).max(axis=1)
+    # the velocity the outputs see on the orbit: d q*/d tau * dtau/dt against dq
+    err_dq_chain = np.abs(bezier.derivative(alpha_q, taud) * taudot - dqd).max(axis=1)
     err_dq_dense = np.abs(bezier.evaluate(alpha_dq, taud) - dqd).max(axis=1)
     return dict(
         theta_plus=th_p, theta_minus=th_m, tau=tau, theta=th, dtheta=dth,
@@ -139,4 +160,5 @@ def fit_domain(model: GaitModel, dom: dict, degree: int, dense: int = 10) -> dic
         fit_error_dtheta=float(np.abs(bezier.evaluate(alpha_dtheta, tau) - dth).max()),
         fit_error_u=np.abs(bezier.evaluate(alpha_u, tau) - dom["u"]).max(axis=1),
         fit_error_q_nodes=err_q_nodes, fit_error_q_dense=err_q_dense, fit_error_dq_dense=err_dq_dense,
+        fit_error_dq_chain=err_dq_chain,
     )

@@ -67,7 +67,7 @@ GAITS = {
         seed={f"{leg}_{j}": a for leg in ("FL", "FR", "HL", "HR") for j, a in (("roll", 0.0), ("pitch", 0.854), ("knee", 1.645))},
         bezier_degree=10,
         settings=dict(mu=0.6, clearance=0.06, t_min=0.02, phase_rate_min=0.1, u_ref=10.0, a_ref=10.0,
-                      w_acc=1e-3, w_odd=1.0,
+                      w_acc=1e-3, w_odd=0.0, linear_controls=True,
                       base_lower={"z": 0.35, "yaw": -0.2, "pitch": -0.2, "roll": -0.2},
                       base_upper={"z": 0.48, "yaw": 0.2, "pitch": 0.2, "roll": 0.2}),
         notes=[
@@ -87,7 +87,7 @@ GAITS = {
         base_height=0.86, foot_offsets={"R": (0.0, -0.09), "L": (0.0, 0.09)},
         seed={"R_knee": 0.2, "L_knee": 0.2}, bezier_degree=16,
         settings=dict(mu=0.6, clearance=0.05, t_min=0.1, phase_rate_min=0.1, u_ref=50.0, a_ref=10.0,
-                      w_acc=1e-3, w_odd=1.0,
+                      w_acc=1e-3, w_odd=0.0, linear_controls=True,
                       base_lower={"z": 0.6, "yaw": -0.1, "pitch": 0.0, "roll": -0.1},
                       base_upper={"z": 1.0, "yaw": 0.1, "pitch": 0.15, "roll": 0.1}),
         notes=[
@@ -154,7 +154,8 @@ def gait_data(cfg: GaitConfig, model: GaitModel, col: Collocation, w: np.ndarray
                        "alpha_dtheta": fit["alpha_dtheta"], "alpha_u": fit["alpha_u"],
                        "fit_error_dtheta": fit["fit_error_dtheta"], "fit_error_u": fit["fit_error_u"],
                        "fit_error_q": fit["fit_error_q_dense"], "fit_error_q_nodes": fit["fit_error_q_nodes"],
-                       "fit_error_dq": fit["fit_error_dq_dense"],
+                       "fit_error_dq": fit["fit_error_dq_dense"], "fit_error_dq_chain": fit["fit_error_dq_chain"],
+                       "max_fit_error_dq_chain": float(fit["fit_error_dq_chain"].max()),
                        "max_fit_error_q": float(fit["fit_error_q_dense"].max()),
                        "max_fit_error_dq": float(fit["fit_error_dq_dense"].max())},
         })

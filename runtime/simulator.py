@@ -83,6 +83,7 @@ class SimOptions:
     friction_mu: float = 0.6  # friction ratio above which stance feet are reported as slipping
     max_speed: float = 200.0  # |dq| above this stops the run
     overdue_tau: float = 1.5  # a designed touchdown still missing at this phase (tau) stops the run
+    resample_at_events: bool = True  # re-evaluate the controller right after an event (see Simulator._tick)
     fall_height: dict = field(default_factory=dict)  # agent -> minimum base height
     progress: bool = True
 
@@ -281,6 +282,21 @@ class Simulator:
             cedge = self.product.edge(source, tuple(switching.get(n) for n in self.names))
             for n, e in switching.items():
                 self._switch(n, states[n], e, tau, log, cedge.name)
+            if opt.resample_at_events and remaining > 1e-14:
+                # The old domain's input must not act in the new domain until the next tick:
+                # holding it makes the return map jump whenever an event crosses a tick
+                # boundary (the hold then lasts ~0 or ~1 control period).  The controller is
+                # sampled again at the post-event state, so the closed loop depends
+                # continuously on the state (Poincare analysis, paper Theorem 1).
+                xs = {n: states[n].x for n in self.names}
+                try:
+                    us, F = self.controller(tau, self._domains, xs)
+                except Stop:
+                    raise
+                except Exception as exc:
+                    raise Stop(f"t = {tau:.4f} s: controller raised {type(exc).__name__}: {exc}") from exc
+                F = np.asarray(F, dtype=float)
+                self._check_inputs(tau, us, F)
             if remaining <= 1e-14:
                 for n in self.names:  # the tick ended exactly at the event
                     p, st = plants[n], states[n]

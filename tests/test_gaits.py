@@ -34,7 +34,7 @@ TOL_IMPULSE = 1e-5       # impulse against Pinocchio's [N s]
 TOL_FORCE = 1e-6         # friction cone, unilateral, liftoff force [N]; impulse cone [N s]
 TOL_LIMIT = 1e-6         # joint [rad], velocity [rad/s] and torque [N m] limits
 TOL_SPEED = 1e-3         # average speed against the design speed [m/s]
-TOL_GROUND = 1e-6        # no foot below the ground [m]
+TOL_GROUND = 1e-6        # touching foot's height at touchdown [m]
 TOL_TAU = 1e-9           # stored phase tau against the one recomputed here
 TOL_FIT = 5e-3           # Bezier fit q*(tau) at the collocation points [rad, m]
 __doc__ += "\n".join(f"    {k} = {v:g}" for k, v in list(globals().items()) if k.startswith("TOL_") or k == "MU")
@@ -213,20 +213,22 @@ def test_ground_clearance_and_guards(gait):
     clear = gait.data["collocation"]["clearance"]
     for i, x in enumerate(gait.domains):
         for j in range(len(x["t"])):
-            for f in gait.foot_order:
+            for f in gait.foot_order:  # (stance feet: their drift is bounded by test_stance_feet_fixed)
                 p, _, _ = gait.foot(f, x["q"][j], x["dq"][j])
-                assert p[2] >= -TOL_GROUND, f"domain {i} point {j}: foot {f} below the ground ({p[2]:.3g} m)"
+                assert p[2] >= -TOL_FOOT_Z, f"domain {i} point {j}: foot {f} below the ground ({p[2]:.3g} m)"
         nxt = x["next"]
         added = [f for f in gait.domains[(i + 1) % K]["contact"] if f not in x["contact"]]
         removed = [f for f in x["contact"] if f not in gait.domains[(i + 1) % K]["contact"]]
         assert nxt["added"] == added and nxt["removed"] == removed
         for f in added:  # touchdown guard: height 0, moving down
             p, J, _ = gait.foot(f, x["q"][-1], x["dq"][-1])
-            assert abs(p[2]) <= TOL_GROUND and (J @ x["dq"][-1])[2] <= 1e-9
-        if not added:  # liftoff guard: the leaving foot's normal force reached 0
+            assert abs(p[2]) <= TOL_GROUND, f"transition {i}: touchdown of {f} at height {p[2]:.3g} m"
+            assert (J @ x["dq"][-1])[2] < 0, f"transition {i}: {f} touches down without moving down (not transversal)"
+        if not added:  # liftoff guard: the leaving foot's normal force falls to 0 (transversally)
             for f in removed:
                 k = x["contact"].index(f)
                 assert abs(x["lam"][-1, 3 * k + 2]) <= TOL_FORCE
+                assert x["lam"][-2, 3 * k + 2] > x["lam"][-1, 3 * k + 2], f"transition {i}: {f}'s force does not fall"
     # swing-foot clearance: every swing stays above the stored envelope clear * 16 s^2 (1 - s)^2
     for f in gait.foot_order:
         for run in _swings(gait, f):
@@ -235,7 +237,7 @@ def test_ground_clearance_and_guards(gait):
                 x = gait.domains[ii % K]
                 s = (t - t_lo) / (t_td - t_lo)
                 h = gait.foot(f, x["q"][j], x["dq"][j])[0][2]
-                assert h >= clear * 16 * s**2 * (1 - s) ** 2 - TOL_GROUND, f"foot {f}: below the clearance envelope"
+                assert h >= clear * 16 * s**2 * (1 - s) ** 2 - TOL_FOOT_Z, f"foot {f}: below the clearance envelope"
 
 
 def test_transitions_impacts_and_periodicity(gait):
