@@ -56,6 +56,9 @@ class GaitConfig:
     bezier_degree: int
     settings: dict = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    # cold start only: settings overrides of preliminary solves, each warm-starting the next and
+    # the last one warm-starting the final problem (continuation in the regularisers)
+    continuation: list[dict] = field(default_factory=list)
 
 
 GAITS = {
@@ -87,7 +90,7 @@ GAITS = {
         base_height=0.86, foot_offsets={"R": (0.0, -0.09), "L": (0.0, 0.09)},
         seed={"R_knee": 0.2, "L_knee": 0.2}, bezier_degree=16,
         settings=dict(mu=0.6, clearance=0.05, t_min=0.1, phase_rate_min=0.1, u_ref=50.0, a_ref=10.0,
-                      w_acc=1e-3, w_odd=0.0, linear_controls=True,
+                      w_acc=0.1, w_odd=0.0, linear_controls=True,
                       base_lower={"z": 0.6, "yaw": -0.1, "pitch": 0.0, "roll": -0.1},
                       base_upper={"z": 1.0, "yaw": 0.1, "pitch": 0.15, "roll": 0.1}),
         notes=[
@@ -97,7 +100,17 @@ GAITS = {
             "and yaw within +-0.1 rad; without them the torque optimum leans 17 deg forward and "
             "turns the trunk by +-0.5 rad about the vertical.",
             "Point feet without ankles: the swing foot clears a 5 cm envelope (apex at mid-swing).",
-        ]),
+            "Joint-acceleration regulariser w_acc = 0.1 (a_ref = 10 rad/s^2): with 1e-3 the torque optimum "
+            "lets the swing foot hover ~5 mm above the ground for the last 0.1 s of the step and then "
+            "collapses the stance knee (-10 rad/s, -800 rad/s^2, normal force 2.4 body weights) to meet "
+            "the touchdown speed; such an orbit is far from the zero dynamics of any smooth virtual "
+            "constraint (Bezier velocity error 0.14 rad/s) and its HZD closed loop is unstable.  With 0.1 "
+            "the heel strike is clean (force peak 1.5 body weights) and the degree-16 fit error 1e-4 rad.",
+            "Cold start by continuation: first solved with w_acc = 1e-3 from the kinematic guess, then "
+            "with w_acc = 0.1 from that solution (~2.5x fewer IPOPT iterations than a direct solve, and a "
+            "lower cost).",
+        ],
+        continuation=[{"w_acc": 1e-3}]),
 }
 
 
@@ -195,6 +208,9 @@ def gait_data(cfg: GaitConfig, model: GaitModel, col: Collocation, w: np.ndarray
             "clearance": s.clearance, "clearance_envelope": "h_swing >= clearance * 16 s^2 (1-s)^2, s = swing time fraction",
             "phase_rate_min": s.phase_rate_min, "t_min": s.t_min, "base_lower": s.base_lower,
             "base_upper": s.base_upper, "u_ref": s.u_ref, "a_ref": s.a_ref, "w_acc": s.w_acc, "w_odd": s.w_odd,
+            "touchdown_speed_min": s.touchdown_speed_min, "liftoff_rate_min": s.liftoff_rate_min,
+            "linear_controls": s.linear_controls, "linear_forces": s.linear_forces,
+            "continuation": cfg.continuation if not warm else [],
             "cost": "(1/T) int |u|^2 dt / u_ref^2 + w_acc (1/T) int |ddq_joints|^2 dt / a_ref^2 + w_odd (knot/mid-point force oscillation)",
             "initial_guess": "stored gait (warm start)" if warm else "kinematic IK sketch (codegen/gait_guess.py)",
             "notes": cfg.notes},
@@ -235,9 +251,29 @@ def run_gait(cfg: GaitConfig, args, common: dict) -> bool:
     print(f"gaits: {cfg.name}: {len(cyc.contacts)} domains ({col.H} optimised{', mirror symmetry' if cyc.mirrored else ''}), "
           f"{col.nw} variables, {col.ng} constraints, built in {time.perf_counter() - t0:.1f} s; "
           f"IPOPT from {guess}", flush=True)
-    res = col.solve(w0, warm=warm)
+    stages = []
+    if not warm and cfg.continuation:
+        for k, over in enumerate(cfg.continuation):
+            cs = settings_of(cfg, args)
+            for key, v in over.items():
+                setattr(cs, key, v)
+            pre = Collocation(model, cyc, cs).solve(w0, warm=k > 0)
+            stages.append({"settings": over, "status": pre.status, "iterations": pre.iterations,
+                           "wall_time_s": pre.wall_time})
+            print(f"gaits: {cfg.name}: continuation stage {k + 1} {over}: {pre.status} after {pre.iterations} "
+                  f"iterations, {pre.wall_time:.1f} s", flush=True)
+            if not pre.success:
+                print(f"gaits: {cfg.name}: continuation stage {k + 1} did not converge; going on from its best iterate")
+            w0 = pre.w if pre.success else pre.best_w
+    res = col.solve(w0, warm=warm or bool(stages))
+    if stages:
+        stages.append({"settings": "final", "status": res.status, "iterations": res.iterations,
+                       "wall_time_s": res.wall_time})
+        res.iterations = sum(st["iterations"] for st in stages)
+        res.wall_time = sum(st["wall_time_s"] for st in stages)
     w = res.w if res.success else res.best_w
     data, heights, problems = gait_data(cfg, model, col, w, res, warm, common)
+    data["solver"]["stages"] = stages
     viol = data["solver"]["violations"]
     ok = res.success and data["solver"]["max_violation"] <= MAX_VIOLATION and not problems
     g = data["gait"]

@@ -33,7 +33,7 @@ from scipy.optimize import minimize
 from .gait import Gait, load_gait
 from .outputs import DEFAULT_GAINS, gait_controller
 from .plant import Plant, load_model
-from .poincare import ReturnMap, SectionChart, jacobian
+from .poincare import ReturnMap, analyse
 
 CONTROLLER_DIR = Path(__file__).resolve().parents[1] / "generated" / "controllers"
 DEFAULT_GAIT = {"dog": "vision60_trot", "human": "human_walk"}
@@ -106,7 +106,7 @@ DEFAULT_FAMILY = {
 
 
 class Design:
-    def __init__(self, agent: str, gait_name: str | None = None, liftoff: str = "force", log=print) -> None:
+    def __init__(self, agent: str, gait_name: str | None = None, liftoff: str = "phase", log=print) -> None:
         self.agent = agent
         self.gait = load_gait(gait_name or DEFAULT_GAIT[agent])
         self.model = load_model(self.gait.model)
@@ -123,34 +123,42 @@ class Design:
         self.x_fp = self.gait.state(0)
         self.evaluations = 0
         self.history: list[dict] = []
+        self.x_last: np.ndarray | None = None  # fixed point of the last candidate (continuation)
+        self.warmup = 20  # map iterations before Newton
+        self.residual_ok = 1e-6  # a located fixed point: |P(x) - x| below this
 
     def controller(self, xi: np.ndarray):
         H0 = self.family.H0s(self.model, self.gait, self.base, xi, self.perm, self.sign)
         ctl, _ = gait_controller(self.model, self.gait, H0, DEFAULT_GAINS)
         return ctl, H0
 
-    def jacobian(self, xi: np.ndarray, newton: int = 2, eps: float = 1e-6):
-        """(rho, DP, fixed-point residual, x) at the fixed point for parameters xi."""
+    def jacobian(self, xi: np.ndarray, newton: int = 4, eps: float = 1e-6):
+        """(rho, DP, fixed-point residual, x) at the closed-loop fixed point for parameters xi.
+
+        The fixed point is located by `poincare.analyse` (map iteration while it converges,
+        then damped Newton), started from the last candidate's fixed point (continuation:
+        Nelder-Mead moves in small steps) or from the designed gait state.
+        """
         ctl, _ = self.controller(xi)
-        rm = ReturnMap(self.plant, lambda d, x: ctl(d, x), self.edge, self.yaw_invariant)
-        x_ref = rm.reduce(self.x_fp, self.x_fp)
-        chart = SectionChart(rm, x_ref)
-        z = np.zeros(chart.dim)
-        P0, D = jacobian(rm, chart, z, eps)
-        res = np.linalg.norm(P0 - z, np.inf)
-        for _ in range(newton):
-            step = np.linalg.lstsq(D - np.eye(chart.dim), -(P0 - z), rcond=None)[0]
-            if np.linalg.norm(step, np.inf) > 0.5:
+        rm = ReturnMap(self.plant, lambda d, x: ctl(d, x), self.edge, self.yaw_invariant, period=self.gait.period)
+        guesses = [self.x_last] if self.x_last is not None else []
+        guesses.append(self.x_fp)
+        best = None
+        for g in guesses:
+            try:
+                r = analyse(rm, g, newton_steps=newton, eps=eps, log=lambda *a: None, warmup=self.warmup)
+            except RuntimeError:
+                continue
+            if best is None or r.fixed_point_residual < best.fixed_point_residual:
+                best = r
+            if r.fixed_point_residual < self.residual_ok:
                 break
-            z2 = z + step
-            P2, D2 = jacobian(rm, chart, z2, eps)
-            r2 = np.linalg.norm(P2 - z2, np.inf)
-            if r2 >= res:
-                break
-            z, P0, D, res = z2, P2, D2, r2
         self.evaluations += rm.evaluations
-        rho = float(np.max(np.abs(np.linalg.eigvals(D))))
-        return rho, D, res, chart.point(z)
+        if best is None:
+            raise RuntimeError("no return to the section from the gait state")
+        if best.fixed_point_residual < self.residual_ok:
+            self.x_last = best.fixed_point
+        return best.spectral_radius, best.jacobian, best.fixed_point_residual, best.fixed_point
 
     def objective(self, xi: np.ndarray) -> float:
         try:
@@ -158,6 +166,8 @@ class Design:
         except RuntimeError as exc:  # fell or never returned to the section
             self.log(f"    xi = {np.round(xi, 3)}: {exc}")
             return 1e3
+        if res > self.residual_ok:  # no fixed point located: rho is not a multiplier; count it as unstable
+            rho = max(rho, 1.0) + res
         self.history.append({"xi": xi.tolist(), "rho": rho, "residual": res})
         self.log(f"    rho = {rho:.4f}  (fixed-point residual {res:.1e})  xi = {np.round(xi, 3)}")
         return rho
@@ -213,8 +223,8 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--agent", choices=sorted(DEFAULT_GAIT), required=True)
     ap.add_argument("--gait", help="stored gait (default: the agent's)")
-    ap.add_argument("--iterations", type=int, default=80, help="objective evaluations of Nelder-Mead")
-    ap.add_argument("--liftoff", default="force", choices=["force", "phase"])
+    ap.add_argument("--iterations", type=int, default=150, help="objective evaluations of Nelder-Mead")
+    ap.add_argument("--liftoff", default="phase", choices=["force", "phase"], help="liftoff guard (as python -m runtime.poincare)")
     ap.add_argument("--out", type=Path, help="default: generated/controllers/<gait>.json")
     args = ap.parse_args(argv)
     d = Design(args.agent, args.gait, args.liftoff)

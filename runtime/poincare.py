@@ -56,7 +56,12 @@ class ReturnMap:
     """x+ (just after `section_edge`) -> x+ at the next occurrence of `section_edge`."""
 
     def __init__(self, plant: Plant, law, section_edge: Edge, yaw_invariant: bool,
-                 options: SimOptions | None = None, max_time: float = 5.0) -> None:
+                 options: SimOptions | None = None, max_time: float = 5.0, period: float | None = None) -> None:
+        """`period`: the designed stride time.  The 1 kHz zero-order hold makes the map kink
+        wherever an event crosses a sample instant, and a designed gait whose domain durations
+        are whole control periods puts its own events exactly there; the sample grid is
+        therefore shifted so that an event at the designed period falls half a control period
+        after a sample (`Simulator.run(grid_offset=...)`)."""
         self.plant = plant
         self.law = law  # (domain, x) -> u
         self.edge = section_edge
@@ -70,6 +75,8 @@ class ReturnMap:
             return {name: law(domains[name], xs[name])}, np.zeros(3)
 
         self.sim = Simulator({name: plant}, ctrl, opts)
+        dt = opts.control_period
+        self.grid_offset = float((0.5 * dt - period) % dt) if period else 0.0
         self.n = plant.n
         self.domain = section_edge.target
         self.stance = [plant.foot_index[f] for f in plant.graph.domains[self.domain].contacts]
@@ -79,7 +86,8 @@ class ReturnMap:
         name = self.plant.name
         st = self.sim.initial_state(name, self.domain, x0)
         edge = self.edge.name
-        log = self.sim.run({name: st}, self.max_time, stop_on=lambda ev: ev["edge"] == edge)
+        log = self.sim.run({name: st}, self.max_time, stop_on=lambda ev: ev["edge"] == edge,
+                           grid_offset=self.grid_offset)
         self.evaluations += 1
         if log.status != "ok" or not log.events or log.events[-1]["edge"] != edge:
             raise RuntimeError(f"return map: no return to the section {edge} within {self.max_time} s "
@@ -225,7 +233,7 @@ def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: fl
 DEFAULT_GAIT = {"dog": "vision60_trot", "human": "human_walk"}
 
 
-def setup(agent: str, gait_name: str | None = None, liftoff: str = "force", design: str = "auto"):
+def setup(agent: str, gait_name: str | None = None, liftoff: str = "phase", design: str = "auto"):
     """(ReturnMap, gait) of an agent's unleashed gait under its HZD controller; the section is the
     touchdown that starts domain 0 of the stored gait."""
     from .scenario import AgentSpec, ControllerSpec, _gait, _hzd
@@ -239,9 +247,18 @@ def setup(agent: str, gait_name: str | None = None, liftoff: str = "force", desi
     graph = gait.graph(agent, list(model.feet), liftoff)
     plant = Plant(agent, model, graph)
     edge = graph.edges[-1]
-    rm = ReturnMap(plant, lambda d, x: ctl(d, x), edge, yaw_invariant=(gait.agent == "human"))
+    rm = ReturnMap(plant, lambda d, x: ctl(d, x), edge, yaw_invariant=(gait.agent == "human"), period=gait.period)
     rm.controller = ctl
     return rm, gait
+
+
+def sigma_min_along_orbit(ctl, gait) -> dict[str, float]:
+    """Per domain, the smallest singular value of the decoupling matrix A_v at the gait's points."""
+    out = {}
+    for name, gd in zip(gait.domain_names(), gait.domains):
+        out[name] = float(min(np.linalg.svd(ctl.evaluate(name, np.concatenate([q, dq]))["A"], compute_uv=False)[-1]
+                              for q, dq in zip(gd.q, gd.dq)))
+    return out
 
 
 def _model_of(gait_name: str) -> str:
@@ -260,7 +277,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--agent", choices=sorted(DEFAULT_GAIT), required=True)
     ap.add_argument("--gait", help="stored gait (default: the agent's)")
     ap.add_argument("--design", default="auto", help="'auto' (stored output design if any), 'default', or a file")
-    ap.add_argument("--liftoff", default="force", choices=["force", "phase"])
+    ap.add_argument("--liftoff", default="phase", choices=["force", "phase"],
+                    help="liftoff guard: the phase reaches its designed end (default, as the dog scenario) "
+                         "or the normal force reaches 0")
     ap.add_argument("--newton", type=int, default=6, help="Newton steps for the fixed point")
     ap.add_argument("--eps", type=float, default=1e-6, help="finite-difference step on the section")
     ap.add_argument("--json", action="store_true", help="print one JSON object (no progress output)")
@@ -275,8 +294,10 @@ def main(argv: list[str] | None = None) -> int:
         f"({rm.edge.kind} of {list(rm.edge.feet)}), outputs: {rm.controller.design}")
     res = analyse(rm, gait.state(0), newton_steps=args.newton, eps=args.eps, log=log)
     out = res.as_json()
+    sig = sigma_min_along_orbit(rm.controller, gait)
     out.update({"agent": args.agent, "gait": gait.name, "section": rm.edge.name, "design": rm.controller.design,
-                "return_map_evaluations": rm.evaluations})
+                "liftoff": args.liftoff, "return_map_evaluations": rm.evaluations,
+                "sigma_min_A": sig, "sigma_min_A_overall": min(sig.values())})
     if args.json:
         out.pop("fixed_point")
         print(json.dumps(out, indent=1))
@@ -286,6 +307,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  invariant directions (multiplier 1): {', '.join(res.invariant_directions)}")
         print(f"  spectral radius of the restricted map: {res.spectral_radius:.4f}")
         print("  largest multipliers: " + ", ".join(f"{abs(z):.4f}" for z in res.multipliers[:6]))
+        print("  smallest singular value of A_v along the orbit: "
+              + ", ".join(f"{k} {v:.3g}" for k, v in sig.items()))
     return 0
 
 

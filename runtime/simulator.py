@@ -159,8 +159,13 @@ class Simulator:
 
     # ------------------------------------------------------------------ main loop
     def run(self, initial: dict[str, AgentState], duration: float, meta: dict | None = None,
-            log_every: float = 2.0, stop_on: Callable[[dict], bool] | None = None) -> SimulationLog:
-        """Simulate `duration` seconds (or until `stop_on(event)` is true for an event)."""
+            log_every: float = 2.0, stop_on: Callable[[dict], bool] | None = None,
+            grid_offset: float = 0.0) -> SimulationLog:
+        """Simulate `duration` seconds (or until `stop_on(event)` is true for an event).
+
+        The controller is sampled at t = 0 and then on the grid k dt - grid_offset (0 <= offset
+        < dt; the first control period is dt - grid_offset long).  A return map uses the offset
+        to keep the designed section event away from a sample instant (runtime/poincare.py)."""
         opt = self.opt
         self._stop_on = stop_on
         dt = opt.control_period
@@ -181,8 +186,10 @@ class Simulator:
             xs = {n: states[n].x for n in names}  # the states are updated in place
             domains = {n: states[n].domain for n in names}
             self._domains = domains
+            if not 0.0 <= grid_offset < dt:
+                raise ValueError(f"grid_offset must be in [0, {dt}), got {grid_offset}")
             for k in range(n_ticks + 1):
-                t = k * dt
+                t = k * dt - grid_offset if k else 0.0
                 try:
                     us, F = self.controller(t, domains, xs)
                 except Stop:
@@ -200,7 +207,7 @@ class Simulator:
                     a.u[k] = us[n]
                 if k == n_ticks:
                     break
-                self._tick(t, dt, states, us, F, log, k)
+                self._tick(t, dt - grid_offset if k == 0 else dt, states, us, F, log, k)
                 if opt.progress and time.perf_counter() - last_print > log_every:
                     last_print = time.perf_counter()
                     rtf = (t + dt) / (last_print - t0)

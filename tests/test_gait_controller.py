@@ -1,0 +1,102 @@
+"""The HZD controllers on the stored gaits (issue 5): the designed orbit lies in the zero
+dynamics of the controller the scenarios use, A_v keeps full rank along it, and the unleashed
+gaits are exponentially stable (Poincare multipliers, paper Theorem 1).
+
+Tolerances:
+    TOL_END_Y   = 1e-9   outputs y at both ends of every domain (the Bezier fits are exact there)
+    TOL_END_DY  = 1e-6   output velocities dy at both ends [rad/s, m/s]
+    mid-domain  |y| <= |H0|_row * max_fit_error_q + 1e-9 and |dy| <= |H0|_row * max_fit_error_dq_chain
+                + 1e-6 (the fit errors stored with the gait, recomputed here from the samples)
+    SIGMA_MIN   = 1e-3   smallest singular value of A_v on the orbit (full row rank)
+    RHO_DOG     = 0.8    spectral radius of the restricted dog return map (issue goal)
+    RHO_HUMAN   = 1.0    spectral radius of the human's map modulo x, y, yaw
+    TOL_FIXED   = 1e-8   |P(x) - x| at the located fixed point
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from runtime.gait import load_gait
+from runtime.plant import load_model
+from runtime.scenario import AgentSpec, ControllerSpec, _hzd
+
+TOL_END_Y, TOL_END_DY, SIGMA_MIN = 1e-9, 1e-6, 1e-3
+RHO_DOG, RHO_HUMAN, TOL_FIXED = 0.8, 1.0, 1e-8
+GAITS = {"vision60_trot": "dog", "human_walk": "human"}
+
+
+@pytest.fixture(scope="module", params=sorted(GAITS))
+def setup(request):
+    gait = load_gait(request.param)
+    model = load_model(gait.model)
+    agent = GAITS[request.param]
+    ctl = _hzd(agent, AgentSpec(model=model.name, gait=gait.name, controller=ControllerSpec("hzd")), model, gait)
+    return gait, model, ctl
+
+
+def _fit_errors(d: dict) -> tuple[float, float, float]:
+    b = d["bezier"]
+    return float(b["max_fit_error_q"]), float(b["max_fit_error_dq_chain"]), float(b["fit_error_dtheta"])
+
+
+def test_orbit_lies_in_the_zero_dynamics(setup):
+    """y and dy vanish on the stored gait: exactly at the domain ends, within the fit errors inside."""
+    gait, model, ctl = setup
+    for name, gd, raw in zip(gait.domain_names(), gait.domains, gait.info["domains"]):
+        p = ctl.params[name]
+        eq, edq, eth = _fit_errors(raw)
+        row = np.abs(p.H0).sum(axis=1)
+        P = len(gd.t)
+        for j in range(P):
+            x = np.concatenate([gd.q[j], gd.dq[j]])
+            out = ctl.evaluate(name, x)
+            y, dy = out["y"], out["dy"]
+            k = y.size - p.H0.shape[0]  # number of velocity outputs (rows before y2)
+            assert k == (0 if p.alpha_v is None else 1)
+            if k:  # y1 = dtheta - b_v(tau): relative degree 1, only y is regulated
+                lim1 = TOL_END_DY if j in (0, P - 1) else eth * 1.01 + 1e-9
+                assert abs(y[0]) <= lim1, f"{gait.name} {name} point {j}: velocity output {y[0]:.3g}"
+            y2, dy2 = y[k:], dy[dy.size - p.H0.shape[0]:]  # (dy: the relative-degree-2 outputs only)
+            if j in (0, P - 1):
+                assert np.abs(y2).max() <= TOL_END_Y, f"{gait.name} {name} end {j}: |y| = {np.abs(y2).max():.3g}"
+                assert np.abs(dy2).max() <= TOL_END_DY, f"{gait.name} {name} end {j}: |dy| = {np.abs(dy2).max():.3g}"
+            else:
+                assert np.all(np.abs(y2) <= row * eq * 1.01 + 1e-9), f"{gait.name} {name} point {j}: y = {y2}"
+                assert np.all(np.abs(dy2) <= row * edq * 1.01 + 1e-6), f"{gait.name} {name} point {j}: dy = {dy2}"
+        out = ctl.evaluate(name, np.concatenate([gd.q[P // 2], gd.dq[P // 2]]))
+        assert abs(out["tau"][0] - gd.tau[P // 2]) < 1e-9  # same phase variable as the gait file
+
+
+def test_decoupling_matrix_full_rank_along_the_orbit(setup):
+    gait, model, ctl = setup
+    for name, gd in zip(gait.domain_names(), gait.domains):
+        smin = min(np.linalg.svd(ctl.evaluate(name, np.concatenate([q, dq]))["A"], compute_uv=False).min()
+                   for q, dq in zip(gd.q, gd.dq))
+        assert smin > SIGMA_MIN, f"{gait.name} {name}: A_v nearly singular on the orbit (sigma_min {smin:.2g})"
+
+
+def test_poincare_multipliers():
+    """Dog: every multiplier but the planar translations' inside |z| <= 0.8; human: modulo x, y, yaw
+    inside the unit circle (paper Theorem 1; the human's heading is neutral, figure 3a)."""
+    from runtime.poincare import analyse, setup as psetup
+
+    for agent, rho_max, inv in (("dog", RHO_DOG, ["x", "y"]), ("human", RHO_HUMAN, ["x", "y", "yaw"])):
+        rm, gait = psetup(agent, liftoff="phase")
+        res = analyse(rm, gait.state(0), log=lambda *a: None)
+        assert res.fixed_point_residual < TOL_FIXED, f"{agent}: no fixed point ({res.fixed_point_residual:.2g})"
+        assert res.invariant_directions == inv
+        assert res.spectral_radius < rho_max, f"{agent}: spectral radius {res.spectral_radius:.3f}"
+        # the fixed point is the designed gait up to the fit / zero-order-hold error
+        x0 = rm.reduce(gait.state(0), res.fixed_point)
+        assert np.abs(x0 - res.fixed_point)[:model_n(rm)].max() < 0.05
+        js = res.as_json()
+        assert set(js) >= {"fixed_point_residual", "multipliers", "invariant_directions", "spectral_radius"}
+        assert len(js["multipliers"]) == res.dimension + len(inv)
+        json.dumps(js)
+
+
+def model_n(rm) -> int:
+    return rm.plant.n
