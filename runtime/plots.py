@@ -41,8 +41,13 @@ def plot_overview(log: SimulationLog, path: str | Path, title: str = "") -> Path
             axx.legend(fontsize=7, ncol=3, loc="best")
             axx.grid(alpha=0.3)
         ax[0].set_title(f"{a.name} ({a.model})")
+    return _finish(fig, log, title, path, 90)
+
+
+def _finish(fig, log: SimulationLog, title: str, path: str | Path, width: int) -> Path:
+    """Title (with the stop reason of a stopped run), layout, save, close."""
     status = "" if log.status == "ok" else f"  [STOPPED: {log.reason}]"
-    fig.suptitle(textwrap.fill((title or log.meta.get("scenario", "")) + status, 90), fontsize=9)
+    fig.suptitle(textwrap.fill((title or log.meta.get("scenario", "")) + status, width), fontsize=9)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)
@@ -64,7 +69,7 @@ def plot_walk(log: SimulationLog, path: str | Path, title: str = "") -> Path:
         ax[1, 0].plot(t, np.degrees(a.coordinate("roll")), label=f"{a.name} roll", lw=0.8)
         w = max(1, int(round(0.4 / (t[1] - t[0])))) if len(t) > 1 else 1
         if len(t) > w:
-            v = (com[w:, 0] - com[:-w, 0]) / (t[w:] - t[:-w])
+            v = np.linalg.norm(com[w:, :2] - com[:-w, :2], axis=1) / (t[w:] - t[:-w])
             ax[1, 1].plot(t[w:], v, label=f"{a.name} (0.4 s average)")
     ax[0, 0].set_xlabel("x (m)")
     ax[0, 0].set_ylabel("y (m)")
@@ -72,16 +77,10 @@ def plot_walk(log: SimulationLog, path: str | Path, title: str = "") -> Path:
     ax[0, 0].axis("equal")
     ax[0, 1].set_ylabel("yaw (deg)")
     ax[1, 0].set_ylabel("roll (deg)")
-    ax[1, 1].set_ylabel("forward COM speed (m/s)")
+    ax[1, 1].set_ylabel("horizontal COM speed (m/s)")
     for axx in (ax[0, 1], ax[1, 0], ax[1, 1]):
         axx.set_xlabel("t (s)")
     for axx in ax.ravel():
         axx.grid(alpha=0.3)
         axx.legend(fontsize=8)
-    status = "" if log.status == "ok" else f"  [STOPPED: {log.reason}]"
-    fig.suptitle(textwrap.fill((title or log.meta.get("scenario", "")) + status, 100), fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, log, title, path, 100)

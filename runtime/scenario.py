@@ -270,7 +270,7 @@ def _hzd(agent: str, spec: AgentSpec, model, gait):
             raise ScenarioError(f"[agents.{agent}.controller]: design file {path} not found")
     ctl, _ = gait_controller(model, gait, H0s)
     ctl.saturate = bool(spec.controller.saturate)
-    ctl.design = "default" if H0s is None else str(design)
+    ctl.design = "default" if H0s is None else (path.name if design == "auto" else str(design))
     return ctl
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 from .plant import MissingModel
 from .scenario import ScenarioError, build, builtin_names, load_scenario
 
-DEFAULT_SCENARIO = "drop"
+DEFAULT_SCENARIO = "dog"  # the leashed obstacle scenario replaces it once it exists
 
 
 def main(argv: list[str] | None = None) -> int:

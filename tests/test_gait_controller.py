@@ -91,12 +91,55 @@ def test_poincare_multipliers():
         assert res.spectral_radius < rho_max, f"{agent}: spectral radius {res.spectral_radius:.3f}"
         # the fixed point is the designed gait up to the fit / zero-order-hold error
         x0 = rm.reduce(gait.state(0), res.fixed_point)
-        assert np.abs(x0 - res.fixed_point)[:model_n(rm)].max() < 0.05
+        assert np.abs(x0 - res.fixed_point)[:rm.plant.n].max() < 0.05
         js = res.as_json()
         assert set(js) >= {"fixed_point_residual", "multipliers", "invariant_directions", "spectral_radius"}
         assert len(js["multipliers"]) == res.dimension + len(inv)
         json.dumps(js)
 
 
-def model_n(rm) -> int:
-    return rm.plant.n
+def _walk(name: str):
+    from runtime.scenario import build, load_scenario
+
+    sc = load_scenario(name)
+    b = build(sc)
+    b.simulator.opt.progress = False
+    log = b.simulator.run(b.initial, sc.duration)
+    agent = next(iter(b.plants))
+    return log, log.agents[agent], b.plants[agent].model, sc
+
+
+def test_dog_scenario_recovers_yaw_and_trots_30_s():
+    """`dog`: started 5 deg off in yaw with a 0.2 m/s lateral push, the trot goes on for 30 s and
+    the heading returns to the designed one (stride-averaged yaw, the trot's own yaw oscillation
+    is +-1 deg), at the design speed."""
+    log, a, model, sc = _walk("dog")
+    assert log.status == "ok", log.reason
+    assert log.t[-1] == pytest.approx(sc.duration)
+    yaw, t = a.q[:, model.coordinate_index("yaw")], log.t
+    assert abs(yaw[0]) > np.deg2rad(4.5)
+    stride = int(round(0.4 / (t[1] - t[0])))
+    late = yaw[-5 * stride:].mean()
+    assert abs(late) < np.deg2rad(0.5), f"stride-averaged yaw after 30 s: {np.rad2deg(late):.2f} deg"
+    vx = (a.q[-1, 0] - a.q[-1 - 10 * stride, 0]) / (t[-1] - t[-1 - 10 * stride])
+    assert vx == pytest.approx(1.2, rel=0.01)
+    assert a.q[:, 2].min() > 0.3  # the body never dropped
+
+
+def test_human_scenario_walks_30_s_while_the_heading_drifts():
+    """`human`: after a small lateral push the walk goes on for 30 s at the design speed; the
+    heading is neutral (a multiplier 1, figure 3a), so it settles to a new constant value
+    instead of returning to 0."""
+    log, a, model, sc = _walk("human")
+    assert log.status == "ok", log.reason
+    assert log.t[-1] == pytest.approx(sc.duration)
+    t = log.t
+    stride = int(round(1.2 / (t[1] - t[0])))
+    yaw = a.q[:, model.coordinate_index("yaw")]
+    mean = [yaw[k:k + stride].mean() for k in range(0, len(yaw) - stride, stride)]
+    assert abs(mean[-1] - mean[-2]) < 0.1 * abs(mean[-1] - mean[0]) + 1e-4  # settled
+    assert abs(mean[-1]) > np.deg2rad(0.5)  # ... at a heading other than the designed one (mean yaw 0)
+    # moved at the design speed along the (new) heading
+    d = a.q[-1, :2] - a.q[-1 - 5 * stride, :2]
+    assert np.linalg.norm(d) / (t[-1] - t[-1 - 5 * stride]) == pytest.approx(1.1, rel=0.02)
+    assert a.q[:, 2].min() > 0.7
