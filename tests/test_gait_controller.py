@@ -143,3 +143,23 @@ def test_human_scenario_walks_30_s_while_the_heading_drifts():
     d = a.q[-1, :2] - a.q[-1 - 5 * stride, :2]
     assert np.linalg.norm(d) / (t[-1] - t[-1 - 5 * stride]) == pytest.approx(1.1, rel=0.02)
     assert a.q[:, 2].min() > 0.7
+
+
+@pytest.mark.slow
+def test_output_design_reproduces_the_stored_controller(tmp_path):
+    """`python -m runtime.output_design --agent human` (deterministic Nelder-Mead on deterministic
+    simulations) writes the stored design again: same parameters, same spectral radius."""
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    out = tmp_path / "human_walk.json"
+    r = subprocess.run([sys.executable, "-m", "runtime.output_design", "--agent", "human", "--out", str(out)],
+                       cwd=REPO, capture_output=True, text=True, timeout=3600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    new = json.loads(out.read_text())
+    old = json.loads((REPO / "generated" / "controllers" / "human_walk.json").read_text())
+    assert np.allclose(new["xi"], old["xi"], atol=1e-6)
+    assert new["rho"] == pytest.approx(old["rho"], abs=1e-4)
+    assert new["rho"] < RHO_HUMAN
