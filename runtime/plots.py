@@ -74,7 +74,10 @@ def plot_walk(log: SimulationLog, path: str | Path, title: str = "") -> Path:
     ax[0, 0].set_xlabel("x (m)")
     ax[0, 0].set_ylabel("y (m)")
     ax[0, 0].set_title("COM path (xy plane)")
-    ax[0, 0].axis("equal")
+    # y stretched (not equal axes): a few centimetres of lateral drift over tens of metres stay visible
+    lo, hi = ax[0, 0].get_ylim()
+    mid, half = 0.5 * (lo + hi), max(0.5 * (hi - lo), 0.25)
+    ax[0, 0].set_ylim(mid - half, mid + half)
     ax[0, 1].set_ylabel("yaw (deg)")
     ax[1, 0].set_ylabel("roll (deg)")
     ax[1, 1].set_ylabel("horizontal COM speed (m/s)")
