@@ -163,3 +163,21 @@ def test_output_design_reproduces_the_stored_controller(tmp_path):
     assert np.allclose(new["xi"], old["xi"], atol=1e-6)
     assert new["rho"] == pytest.approx(old["rho"], abs=1e-4)
     assert new["rho"] < RHO_HUMAN
+
+
+def test_poincare_cli_json():
+    """`python -m runtime.poincare --agent dog --json` prints one JSON object with the issue's fields."""
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    r = subprocess.run([sys.executable, "-m", "runtime.poincare", "--agent", "dog", "--json"], cwd=REPO,
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d["fixed_point_residual"] < TOL_FIXED and d["spectral_radius"] < RHO_DOG
+    assert all(len(z) == 2 for z in d["multipliers"])
+    assert [v["name"] for v in d["invariant_directions"]] == ["x", "y"]
+    assert sorted(abs(complex(*z)) for z in d["multipliers_restricted"])[-1] == pytest.approx(d["spectral_radius"])
+    assert min(d["sigma_min_A"].values()) > SIGMA_MIN
