@@ -14,9 +14,12 @@ dynamics (stance-hip angles for the human; roll joints for the dog), i.e. foot p
 posture adjustments that vanish on the orbit.
 
 Optimiser: Nelder-Mead on rho(xi) (derivative free: rho is not differentiable where
-eigenvalues cross), DP by central differences at the fixed point, which is re-located by a
-few Newton steps for every candidate.  Writes generated/controllers/<gait>.json with H0 per
-domain, the gains, the history and the final multipliers.
+eigenvalues cross; 150 evaluations by default, deterministic), DP by central differences at
+each candidate's own fixed point, located by `poincare.analyse` (map iteration, then damped
+Newton) from the previous candidate's fixed point; a candidate whose fixed point is not
+located to 1e-6 counts as unstable.  Writes generated/controllers/<gait>.json with H0 per
+domain, the gains, the history and the final spectral radius.  Stored: human_walk (rho 3.00
+with the default outputs -> 0.43); the dog's default outputs already give rho 0.13.
 """
 from __future__ import annotations
 
