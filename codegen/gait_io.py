@@ -6,6 +6,7 @@ every array is a nested list with the collocation points along the first axis, s
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import subprocess
@@ -21,6 +22,17 @@ SOURCES = ["codegen/collocation.py", "codegen/gaits.py", "codegen/gait_model.py"
            "codegen/dynamics.py", "codegen/spatial.py", "codegen/tree.py", "codegen/spec.py"]
 
 
+@functools.lru_cache(maxsize=1)
+def git_describe() -> str | None:
+    """`git describe --always --dirty` of the checkout, taken once per process (a run that writes
+    several gaits must not call its own first output a dirty tree)."""
+    try:
+        return subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=12"], cwd=REPO,
+                              capture_output=True, text=True, timeout=10).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
 def source_info(extra: list[Path]) -> dict:
     """git describe of the repository and a sha256 over the sources, URDF and spec that made the gait."""
     h = hashlib.sha256()
@@ -28,12 +40,7 @@ def source_info(extra: list[Path]) -> dict:
     for f in files:
         h.update(f.name.encode())
         h.update(f.read_bytes())
-    try:
-        git = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=12"], cwd=REPO,
-                             capture_output=True, text=True, timeout=10).stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        git = None
-    return {"git": git, "sha256": h.hexdigest(),
+    return {"git": git_describe(), "sha256": h.hexdigest(),
             "files": [str(f.relative_to(REPO)) if f.is_relative_to(REPO) else str(f) for f in files]}
 
 
