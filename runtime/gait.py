@@ -115,3 +115,22 @@ def bezier_eval(alpha: np.ndarray, tau) -> np.ndarray:
     t = np.atleast_1d(np.asarray(tau, float))
     B = np.stack([comb(M, k) * t ** k * (1 - t) ** (M - k) for k in range(M + 1)], axis=1)
     return a @ B.T
+
+
+def walk_metrics(t: np.ndarray, q: np.ndarray, coordinates: list[str], period: float) -> dict:
+    """Stride-averaged heading at the start and the end of a run and the speed over its last
+    strides (horizontal base path length / time): what figure 3a shows, as numbers."""
+    dt = float(t[1] - t[0]) if len(t) > 1 else period
+    k = max(1, int(round(period / dt)))
+    yaw = q[:, coordinates.index("yaw")]
+    if len(t) < 2 * k + 1:
+        return {"strides": int(len(t) // k)}
+    last = min(5 * k, len(t) - 1)
+    path = np.linalg.norm(np.diff(q[-last - 1:, :2], axis=0), axis=1).sum()
+    chord = q[-1, :2] - q[-last - 1, :2]
+    return {"strides": int(len(t) // k), "stride_time": period, "yaw_start_deg": float(np.degrees(yaw[0])),
+            "yaw_first_stride_deg": float(np.degrees(yaw[:k].mean())),
+            "yaw_last_stride_deg": float(np.degrees(yaw[-k:].mean())),
+            "speed_last_strides": float(np.linalg.norm(chord) / (t[-1] - t[-last - 1])),
+            "path_speed_last_strides": float(path / (t[-1] - t[-last - 1])),
+            "heading_last_strides_deg": float(np.degrees(np.arctan2(chord[1], chord[0])))}

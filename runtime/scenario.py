@@ -271,6 +271,7 @@ def _hzd(agent: str, spec: AgentSpec, model, gait):
     ctl, _ = gait_controller(model, gait, H0s)
     ctl.saturate = bool(spec.controller.saturate)
     ctl.design = "default" if H0s is None else (path.name if design == "auto" else str(design))
+    ctl.gait = gait
     return ctl
 
 

@@ -48,10 +48,14 @@ def main(argv: list[str] | None = None) -> int:
           + ", ".join(f"{n} ({p.model.name}, {len(p.graph.domains)} domains)" for n, p in built.plants.items()))
     t0 = time.perf_counter()
     log = built.simulator.run(built.initial, sc.duration, meta={"scenario": sc.name, "description": sc.description})
+    from .gait import walk_metrics
+
     for n, c in built.controllers.items():
+        a = log.agents[n]
         log.diagnostics.setdefault("controller", {})[n] = {
             "type": "hzd", "design": getattr(c, "design", "default"), "saturated_ticks": c.stats.saturated_ticks,
-            "saturated_joints": c.stats.saturated_joints}
+            "saturated_joints": c.stats.saturated_joints,
+            "walk": walk_metrics(log.t, a.q, built.plants[n].model.coordinates, c.gait.period)}
     log.save(out)
     from .plots import plot_overview, plot_walk
 
@@ -65,6 +69,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  max contact drift {s['max_constraint_drift']:.2e} m, projections {s['diagnostics']['projections']}")
     for n, c in s["diagnostics"].get("controller", {}).items():
         print(f"  {n}: hzd outputs '{c['design']}', torque saturated in {c['saturated_ticks']} ticks")
+        w = c.get("walk", {})
+        if "yaw_last_stride_deg" in w:
+            print(f"  {n}: yaw {w['yaw_start_deg']:.2f} deg at the start; stride-averaged {w['yaw_first_stride_deg']:.2f} "
+                  f"in the first stride, {w['yaw_last_stride_deg']:.2f} in the last; "
+                  f"speed over the last strides {w['speed_last_strides']:.3f} m/s along {w['heading_last_strides_deg']:.2f} deg")
     for key in ("negative_normal_force", "slipping", "penetration"):
         if s["diagnostics"].get(key):
             print(f"  warning: {key.replace('_', ' ')}: {json.dumps(s['diagnostics'][key])}")

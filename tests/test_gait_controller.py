@@ -181,3 +181,19 @@ def test_poincare_cli_json():
     assert [v["name"] for v in d["invariant_directions"]] == ["x", "y"]
     assert sorted(abs(complex(*z)) for z in d["multipliers_restricted"])[-1] == pytest.approx(d["spectral_radius"])
     assert min(d["sigma_min_A"].values()) > SIGMA_MIN
+
+
+def test_walk_metrics_on_a_synthetic_path():
+    """walk_metrics: a base moving at 1.3 m/s along 30 deg with a yaw oscillating about 30 deg."""
+    from runtime.gait import walk_metrics
+
+    t = np.arange(0, 6.0 + 1e-9, 1e-3)
+    h = np.deg2rad(30.0)
+    q = np.zeros((len(t), 4))
+    q[:, 0], q[:, 1] = 1.3 * t * np.cos(h), 1.3 * t * np.sin(h)
+    q[:, 3] = h + 0.1 * np.sin(2 * np.pi * t / 0.4)  # one yaw oscillation per stride
+    w = walk_metrics(t, q, ["x", "y", "z", "yaw"], 0.4)
+    assert w["speed_last_strides"] == pytest.approx(1.3, rel=1e-9)
+    assert w["heading_last_strides_deg"] == pytest.approx(30.0, abs=1e-9)
+    assert w["yaw_last_stride_deg"] == pytest.approx(30.0, abs=0.05)
+    assert w["strides"] == 15
