@@ -42,9 +42,10 @@ def evaluate(alpha, tau):
     return sum(alpha[:, k] * b[k] for k in range(M + 1))
 
 
-def derivative_coefficients(alpha: np.ndarray) -> np.ndarray:
-    """Coefficients (degree M-1) of db/dtau."""
-    alpha = np.atleast_2d(np.asarray(alpha, float))
+def derivative_coefficients(alpha):
+    """Coefficients (degree M-1) of db/dtau (numpy, or a casadi matrix of M+1 >= 2 columns)."""
+    if not _is_casadi(alpha):
+        alpha = np.atleast_2d(np.asarray(alpha, float))
     M = alpha.shape[1] - 1
     return M * (alpha[:, 1:] - alpha[:, :-1])
 
@@ -129,16 +130,6 @@ def fit(tau: np.ndarray, values: np.ndarray, M: int, fix_ends: bool = True,
         rhs = R - A[:, fixed] @ alpha[:, fixed].T
         alpha[:, free] = np.linalg.lstsq(A[:, free], rhs, rcond=None)[0].T
     return alpha
-
-
-def elevate(alpha: np.ndarray, M_new: int) -> np.ndarray:
-    """The same polynomial with degree M_new >= M (exact degree elevation)."""
-    a = np.atleast_2d(np.asarray(alpha, float))
-    while a.shape[1] - 1 < M_new:
-        M = a.shape[1] - 1
-        k = np.arange(1, M + 1) / (M + 1)
-        a = np.hstack([a[:, :1], k * a[:, :-1] + (1 - k) * a[:, 1:], a[:, -1:]])
-    return a
 
 
 def _is_casadi(x) -> bool:

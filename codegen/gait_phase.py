@@ -15,22 +15,15 @@ from __future__ import annotations
 import casadi as ca
 
 from .gait_model import GaitModel
-
-DEFINITION = ("theta(q) = cos(q_yaw) * (q_x - xs) + sin(q_yaw) * (q_y - ys), (xs, ys) = mean over the "
-              "domain's stance feet of the foot positions p_f(q) (world frame, spec foot frames); "
-              "tau = (theta - theta_plus) / (theta_minus - theta_plus)")
+from .virtual_constraints import phase
 
 
 def phase_expression(model: GaitModel, stance: tuple[str, ...]) -> tuple[ca.SX, ca.SX]:
-    """(theta(q), dtheta/dt(q, dq)) as SX in the model's symbols."""
+    """(theta(q), dtheta/dt(q, dq)) as SX in the model's symbols (virtual_constraints.phase)."""
     if not stance:
         raise ValueError("the phase variable needs at least one stance foot (flight domains are not supported)")
     q, dq = model.symbols()
-    P = model.feet(q, dq)[0]
-    k = model.foot_index(stance)
-    c = sum(P[0:2, i] for i in k) / len(k)
-    yaw = q[model.yaw_index()]
-    theta = ca.cos(yaw) * (q[0] - c[0]) + ca.sin(yaw) * (q[1] - c[1])
+    theta = phase(model._sm, [model.foot_frames[i] for i in model.foot_index(stance)])
     return theta, ca.jtimes(theta, q, dq)
 
 

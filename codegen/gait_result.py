@@ -78,23 +78,11 @@ def expand_cycle(col: Collocation, w: np.ndarray) -> tuple[list[dict], list[dict
 
 
 # ---------------------------------------------------------------------------- phase and fits
-def phase_values(model: GaitModel, stance: tuple[str, ...], q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """theta and dtheta/dt (gait_phase.py) at the columns of q, dq (numpy)."""
-    k = model.foot_index(stance)
-    yi = model.yaw_index()
-    th, dth = np.zeros(q.shape[1]), np.zeros(q.shape[1])
-    for j in range(q.shape[1]):
-        P, J, _ = model.feet(q[:, j], dq[:, j])
-        P, J = np.array(P), np.array(J)
-        c = P[:2, k].mean(axis=1)
-        Jc = sum(J[3 * i:3 * i + 2] for i in k) / len(k)
-        yaw = q[yi, j]
-        e = np.array([np.cos(yaw), np.sin(yaw)])
-        r = q[:2, j] - c
-        th[j] = e @ r
-        vr = dq[:2, j] - Jc @ dq[:, j]
-        dth[j] = e @ vr + dq[yi, j] * np.array([-np.sin(yaw), np.cos(yaw)]) @ r
-    return th, dth
+def phase_values(ph, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray | None = None):
+    """theta, dtheta/dt, d2theta/dt2 of `ph` (gait_phase.phase_function) at the columns of q, dq,
+    ddq (numpy; ddq = 0 if not given: the second derivative is then meaningless), one mapped call."""
+    out = ph.map(q.shape[1])(q, dq, np.zeros_like(q) if ddq is None else ddq)
+    return tuple(np.array(v).ravel() for v in out)
 
 
 def hermite_dense(t: np.ndarray, x: np.ndarray, dx: np.ndarray, per: int) -> tuple[np.ndarray, np.ndarray]:
@@ -117,13 +105,13 @@ def hermite_dense(t: np.ndarray, x: np.ndarray, dx: np.ndarray, per: int) -> tup
 
 def fit_domain(model: GaitModel, dom: dict, degree: int, dense: int = 10) -> dict:
     """Phase constants, tau at the points, monotonicity checks and Bezier fits of one domain."""
-    c = dom["contact"]
-    th, dth = phase_values(model, c, dom["q"], dom["dq"])
+    ph = phase_function(model, dom["contact"])
+    th, dth, ddth = phase_values(ph, dom["q"], dom["dq"], dom["ddq"])
     th_p, th_m = float(th[0]), float(th[-1])
     tau = (th - th_p) / (th_m - th_p)
-    td, qd = hermite_dense(dom["t"], dom["q"], dom["dq"], dense)
+    _, qd = hermite_dense(dom["t"], dom["q"], dom["dq"], dense)
     _, dqd = hermite_dense(dom["t"], dom["dq"], dom["ddq"], dense)
-    thd, dthd = phase_values(model, c, qd, dqd)
+    thd, dthd, _ = phase_values(ph, qd, dqd)
     taud = (thd - th_p) / (th_m - th_p)
     taudot = dthd / (th_m - th_p)
     # exact end conditions: on the orbit q(t) = q*(tau(t)), so with tau' = dtheta/span and
@@ -131,15 +119,13 @@ def fit_domain(model: GaitModel, dom: dict, degree: int, dense: int = 10) -> dic
     # Then y2 = H0 q - H0 b(tau) and its first two time derivatives vanish at both ends of the
     # domain, for any H0: the orbit's impact / liftoff states lie in the zero dynamics (hzd_output_design.md 1.2).
     span = th_m - th_p
-    ph = phase_function(model, c)
     ends_q, ends_th = [], []
     for j in (0, -1):
-        _, dth_j, ddth_j = (float(v) for v in ph(dom["q"][:, j], dom["dq"][:, j], dom["ddq"][:, j]))
-        td, tdd = dth_j / span, ddth_j / span
-        d1 = dom["dq"][:, j] / td
-        d2 = (dom["ddq"][:, j] - d1 * tdd) / td**2
+        tdot, tddot = dth[j] / span, ddth[j] / span
+        d1 = dom["dq"][:, j] / tdot
+        d2 = (dom["ddq"][:, j] - d1 * tddot) / tdot**2
         ends_q.append([dom["q"][:, j], d1, d2][:END_ORDER + 1])
-        ends_th.append([np.array([dth_j]), np.array([ddth_j / td])])
+        ends_th.append([np.array([dth[j]]), np.array([ddth[j] / tdot])])
     alpha_q = bezier.fit(taud, qd, degree, dvalues=dqd / taudot, dweight=DWEIGHT, ends=tuple(ends_q))
     alpha_dq = bezier.fit(taud, dqd, degree)
     # phase rate (value and slope exact at the ends) and torques (values exact at the ends):

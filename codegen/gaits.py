@@ -35,7 +35,7 @@ from .collocation import Collocation, CollocationSettings, hybrid_cycle  # noqa:
 from .gait_guess import kinematic_guess  # noqa: E402
 from .gait_io import FORMAT, GAITS_DIR, REPO, read_gait, source_info, warm_start_blocks, write_gait  # noqa: E402
 from .gait_model import GaitModel, load_gait_model  # noqa: E402
-from .gait_phase import DEFINITION  # noqa: E402
+from .virtual_constraints import PHASE_DEFINITION  # noqa: E402
 from .gait_result import expand_cycle, fit_domain  # noqa: E402
 
 MAX_VIOLATION = 1e-6  # largest accepted constraint violation of a stored gait (physical units)
@@ -150,7 +150,7 @@ def gait_data(cfg: GaitConfig, model: GaitModel, col: Collocation, w: np.ndarray
         if not (fit["monotonic_nodes"] and fit["monotonic_dense"]):
             problems.append(f"domain {i}: tau is not strictly increasing (min dtheta/dt {fit['min_dtheta']:.3g})")
         P = dm["q"].shape[1]
-        hz = np.array([np.array(model.feet(dm["q"][:, j], dm["dq"][:, j])[0])[2] for j in range(P)]).T
+        hz = np.array(model.feet.map(P)(dm["q"], dm["dq"])[0])[2].reshape(P, -1).T  # (feet x P)
         heights.append(hz)
         e = edges[i]
         out_doms.append({
@@ -221,7 +221,7 @@ def gait_data(cfg: GaitConfig, model: GaitModel, col: Collocation, w: np.ndarray
                    "violations": col.violations(w), "variables": col.nw, "constraints": col.ng},
         "cost": {"objective": float(res.objective), "torque_integral": u2, "mean_torque_squared": u2 / T},
         "source": source_info([model.spec.urdf, Path(model.spec.source)]),
-        "phase": {"definition": DEFINITION, "yaw_coordinate": "yaw", "base_xy_coordinates": ["x", "y"]},
+        "phase": {"definition": PHASE_DEFINITION, "yaw_coordinate": "yaw", "base_xy_coordinates": ["x", "y"]},
         "domains": out_doms,
     }
     return data, heights, problems

@@ -29,19 +29,14 @@ is built from Phi L^T (one constrained solve per output, no n x n inverse).
 """
 from __future__ import annotations
 
-from math import comb
-
 import casadi as ca
 
+from . import bezier as bz
 from .contact import ConstrainedSolver, _dense_ldl_solve
 from .dynamics import PointFrame, SymbolicModel
 
 PHASE_DEFINITION = ("theta(q) = cos(q_yaw) (q_x - xs) + sin(q_yaw) (q_y - ys), (xs, ys) = mean xy of the stance "
                     "feet; tau = (theta - theta_plus) / (theta_minus - theta_plus)")
-
-
-def bernstein(tau: ca.SX, M: int) -> list:
-    return [comb(M, k) * tau ** k * (1 - tau) ** (M - k) for k in range(M + 1)]
 
 
 def bezier(alpha: ca.SX, tau: ca.SX, M: int) -> tuple[ca.SX, ca.SX, ca.SX]:
@@ -64,15 +59,13 @@ def bezier(alpha: ca.SX, tau: ca.SX, M: int) -> tuple[ca.SX, ca.SX, ca.SX]:
 
 
 def _bezier_inside(alpha: ca.SX, tau: ca.SX, M: int) -> tuple[ca.SX, ca.SX, ca.SX]:
-    b = sum((alpha[:, k] * c for k, c in enumerate(bernstein(tau, M))), ca.SX.zeros(alpha.shape[0]))
-    d1 = M * (alpha[:, 1:] - alpha[:, :-1])
-    db = sum((d1[:, k] * c for k, c in enumerate(bernstein(tau, M - 1))), ca.SX.zeros(alpha.shape[0]))
-    if M >= 2:
-        d2 = (M - 1) * (d1[:, 1:] - d1[:, :-1])
-        ddb = sum((d2[:, k] * c for k, c in enumerate(bernstein(tau, M - 2))), ca.SX.zeros(alpha.shape[0]))
-    else:
-        ddb = ca.SX.zeros(alpha.shape[0])
-    return b, db, ddb
+    """b, db/dtau, d2b/dtau2 by the Bernstein sums of codegen/bezier.py."""
+    zero = ca.SX.zeros(alpha.shape[0])
+    if M < 1:
+        return bz.evaluate(alpha, tau), zero, zero
+    d1 = bz.derivative_coefficients(alpha)
+    ddb = bz.evaluate(bz.derivative_coefficients(d1), tau) if M >= 2 else zero
+    return bz.evaluate(alpha, tau), bz.evaluate(d1, tau), ddb
 
 
 def phase(m: SymbolicModel, stance_points: list[PointFrame]) -> ca.SX:

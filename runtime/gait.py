@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from math import comb
 from pathlib import Path
 
 import numpy as np
@@ -107,14 +106,6 @@ def elevate(alpha: np.ndarray, M: int) -> np.ndarray:
             b[:, i] = i / (p + 1) * a[:, i - 1] + (1 - i / (p + 1)) * a[:, i]
         a, p = b, p + 1
     return a
-
-
-def bezier_eval(alpha: np.ndarray, tau) -> np.ndarray:
-    a = np.atleast_2d(alpha)
-    M = a.shape[1] - 1
-    t = np.atleast_1d(np.asarray(tau, float))
-    B = np.stack([comb(M, k) * t ** k * (1 - t) ** (M - k) for k in range(M + 1)], axis=1)
-    return a @ B.T
 
 
 def walk_metrics(t: np.ndarray, q: np.ndarray, coordinates: list[str], period: float) -> dict:

@@ -39,7 +39,7 @@ class Selection:
     min_sigma: float  # smallest singular value of A along the domain's nodes
 
 
-def _row(model, idx: list[int], n: int) -> np.ndarray:
+def _row(idx: list[int], n: int) -> np.ndarray:
     r = np.zeros(n)
     r[idx] = 1.0 / len(idx)
     return r
@@ -59,14 +59,15 @@ def _cset(model, contact) -> str:
     return model.contact_set(list(contact))
 
 
+def sigma_min(ctl: HZDController, domain: str, gd: GaitDomain) -> float:
+    """Smallest singular value of the decoupling matrix A_v of `ctl` at the gait domain's points."""
+    return float(min(np.linalg.svd(ctl.evaluate(domain, np.concatenate([q, dq]))["A"], compute_uv=False)[-1]
+                     for q, dq in zip(gd.q, gd.dq)))
+
+
 def sigma_along(model, gd: GaitDomain, H0: np.ndarray) -> float:
-    p = domain_params(model, gd, H0)
-    ctl = HZDController(model, {"d": p}, saturate=False)
-    s = np.inf
-    for q, dq in zip(gd.q, gd.dq):
-        A = ctl.evaluate("d", np.concatenate([q, dq]))["A"]
-        s = min(s, float(np.linalg.svd(A, compute_uv=False)[-1]))
-    return s
+    """sigma_min for the outputs H0 (a controller of this one domain)."""
+    return sigma_min(HZDController(model, {"d": domain_params(model, gd, H0)}, saturate=False), "d", gd)
 
 
 def select_outputs(model, gd: GaitDomain, base_rows: list[str]) -> Selection:
@@ -93,7 +94,7 @@ def select_outputs(model, gd: GaitDomain, base_rows: list[str]) -> Selection:
     for k in range(min(len(js) for js in stance_legs.values())):
         idx = [js[k] for js in stance_legs.values()]
         if len(idx) > 1:
-            cands["mean(" + ",".join(model.coordinates[i] for i in idx) + ")"] = _row(model, idx, n)
+            cands["mean(" + ",".join(model.coordinates[i] for i in idx) + ")"] = _row(idx, n)
     while len(rows) < nh:
         best = max(cands, key=lambda c: sigma_along(model, gd, np.array(rows + [cands[c]])))
         rows.append(cands.pop(best))

@@ -254,11 +254,9 @@ def setup(agent: str, gait_name: str | None = None, liftoff: str = "phase", desi
 
 def sigma_min_along_orbit(ctl, gait) -> dict[str, float]:
     """Per domain, the smallest singular value of the decoupling matrix A_v at the gait's points."""
-    out = {}
-    for name, gd in zip(gait.domain_names(), gait.domains):
-        out[name] = float(min(np.linalg.svd(ctl.evaluate(name, np.concatenate([q, dq]))["A"], compute_uv=False)[-1]
-                              for q, dq in zip(gd.q, gd.dq)))
-    return out
+    from .outputs import sigma_min
+
+    return {name: sigma_min(ctl, name, gd) for name, gd in zip(gait.domain_names(), gait.domains)}
 
 
 def _model_of(gait_name: str) -> str:

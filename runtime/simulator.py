@@ -61,12 +61,15 @@ class AgentState:
     arm_idx: list = field(default_factory=list)  # feet whose touchdown guards leave this domain
     arming: bool = False  # some of them are not armed yet
     theta: float = 0.0  # phase theta(q) of the current contact set (from the last step)
+    timed: list = field(default_factory=list)  # touchdown edges with a designed phase (overdue check)
 
     def rearm(self, plant: Plant, feet_z: np.ndarray, arm_height: float) -> None:
+        """On entering a domain: which touchdown guards must arm, and which can be overdue."""
         self.armed = feet_z > arm_height
-        self.arm_idx = [plant.foot_index[f] for e in plant.graph.out_edges(self.domain) if e.guard == "height"
-                        for f in e.feet]
+        out = plant.graph.out_edges(self.domain)
+        self.arm_idx = [plant.foot_index[f] for e in out if e.guard == "height" for f in e.feet]
         self.arming = bool(self.arm_idx) and not self.armed[self.arm_idx].all()
+        self.timed = [e for e in out if e.guard == "height" and e.phase_end is not None and e.phase_start is not None]
 
 
 @dataclass
@@ -190,14 +193,7 @@ class Simulator:
                 raise ValueError(f"grid_offset must be in [0, {dt}), got {grid_offset}")
             for k in range(n_ticks + 1):
                 t = k * dt - grid_offset if k else 0.0
-                try:
-                    us, F = self.controller(t, domains, xs)
-                except Stop:
-                    raise
-                except Exception as exc:  # a controller bug must not lose the run
-                    raise Stop(f"t = {t:.4f} s: controller raised {type(exc).__name__}: {exc}") from exc
-                F = np.asarray(F, dtype=float)
-                self._check_inputs(t, us, F)
+                us, F = self._sample(t, domains, xs)
                 log.t[k] = t
                 log.F[k] = F
                 for n in names:
@@ -237,6 +233,19 @@ class Simulator:
                 cols = p.lam_cols[p.graph.domains[v].contact_set]
                 if rows.any() and len(cols):
                     a.lam[np.ix_(rows, cols)] = raw[rows, :len(cols)]
+
+    def _sample(self, t: float, domains: dict, xs: dict) -> tuple[dict, np.ndarray]:
+        """One controller sample (inputs per agent, leash force), checked; a controller bug
+        stops the run with its message instead of losing it."""
+        try:
+            us, F = self.controller(t, domains, xs)
+        except Stop:
+            raise
+        except Exception as exc:
+            raise Stop(f"t = {t:.4f} s: controller raised {type(exc).__name__}: {exc}") from exc
+        F = np.asarray(F, dtype=float)
+        self._check_inputs(t, us, F)
+        return us, F
 
     def _check_inputs(self, t: float, us: dict, F: np.ndarray, full: bool = False) -> None:
         """Per-tick shape check; values are checked when the state turns non-finite (`full`)."""
@@ -295,15 +304,7 @@ class Simulator:
                 # boundary (the hold then lasts ~0 or ~1 control period).  The controller is
                 # sampled again at the post-event state, so the closed loop depends
                 # continuously on the state (Poincare analysis, paper Theorem 1).
-                xs = {n: states[n].x for n in self.names}
-                try:
-                    us, F = self.controller(tau, self._domains, xs)
-                except Stop:
-                    raise
-                except Exception as exc:
-                    raise Stop(f"t = {tau:.4f} s: controller raised {type(exc).__name__}: {exc}") from exc
-                F = np.asarray(F, dtype=float)
-                self._check_inputs(tau, us, F)
+                us, F = self._sample(tau, self._domains, {n: states[n].x for n in self.names})
             if remaining <= 1e-14:
                 for n in self.names:  # the tick ended exactly at the event
                     p, st = plants[n], states[n]
@@ -323,13 +324,12 @@ class Simulator:
         a.drift[min(k + 1, len(a.drift) - 1)] = drift
         if fmin < -opt.negative_force_tol or ratio > opt.friction_mu or zmin < -opt.penetration_tol:
             self._report(n, p, st, res, t_end, log)
-        for e in p.graph.out_edges(st.domain):
-            if e.guard == "height" and e.phase_end is not None and e.phase_start is not None:
-                tau = (st.theta - e.phase_start) / (e.phase_end - e.phase_start)
-                if tau > opt.overdue_tau:
-                    zs = {f: round(float(res.feet_p[2, p.foot_index[f]]), 4) for f in e.feet}
-                    raise Stop(f"t = {t_end:.4f} s: {n}: touchdown of {list(e.feet)} is overdue (phase tau = {tau:.2f} "
-                               f"in domain {st.domain}; foot height {zs} m): the swing foot did not reach the ground")
+        for e in st.timed:
+            tau = (st.theta - e.phase_start) / (e.phase_end - e.phase_start)
+            if tau > opt.overdue_tau:
+                zs = {f: round(float(res.feet_p[2, p.foot_index[f]]), 4) for f in e.feet}
+                raise Stop(f"t = {t_end:.4f} s: {n}: touchdown of {list(e.feet)} is overdue (phase tau = {tau:.2f} "
+                           f"in domain {st.domain}; foot height {zs} m): the swing foot did not reach the ground")
         if opt.project and drift > opt.drift_tol:
             st.x[...] = p.project(st.domain, st.x, st.anchors)
             log.diagnostics["projections"][n] += 1
