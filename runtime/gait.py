@@ -11,6 +11,7 @@ import numpy as np
 from .hybrid import HybridGraph, graph_from_sequence
 
 GAIT_DIR = Path(__file__).resolve().parents[1] / "generated" / "gaits"
+DEFAULT_GAITS = {"dog": "vision60_trot", "human": "human_walk"}  # the agents' stored gaits
 
 
 class GaitError(ValueError):

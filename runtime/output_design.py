@@ -33,13 +33,12 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
-from .gait import Gait, load_gait
+from .gait import DEFAULT_GAITS, Gait, load_gait
 from .outputs import DEFAULT_GAINS, gait_controller
-from .plant import Plant, load_model
-from .poincare import ReturnMap, analyse
+from .plant import load_model
+from .poincare import ReturnMap, analyse, gait_section
 
 CONTROLLER_DIR = Path(__file__).resolve().parents[1] / "generated" / "controllers"
-DEFAULT_GAIT = {"dog": "vision60_trot", "human": "human_walk"}
 
 
 def mirror_of(model, gait: Gait) -> tuple[np.ndarray, np.ndarray]:
@@ -111,17 +110,12 @@ DEFAULT_FAMILY = {
 class Design:
     def __init__(self, agent: str, gait_name: str | None = None, liftoff: str = "phase", log=print) -> None:
         self.agent = agent
-        self.gait = load_gait(gait_name or DEFAULT_GAIT[agent])
+        self.gait = load_gait(gait_name or DEFAULT_GAITS[agent])
         self.model = load_model(self.gait.model)
         _, self.base = gait_controller(self.model, self.gait)
         self.family = Family(DEFAULT_FAMILY[agent])
         self.perm, self.sign = mirror_of(self.model, self.gait)
-        self.graph = self.gait.graph(agent, list(self.model.feet), liftoff)
-        self.plant = Plant(agent, self.model, self.graph)
-        self.edge = self.graph.edges[-1]  # the section: the touchdown that starts domain 0
-        if not self.edge.impact:
-            raise ValueError(f"the section edge {self.edge.name} is not a touchdown")
-        self.yaw_invariant = agent == "human"
+        self.plant, self.edge, self.yaw_invariant = gait_section(agent, self.gait, self.model, liftoff)
         self.log = log
         self.x_fp = self.gait.state(0)
         self.evaluations = 0
@@ -195,7 +189,7 @@ class Design:
             "family": [list(p) for p in self.family.pairs],
             "xi": xi.tolist(),
             "gains": {"kp": DEFAULT_GAINS[0], "kd": DEFAULT_GAINS[1], "kv": DEFAULT_GAINS[2]},
-            "liftoff": self.graph.edges[0].guard if not self.graph.edges[0].impact else "impact",
+            "liftoff": self.plant.graph.edges[0].guard if not self.plant.graph.edges[0].impact else "impact",
             "rho_initial": r0,
             "rho": rho,
             "fixed_point_residual": res,
@@ -216,15 +210,10 @@ def _simplex(x0: np.ndarray, step: float) -> np.ndarray:
     return np.array(S)
 
 
-def load_design(gait_name: str) -> dict | None:
-    p = CONTROLLER_DIR / f"{gait_name}.json"
-    return json.loads(p.read_text()) if p.exists() else None
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m runtime.output_design", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--agent", choices=sorted(DEFAULT_GAIT), required=True)
+    ap.add_argument("--agent", choices=sorted(DEFAULT_GAITS), required=True)
     ap.add_argument("--gait", help="stored gait (default: the agent's)")
     ap.add_argument("--iterations", type=int, default=150, help="objective evaluations of Nelder-Mead")
     ap.add_argument("--liftoff", default="phase", choices=["force", "phase"], help="liftoff guard (as python -m runtime.poincare)")

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import null_space
 
+from .gait import DEFAULT_GAITS, load_gait
 from .hybrid import Edge
 from .plant import Plant
 from .simulator import SimOptions, Simulator
@@ -230,24 +231,30 @@ def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: fl
     return PoincareResult(x_fp, float(res), T, D, mult, chart.invariant, float(np.max(np.abs(mult))), it, chart.dim)
 
 
-DEFAULT_GAIT = {"dog": "vision60_trot", "human": "human_walk"}
+def gait_section(agent: str, gait, model, liftoff: str = "phase") -> tuple[Plant, Edge, bool]:
+    """The unleashed agent on the gait's cycle: its plant, the section edge (the touchdown that
+    starts domain 0) and whether the heading is a symmetry (no yaw row among the base outputs)."""
+    from .outputs import BASE_ROWS
+
+    graph = gait.graph(agent, list(model.feet), liftoff)
+    edge = graph.edges[-1]
+    if not edge.impact:
+        raise ValueError(f"the section edge {edge.name} is not a touchdown")
+    return Plant(agent, model, graph), edge, "yaw" not in BASE_ROWS[gait.agent]
 
 
 def setup(agent: str, gait_name: str | None = None, liftoff: str = "phase", design: str = "auto"):
-    """(ReturnMap, gait) of an agent's unleashed gait under its HZD controller; the section is the
-    touchdown that starts domain 0 of the stored gait."""
-    from .scenario import AgentSpec, ControllerSpec, _gait, _hzd
+    """(ReturnMap, gait) of an agent's unleashed gait under its HZD controller (the scenario's
+    controller, `design` as in a scenario file)."""
     from .plant import load_model
+    from .scenario import AgentSpec, ControllerSpec, _hzd
 
-    gname = gait_name or DEFAULT_GAIT[agent]
-    gait = _gait(agent, AgentSpec(model="", gait=gname), load_model(_model_of(gname)))
+    gait = load_gait(gait_name or DEFAULT_GAITS[agent])
     model = load_model(gait.model)
-    ctl = _hzd(agent, AgentSpec(model=model.name, gait=gname, controller=ControllerSpec("hzd", design=design)),
+    ctl = _hzd(agent, AgentSpec(model=model.name, gait=gait.name, controller=ControllerSpec("hzd", design=design)),
                model, gait)
-    graph = gait.graph(agent, list(model.feet), liftoff)
-    plant = Plant(agent, model, graph)
-    edge = graph.edges[-1]
-    rm = ReturnMap(plant, lambda d, x: ctl(d, x), edge, yaw_invariant=(gait.agent == "human"), period=gait.period)
+    plant, edge, yaw_free = gait_section(agent, gait, model, liftoff)
+    rm = ReturnMap(plant, lambda d, x: ctl(d, x), edge, yaw_invariant=yaw_free, period=gait.period)
     rm.controller = ctl
     return rm, gait
 
@@ -259,12 +266,6 @@ def sigma_min_along_orbit(ctl, gait) -> dict[str, float]:
     return {name: sigma_min(ctl, name, gd) for name, gd in zip(gait.domain_names(), gait.domains)}
 
 
-def _model_of(gait_name: str) -> str:
-    from .gait import load_gait
-
-    return load_gait(gait_name).model
-
-
 def main(argv: list[str] | None = None) -> int:
     import argparse
     import json
@@ -272,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(prog="python -m runtime.poincare", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--agent", choices=sorted(DEFAULT_GAIT), required=True)
+    ap.add_argument("--agent", choices=sorted(DEFAULT_GAITS), required=True)
     ap.add_argument("--gait", help="stored gait (default: the agent's)")
     ap.add_argument("--design", default="auto", help="'auto' (stored output design if any), 'default', or a file")
     ap.add_argument("--liftoff", default="phase", choices=["force", "phase"],
