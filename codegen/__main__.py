@@ -1,6 +1,6 @@
 """`python -m codegen`: URDF -> CasADi -> C -> generated/lib<name>.so (+ manifest, wrapper).
 
-    python -m codegen                          # every spec in codegen/robots/ (= make codegen)
+    python -m codegen                          # every spec in codegen/robots/ and the leash library (= make codegen)
     python -m codegen codegen/robots/human.toml
     python -m codegen any.urdf --name NAME     # any tree-structured URDF: all links as frames
     options: --out DIR  --force  --jobs N  --opt -O1
@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from .emit import DEFAULT_CFLAGS, DEFAULT_OUT, generate_model
+from .emit import DEFAULT_CFLAGS, DEFAULT_OUT, generate_leash, generate_model
 from .errors import ModelError
 from .spec import RobotSpec, load_spec
 
@@ -47,6 +47,8 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 raise ModelError(src, "expected a robot spec (.toml) or a URDF (.urdf)")
             generate_model(spec, args.out, force=args.force, cflags=cflags, jobs=args.jobs)
+        if not args.source:
+            generate_leash(args.out, force=args.force, cflags=cflags, jobs=args.jobs)
     except (ModelError, RuntimeError) as exc:
         print(f"codegen: error: {exc}", file=sys.stderr)
         return 2

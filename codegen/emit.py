@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import ModelError
-from .functions import build_functions
+from .functions import Generated, build_functions
 from .spec import RobotSpec
 from .tree import build_tree
 
@@ -106,60 +106,17 @@ def generate_model(
 ) -> bool:
     """Generate, compile and register one model.  Returns False when it was up to date."""
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    if shutil.which("gcc") is None:
-        raise RuntimeError("gcc not found on PATH: guidedog compiles the generated C with gcc")
-    manifest = load_manifest(out_dir)
     bh = build_hash(spec, cflags)
-    lib = out_dir / f"lib{spec.name}.so"
-    old = manifest["models"].get(spec.name)
-    if not force and old and old.get("build_hash") == bh and lib.exists():
-        log(f"{spec.name}: up to date ({_rel(lib, REPO_DIR)})")
-        write_wrapper(out_dir)
+    if _up_to_date(out_dir, "models", spec.name, bh, force):
         return False
     t0 = time.perf_counter()
     log(f"{spec.name}: building symbolic model from {_rel(spec.urdf, REPO_DIR)} ...")
     tree = build_tree(spec.urdf, spec.name)
     funcs, facts = build_functions(tree, spec)
     t_sym = time.perf_counter() - t0
-    groups: dict[str, list] = {}
-    for g in funcs:
-        groups.setdefault(g.group, []).append(g)
-    c_files = []
-    changed = []
-    for group, items in groups.items():
-        fname = f"{spec.name}_{group}.c"
-        cg = ca.CodeGenerator(fname, {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"})
-        for g in items:
-            cg.add(g.function)
-        text = cg.dump()
-        path = out_dir / fname
-        c_files.append(path)
-        if force or not path.exists() or path.read_text() != text or not path.with_suffix(".o").exists():
-            path.write_text(text)
-            changed.append(path)
-    t_c = time.perf_counter() - t0 - t_sym
-    size = sum(p.stat().st_size for p in c_files)
-    log(f"{spec.name}: {len(funcs)} functions, {sum(g.function.n_instructions() for g in funcs)} SX instructions, "
-        f"{len(c_files)} C files ({size / 1e6:.2f} MB), symbolic {t_sym:.1f} s, C {t_c:.1f} s")
-    t1 = time.perf_counter()
-    jobs = jobs or os.cpu_count() or 1
-    # biggest first so the slow files start early
-    changed.sort(key=lambda p: -p.stat().st_size)
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
-        for obj, dt in pool.map(lambda p: _compile(p, cflags), changed):
-            log(f"  gcc {obj.with_suffix('.c').name}: {dt:.1f} s")
-    tmp = lib.with_suffix(".so.tmp")
-    res = subprocess.run(["gcc", "-shared", *[str(p.with_suffix(".o")) for p in c_files], "-o", str(tmp), "-lm"],
-                         capture_output=True, text=True)
-    if res.returncode != 0:
-        raise RuntimeError(f"linking {lib.name} failed:\n{res.stderr[-4000:]}")
-    os.replace(tmp, lib)
-    t_gcc = time.perf_counter() - t1
     coords = tree.coordinates
     entry = {
         "name": spec.name,
-        "library": lib.name,
         "build_hash": bh,
         "urdf": _rel(spec.urdf, out_dir.parent),
         "urdf_sha256": hashlib.sha256(spec.urdf.read_bytes()).hexdigest(),
@@ -177,10 +134,90 @@ def generate_model(
             "velocity": [_num(b.velocity) for b in tree.bodies],
         },
         **facts,
+    }
+    _emit_library(spec.name, funcs, entry, "models", out_dir, force, cflags, jobs, t0, t_sym)
+    return True
+
+
+def generate_leash(out_dir: Path = DEFAULT_OUT, force: bool = False, cflags: tuple[str, ...] = DEFAULT_CFLAGS,
+                   jobs: int | None = None) -> bool:
+    """The model-independent `leash` library (codegen/leash.py: leash coordinates, F_b)."""
+    from . import leash
+
+    out_dir = Path(out_dir)
+    h = hashlib.sha256()
+    for name in ("leash.py", "emit.py"):
+        h.update((CODEGEN_DIR / name).read_bytes())
+    h.update(ca.__version__.encode())
+    h.update(" ".join(cflags).encode())
+    bh = h.hexdigest()
+    if _up_to_date(out_dir, "libraries", "leash", bh, force):
+        return False
+    t0 = time.perf_counter()
+    funcs = [Generated(n, "leash", f, doc) for n, f, doc in leash.leash_functions()]
+    entry = {"name": "leash", "build_hash": bh, "coordinates": list(leash.COORDINATES), "gains": list(leash.GAINS)}
+    _emit_library("leash", funcs, entry, "libraries", out_dir, force, cflags, jobs, t0, time.perf_counter() - t0)
+    return True
+
+
+def _up_to_date(out_dir: Path, section: str, name: str, bh: str, force: bool) -> bool:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if shutil.which("gcc") is None:
+        raise RuntimeError("gcc not found on PATH: guidedog compiles the generated C with gcc")
+    lib = out_dir / f"lib{name}.so"
+    old = load_manifest(out_dir).get(section, {}).get(name)
+    if not force and old and old.get("build_hash") == bh and lib.exists():
+        log(f"{name}: up to date ({_rel(lib, REPO_DIR)})")
+        write_wrapper(out_dir)
+        return True
+    return False
+
+
+def _emit_library(name: str, funcs: list, entry: dict, section: str, out_dir: Path, force: bool,
+                  cflags: tuple[str, ...], jobs: int | None, t0: float, t_sym: float) -> None:
+    """C files (one per function group), parallel gcc, link lib<name>.so, register it in the manifest."""
+    lib = out_dir / f"lib{name}.so"
+    groups: dict[str, list] = {}
+    for g in funcs:
+        groups.setdefault(g.group, []).append(g)
+    c_files = []
+    changed = []
+    for group, items in groups.items():
+        fname = f"{name}_{group}.c"
+        cg = ca.CodeGenerator(fname, {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"})
+        for g in items:
+            cg.add(g.function)
+        text = cg.dump()
+        path = out_dir / fname
+        c_files.append(path)
+        if force or not path.exists() or path.read_text() != text or not path.with_suffix(".o").exists():
+            path.write_text(text)
+            changed.append(path)
+    t_c = time.perf_counter() - t0 - t_sym
+    size = sum(p.stat().st_size for p in c_files)
+    log(f"{name}: {len(funcs)} functions, {sum(g.function.n_instructions() for g in funcs)} SX instructions, "
+        f"{len(c_files)} C files ({size / 1e6:.2f} MB), symbolic {t_sym:.1f} s, C {t_c:.1f} s")
+    t1 = time.perf_counter()
+    jobs = jobs or os.cpu_count() or 1
+    # biggest first so the slow files start early
+    changed.sort(key=lambda p: -p.stat().st_size)
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        for obj, dt in pool.map(lambda p: _compile(p, cflags), changed):
+            log(f"  gcc {obj.with_suffix('.c').name}: {dt:.1f} s")
+    tmp = lib.with_suffix(".so.tmp")
+    res = subprocess.run(["gcc", "-shared", *[str(p.with_suffix(".o")) for p in c_files], "-o", str(tmp), "-lm"],
+                         capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f"linking {lib.name} failed:\n{res.stderr[-4000:]}")
+    os.replace(tmp, lib)
+    t_gcc = time.perf_counter() - t1
+    entry = {
+        **entry,
+        "library": lib.name,
         "functions": {
             g.name: {
                 "doc": g.doc,
-                "file": f"{spec.name}_{g.group}.c",
+                "file": f"{name}_{g.group}.c",
                 "inputs": [[g.function.name_in(i), _shape(g.function.sparsity_in(i))] for i in range(g.function.n_in())],
                 "outputs": [[g.function.name_out(i), _shape(g.function.sparsity_out(i))]
                             for i in range(g.function.n_out())],
@@ -193,12 +230,11 @@ def generate_model(
         "timings_s": {"symbolic": round(t_sym, 3), "c_emission": round(t_c, 3), "gcc": round(t_gcc, 3)},
     }
     manifest = load_manifest(out_dir)  # re-read: another model may have been written meanwhile
-    manifest["models"][spec.name] = entry
+    manifest.setdefault(section, {})[name] = entry
     (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
     write_wrapper(out_dir)
-    log(f"{spec.name}: gcc {t_gcc:.1f} s ({len(changed)} of {len(c_files)} files compiled), "
+    log(f"{name}: gcc {t_gcc:.1f} s ({len(changed)} of {len(c_files)} files compiled), "
         f"total {time.perf_counter() - t0:.1f} s -> {_rel(lib, REPO_DIR)}")
-    return True
 
 
-__all__ = ["generate_model", "write_wrapper", "wrapper_text", "load_manifest", "ModelError", "DEFAULT_OUT"]
+__all__ = ["generate_model", "generate_leash", "write_wrapper", "wrapper_text", "load_manifest", "ModelError", "DEFAULT_OUT"]

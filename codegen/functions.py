@@ -16,6 +16,7 @@ manifest records names and shapes so that nobody relies on an implicit order.
                                               -> (tau, dtau, y, dy, A, b0, b1, Gamma0, Gamma1)
                                                  virtual constraints + HZD controller (virtual_constraints.py)
   feet_kinematics(q, dq) -> (p, v)               feet positions / velocities (3 x #feet)
+  leash_point(q, dq) -> (p, v)                   the leash frame's position / velocity (models with a [leash])
 """
 from __future__ import annotations
 
@@ -182,7 +183,11 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
     out.append(Generated("feet_kinematics", "kinematics", feet_kin, "world positions and velocities of the feet"))
     leash_J = None
     if spec.leash_frame is not None:
-        leash_J = Jcat[3 * fidx[spec.leash_frame]:3 * fidx[spec.leash_frame] + 3, :]
+        k = fidx[spec.leash_frame]
+        leash_J = Jcat[3 * k:3 * k + 3, :]
+        out.append(Generated("leash_point", "kinematics",
+                             _fn("leash_point", [("q", q), ("dq", dq)], [("p", P[k]), ("v", leash_J @ dq)]),
+                             f"world position and velocity of the leash point '{spec.leash_frame}'"))
     for cset in spec.contact_sets():
         cname = contact_set_name(cset)
         rows = [fidx[spec.feet[f]] for f in cset]

@@ -28,7 +28,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-__all__ = ["load", "available", "manifest", "Model", "CompiledFunction", "GeneratedLibraryMissing", "UnknownName"]
+__all__ = ["load", "load_library", "available", "manifest", "Library", "Model", "CompiledFunction", "GeneratedLibraryMissing", "UnknownName"]
 
 
 class GeneratedLibraryMissing(RuntimeError):
@@ -161,13 +161,40 @@ def _finite(values: Iterable) -> np.ndarray:
     return np.array([np.inf if v is None else v for v in values], dtype=float)
 
 
-class Model:
-    """A generated model: its facts from the manifest and its compiled functions."""
+class Library:
+    """A generated library of compiled functions (a model, or a model-independent one such as `leash`)."""
+
+    kind = "library"
 
     def __init__(self, name: str, info: dict, lib: ctypes.CDLL) -> None:
         self.name = name
         self.info = info
         self._lib = lib
+        self.functions: list[str] = list(info["functions"])
+        self._cache: dict[str, CompiledFunction] = {}
+
+    def function(self, name: str, private: bool = False) -> CompiledFunction:
+        """The compiled function `name`; `private=True` gives fresh buffers of your own."""
+        if name not in self.info["functions"]:
+            raise UnknownName(f"{self.kind} '{self.name}' has no function '{name}'; functions: {self.functions}")
+        if private:
+            return CompiledFunction(self._lib, name, self.info["functions"][name])
+        fn = self._cache.get(name)
+        if fn is None:
+            fn = self._cache[name] = CompiledFunction(self._lib, name, self.info["functions"][name])
+        return fn
+
+    def __repr__(self) -> str:
+        return f"<generated {self.kind} '{self.name}': {len(self.functions)} functions>"
+
+
+class Model(Library):
+    """A generated model: its facts from the manifest and its compiled functions."""
+
+    kind = "model"
+
+    def __init__(self, name: str, info: dict, lib: ctypes.CDLL) -> None:
+        super().__init__(name, info, lib)
         self.coordinates: list[str] = list(info["coordinates"])
         self.n: int = info["n"]
         self.m: int = info["m"]
@@ -183,22 +210,9 @@ class Model:
         self.upper = _finite(lim["upper"])
         self.effort = _finite(lim["effort"])
         self.velocity_limit = _finite(lim["velocity"])
-        self.functions: list[str] = list(info["functions"])
         self._fidx = {f: i for i, f in enumerate(self.frames)}
-        self._cache: dict[str, CompiledFunction] = {}
 
     # -------------------------------------------------------------- lookup
-    def function(self, name: str, private: bool = False) -> CompiledFunction:
-        """The compiled function `name`; `private=True` gives fresh buffers of your own."""
-        if name not in self.info["functions"]:
-            raise UnknownName(f"model '{self.name}' has no function '{name}'; functions: {self.functions}")
-        if private:
-            return CompiledFunction(self._lib, name, self.info["functions"][name])
-        fn = self._cache.get(name)
-        if fn is None:
-            fn = self._cache[name] = CompiledFunction(self._lib, name, self.info["functions"][name])
-        return fn
-
     def frame_index(self, frame: str) -> int:
         try:
             return self._fidx[frame]
@@ -302,6 +316,16 @@ class Model:
         return f"<generated model '{self.name}': n={self.n}, m={self.m}, {len(self.functions)} functions>"
 
 
+def _open(info: dict) -> ctypes.CDLL:
+    path = HERE / info["library"]
+    if not path.exists():
+        raise GeneratedLibraryMissing(f"{path} not found: run `make codegen`")
+    lib = _LIBS.get(str(path))
+    if lib is None:
+        lib = _LIBS[str(path)] = ctypes.CDLL(str(path))
+    return lib
+
+
 def load(name: str) -> Model:
     """Load generated model `name` ("vision60", "human", or any model built with `python -m codegen`)."""
     models = manifest()["models"]
@@ -311,15 +335,18 @@ def load(name: str) -> Model:
             f"(run `make codegen`, or `python -m codegen <file.urdf> --name {name}`)"
         )
     info = models[name]
-    path = HERE / info["library"]
-    if not path.exists():
-        raise GeneratedLibraryMissing(f"{path} not found: run `make codegen`")
+    lib = _open(info)
     urdf = HERE.parent / info["urdf"]
     if urdf.exists() and hashlib.sha256(urdf.read_bytes()).hexdigest() != info["urdf_sha256"]:
         warnings.warn(
             f"generated model '{name}' was built from an older {info['urdf']}; run `make codegen`", stacklevel=2
         )
-    lib = _LIBS.get(str(path))
-    if lib is None:
-        lib = _LIBS[str(path)] = ctypes.CDLL(str(path))
     return Model(name, info, lib)
+
+
+def load_library(name: str) -> Library:
+    """Load a model-independent generated library (`leash`: leash coordinates and baseline force)."""
+    libs = manifest().get("libraries", {})
+    if name not in libs:
+        raise GeneratedLibraryMissing(f"no generated library '{name}' (generated: {sorted(libs)}): run `make codegen`")
+    return Library(name, libs[name], _open(libs[name]))

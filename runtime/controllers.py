@@ -18,7 +18,7 @@ class JointPD:
         self.kp, self.kd = float(kp), float(kd)
         self.limit = model.effort[act]
 
-    def __call__(self, domain: str, x: np.ndarray) -> np.ndarray:
+    def __call__(self, domain: str, x: np.ndarray, F: np.ndarray | None = None) -> np.ndarray:
         u = self.kp * (self.q_ref - x[self.iq]) - self.kd * x[self.idq]
         np.minimum(u, self.limit, out=u)
         np.maximum(u, -self.limit, out=u)
@@ -26,11 +26,37 @@ class JointPD:
 
 
 class PerAgent:
-    """Combine per-agent feedback laws u_i = law_i(domain_i, x_i) with a constant leash force."""
+    """Per-agent feedback laws u_i = law_i(domain_i, x_i, F) with the leash force F: a constant
+    (default 0: unleashed), or, with a `Leash`, the leash baseline F_b(r, dr, theta, dtheta,
+    kappa) measured from the two states at every tick and fed to both laws (the HZD laws use
+    it as Gamma0 + Gamma1 F) and to both plants.
 
-    def __init__(self, laws: dict, F: np.ndarray | None = None) -> None:
+    `channels` (name -> width) and `values` (name -> the last call's values) are what the
+    simulator logs per tick besides u and F."""
+
+    def __init__(self, laws: dict, F: np.ndarray | None = None, leash=None) -> None:
         self.laws = laws
         self.F = np.zeros(3) if F is None else np.asarray(F, dtype=float)
+        self.leash = leash
+        self.channels: dict[str, int] = {}
+        self.values: dict[str, np.ndarray] = {}
+        if leash is not None:
+            from .leash import COORDINATES
+
+            for k, name in enumerate(COORDINATES):
+                self.channels[f"leash/{name}"] = 1
+                self.values[f"leash/{name}"] = leash.c[k:k + 1]
+            self.channels["leash/F_b"] = 3
+            self.values["leash/F_b"] = leash.F_b
+            self.head, self.hand = leash.params.head, leash.params.hand
+
+    def force(self, x: dict) -> np.ndarray:
+        """The leash force for the states x (F_b with a leash, else the constant)."""
+        if self.leash is None:
+            return self.F
+        self.leash.measure(x[self.head], x[self.hand])
+        return self.leash.baseline().copy()
 
     def __call__(self, t, domains, x):
-        return {n: law(domains[n], x[n]) for n, law in self.laws.items()}, self.F
+        F = self.force(x)
+        return {n: law(domains[n], x[n], F) for n, law in self.laws.items()}, F

@@ -126,3 +126,19 @@ def walk_metrics(t: np.ndarray, q: np.ndarray, coordinates: list[str], period: f
             "speed_last_strides": float(np.linalg.norm(chord) / (t[-1] - t[-last - 1])),
             "path_speed_last_strides": float(path / (t[-1] - t[-last - 1])),
             "heading_last_strides_deg": float(np.degrees(np.arctan2(chord[1], chord[0])))}
+
+
+def window_metrics(t: np.ndarray, q: np.ndarray, coordinates: list[str], period: float, window: float = 5.0) -> dict:
+    """Over the last whole strides that fit in `window` seconds: the average speed (base chord /
+    time), the direction of travel and the stride-averaged heading (mean yaw)."""
+    dt = float(t[1] - t[0]) if len(t) > 1 else period
+    strides = int(window // period) if period <= window else 1
+    k = int(round(strides * period / dt))
+    if len(t) <= k:
+        return {"window_s": None}
+    chord = q[-1, :2] - q[-k - 1, :2]
+    yaw = q[-k - 1:, coordinates.index("yaw")]
+    return {"window_s": float(t[-1] - t[-k - 1]), "strides": strides,
+            "speed": float(np.linalg.norm(chord) / (t[-1] - t[-k - 1])),
+            "direction_deg": float(np.degrees(np.arctan2(chord[1], chord[0]))),
+            "heading_deg": float(np.degrees(yaw[:-1].mean()))}

@@ -51,9 +51,12 @@ class SimulationLog:
     reason: str = ""
     wall_time: float = 0.0
     meta: dict = field(default_factory=dict)
+    channels: dict[str, np.ndarray] = field(default_factory=dict)  # controller channels (e.g. leash/r), per tick
+    results: dict = field(default_factory=dict)  # top-level summary entries computed after the run (leash, walk, ...)
 
     @classmethod
-    def allocate(cls, n_ticks: int, plants: dict, meta: dict | None = None) -> "SimulationLog":
+    def allocate(cls, n_ticks: int, plants: dict, meta: dict | None = None,
+                 channels: dict[str, int] | None = None) -> "SimulationLog":
         agents = {}
         for name, p in plants.items():
             nf = len(p.feet)
@@ -62,11 +65,14 @@ class SimulationLog:
                 np.zeros(n_ticks, dtype=np.int16), np.full((n_ticks, 2 * p.n), np.nan),
                 np.full((n_ticks, p.m), np.nan), np.full((n_ticks, 3 * nf), np.nan), np.zeros(n_ticks),
             )
-        return cls(np.full(n_ticks, np.nan), np.full((n_ticks, 3), np.nan), agents, meta=dict(meta or {}))
+        chans = {k: np.full(n_ticks if w == 1 else (n_ticks, w), np.nan) for k, w in (channels or {}).items()}
+        return cls(np.full(n_ticks, np.nan), np.full((n_ticks, 3), np.nan), agents, meta=dict(meta or {}),
+                   channels=chans)
 
     def truncate(self, n: int) -> None:
         self.t = self.t[:n]
         self.F = self.F[:n]
+        self.channels = {k: v[:n] for k, v in self.channels.items()}
         for a in self.agents.values():
             for k in ("domain", "x", "u", "lam", "drift"):
                 setattr(a, k, getattr(a, k)[:n])
@@ -98,13 +104,14 @@ class SimulationLog:
             "max_constraint_drift": max(drift.values(), default=0.0),
             "max_constraint_drift_per_agent": drift,
             "diagnostics": self.diagnostics,
+            **self.results,
             **{k: v for k, v in self.meta.items() if k in ("scenario", "description", "control_period")},
         }
 
     def save(self, out_dir: str | Path) -> Path:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        arrays = {"t": self.t, "F": self.F}
+        arrays = {"t": self.t, "F": self.F, **self.channels}
         for n, a in self.agents.items():
             for k in ("domain", "q", "dq", "u", "lam", "drift"):
                 arrays[f"{n}/{k}"] = getattr(a, k)
@@ -113,6 +120,8 @@ class SimulationLog:
             **self.summary(),
             "agents": {n: {"model": a.model, "coordinates": a.coordinates, "feet": a.feet, "domains": a.domains}
                        for n, a in self.agents.items()},
+            "channels": sorted(self.channels),
+            "result_keys": sorted(self.results),
             "event_list": self.events,
             "meta": self.meta,
         }
@@ -129,8 +138,10 @@ class SimulationLog:
             x = np.hstack([data[f"{n}/q"], data[f"{n}/dq"]])
             agents[n] = AgentLog(n, a["model"], a["coordinates"], a["feet"], a["domains"], data[f"{n}/domain"], x,
                                  *(data[f"{n}/{k}"] for k in ("u", "lam", "drift")))
+        chans = {k: data[k] for k in meta.get("channels", [])}
         log = cls(data["t"], data["F"], agents, meta["event_list"], meta["diagnostics"], meta["status"],
-                  meta["reason"], meta["wall_time"], meta.get("meta", {}))
+                  meta["reason"], meta["wall_time"], meta.get("meta", {}), chans,
+                  {k: meta[k] for k in meta.get("result_keys", [])})
         return log
 
 

@@ -47,7 +47,9 @@ def plot_overview(log: SimulationLog, path: str | Path, title: str = "") -> Path
 def _finish(fig, log: SimulationLog, title: str, path: str | Path, width: int) -> Path:
     """Title (with the stop reason of a stopped run), layout, save, close."""
     status = "" if log.status == "ok" else f"  [STOPPED: {log.reason}]"
-    fig.suptitle(textwrap.fill((title or log.meta.get("scenario", "")) + status, width), fontsize=9)
+    name = log.meta.get("scenario", "")
+    name = name.get("name", "") if isinstance(name, dict) else name
+    fig.suptitle(textwrap.fill((title or name) + status, width), fontsize=9)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=110)

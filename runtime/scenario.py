@@ -32,6 +32,21 @@ Schema (every key optional unless marked; unknown keys are errors that list the 
                                    # default selection of runtime/outputs.py), "default", or a JSON path
     saturate = true                # hzd: clip to the URDF effort limits (counted in the summary)
 
+    [leash]                        # the actuated leash between two agents (runtime/leash.py, codegen/leash.py)
+    enabled = true                 # false: no leash (F = 0); the table's presence enables it
+    head = "dog"                   # agent whose leash point is the head (feels -F); its model needs a leash frame
+    hand = "human"                 # agent whose leash point is the hand (feels +F)
+    r_min = 1.25                   # m, safe zone [r_min, r_max]: no radial force inside
+    r_max = 1.75
+    delta = 0.02                   # m, spring / damper fade-in length beyond the band (C^2 corners)
+    k_r = 300.0                    # N/m, radial spring beyond the band
+    c_r = 30.0                     # N s/m, radial damping beyond the band
+    k_theta = 15.0                 # N/rad, PD on theta -> 0
+    c_theta = 15.0                 # N s/rad
+    F_max = 20.0                   # N, smooth bound on |F|
+    kappa_scale = 1.0              # all four gains times this (0: F_b = 0, Assumption 3)
+    psi_ref = 0.0                  # rad, heading theta is measured from
+
     [options]                      # simulator options (runtime/simulator.py: SimOptions)
     drift_tol = 1e-9  ...
 """
@@ -45,6 +60,7 @@ import numpy as np
 
 from .controllers import JointPD, PerAgent
 from .hybrid import graph_from_sequence
+from .leash import Leash, LeashParams
 from .plant import Plant, load_model
 from .poses import standing_pose
 from .simulator import SimOptions, Simulator
@@ -93,7 +109,23 @@ class Scenario:
     control_period: float = 0.001
     agents: dict = field(default_factory=dict)
     options: dict = field(default_factory=dict)
+    leash: LeashParams | None = None
     source: str = ""
+
+    def resolved(self) -> dict:
+        """Every key of the scenario with the defaults filled in (recorded in summary.json)."""
+        from dataclasses import asdict
+
+        d = {"name": self.name, "source": self.source, "description": self.description,
+             "duration": float(self.duration), "control_period": float(self.control_period),
+             "agents": {n: asdict(a) for n, a in self.agents.items()},
+             "options": {**asdict(SimOptions(control_period=float(self.control_period))), **self.options}}
+        d["options"].pop("fall_height", None)
+        d["options"].pop("progress", None)
+        d["leash"] = self.leash.as_dict() if self.leash is not None else {"enabled": False}
+        if self.leash is not None:
+            d["leash"]["enabled"] = True
+        return d
 
 
 def builtin_names() -> list[str]:
@@ -134,6 +166,8 @@ def parse_scenario(data: dict, name: str, source: str = "") -> Scenario:
     top = _keys(Scenario) - {"name", "source"}
     _check(where, data, top)
     sc = Scenario(name=name, source=source)
+    if "leash" in data:
+        sc.leash = _leash(where, data["leash"], data.get("agents", {}))
     for k in ("description", "duration", "control_period", "options"):
         if k in data:
             setattr(sc, k, data[k])
@@ -163,6 +197,41 @@ def parse_scenario(data: dict, name: str, source: str = "") -> Scenario:
     return sc
 
 
+def _leash(where: str, table, agents: dict) -> LeashParams | None:
+    """The [leash] table, checked; None when `enabled = false`."""
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{where}: [leash] must be a table")
+    allowed = _keys(LeashParams) | {"enabled"}
+    _check(f"{where} [leash]", table, allowed)
+    t = dict(table)
+    enabled = t.pop("enabled", True)
+    if not isinstance(enabled, bool):
+        raise ScenarioError(f"{where} [leash] enabled: must be true or false, got {enabled!r}")
+    if not enabled:
+        return None
+    p = LeashParams()
+    for k, v in t.items():
+        default = getattr(p, k)
+        if isinstance(default, str):
+            if not isinstance(v, str) or v not in agents:
+                raise ScenarioError(f"{where} [leash] {k}: must name one of the agents {sorted(agents)}, got {v!r}")
+        else:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+                raise ScenarioError(f"{where} [leash] {k}: must be a finite number, got {v!r}")
+            v = float(v)
+            if k != "psi_ref" and v < 0:
+                raise ScenarioError(f"{where} [leash] {k}: must be >= 0, got {v:g}")
+        setattr(p, k, v)
+    if p.head not in agents or p.hand not in agents or p.head == p.hand:
+        raise ScenarioError(f"{where} [leash]: needs two different agents as head and hand; agents: {sorted(agents)} "
+                            f"(head = {p.head!r}, hand = {p.hand!r})")
+    if not 0 < p.r_min < p.r_max:
+        raise ScenarioError(f"{where} [leash]: needs 0 < r_min < r_max, got r_min = {p.r_min:g}, r_max = {p.r_max:g}")
+    if p.delta <= 0 or p.F_max <= 0:
+        raise ScenarioError(f"{where} [leash]: delta and F_max must be > 0, got delta = {p.delta:g}, F_max = {p.F_max:g}")
+    return p
+
+
 @dataclass
 class Built:
     scenario: Scenario
@@ -170,6 +239,10 @@ class Built:
     initial: dict
     plants: dict
     controllers: dict = field(default_factory=dict)  # agent -> HZDController (saturation counts)
+
+    @property
+    def leash(self) -> Leash | None:
+        return self.simulator.controller.leash
 
 
 def build(sc: Scenario) -> Built:
@@ -227,11 +300,17 @@ def build(sc: Scenario) -> Built:
             laws[an] = controllers[an] = _hzd(an, spec, model, gait)
         else:
             zero = np.zeros(model.m)
-            laws[an] = lambda d, x, zero=zero: zero
+            laws[an] = lambda d, x, F=None, zero=zero: zero
         if spec.fall_height is not None:
             falls[an] = float(spec.fall_height)
     opts = SimOptions(control_period=float(sc.control_period), fall_height=falls, **sc.options)
-    sim = Simulator(plants, PerAgent(laws), opts)
+    leash = None
+    if sc.leash is not None:
+        try:
+            leash = Leash(plants[sc.leash.head].model, plants[sc.leash.hand].model, sc.leash)
+        except ValueError as exc:
+            raise ScenarioError(f"[leash]: {exc}") from None
+    sim = Simulator(plants, PerAgent(laws, leash=leash), opts)
     try:
         states = {an: sim.initial_state(an, d, x0) for an, (d, x0) in initial.items()}
     except ValueError as exc:

@@ -47,15 +47,21 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  {sc.duration:g} s at {1e3 * sc.control_period:g} ms control period; agents: "
           + ", ".join(f"{n} ({p.model.name}, {len(p.graph.domains)} domains)" for n, p in built.plants.items()))
     t0 = time.perf_counter()
-    log = built.simulator.run(built.initial, sc.duration, meta={"scenario": sc.name, "description": sc.description})
-    from .gait import walk_metrics
+    log = built.simulator.run(built.initial, sc.duration, meta={"scenario": sc.resolved(), "description": sc.description})
+    from .gait import walk_metrics, window_metrics
 
     for n, c in built.controllers.items():
         a = log.agents[n]
+        coords = built.plants[n].model.coordinates
         log.diagnostics.setdefault("controller", {})[n] = {
             "type": "hzd", "design": getattr(c, "design", "default"), "saturated_ticks": c.stats.saturated_ticks,
             "saturated_joints": c.stats.saturated_joints,
-            "walk": walk_metrics(log.t, a.q, built.plants[n].model.coordinates, c.gait.period)}
+            "walk": walk_metrics(log.t, a.q, coords, c.gait.period)}
+        log.results.setdefault("walk_last_5s", {})[n] = window_metrics(log.t, a.q, coords, c.gait.period, 5.0)
+    if built.leash is not None:
+        from .leash import summarize
+
+        log.results["leash"] = summarize(log, built.leash.params)
     log.save(out)
     from .plots import plot_overview, plot_walk
 
@@ -74,6 +80,16 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {n}: yaw {w['yaw_start_deg']:.2f} deg at the start; stride-averaged {w['yaw_first_stride_deg']:.2f} "
                   f"in the first stride, {w['yaw_last_stride_deg']:.2f} in the last; "
                   f"speed over the last strides {w['speed_last_strides']:.3f} m/s along {w['heading_last_strides_deg']:.2f} deg")
+    for n, w in s.get("walk_last_5s", {}).items():
+        if w.get("window_s"):
+            print(f"  {n}: over the last {w['window_s']:.1f} s: speed {w['speed']:.4f} m/s along {w['direction_deg']:.2f} deg, "
+                  f"stride-averaged heading {w['heading_deg']:.2f} deg")
+    if "leash" in s:
+        for part in ("whole_run", "last_5s"):
+            L = s["leash"][part]
+            print(f"  leash ({part.replace('_', ' ')}): r in [{L['r_min']:.3f}, {L['r_max']:.3f}] m (band {s['leash']['band']}), "
+                  f"{L['time_outside_band']:.2f} s outside the band (at most {100 * L['distance_outside_band_max']:.1f} cm), "
+                  f"|F| max {L['F_max']:.1f} N, mean {L['F_mean']:.2f} N, mean theta {L['theta_mean_deg']:.2f} deg")
     for key in ("negative_normal_force", "slipping", "penetration"):
         if s["diagnostics"].get(key):
             print(f"  warning: {key.replace('_', ' ')}: {json.dumps(s['diagnostics'][key])}")

@@ -2,7 +2,8 @@
 
 Per control tick (default 1 ms) the controller is called once with the time, the domains and
 the full states and returns the inputs u (per agent) and the leash force F, held constant over
-the tick (zero-order hold).  Each agent is advanced by one compiled RK4 step; the guards of the
+the tick (zero-order hold); whatever else it reports (`controller.channels` / `values`: the
+leash coordinates, F_b, QP statistics) is logged with them.  Each agent is advanced by one compiled RK4 step; the guards of the
 outgoing edges are checked at every step and, when one crosses, located by Brent's method on
 the step length to `event_tol` (1e-12 s by default), the reset is applied and integration
 restarts at the event in the next domain.  Events of different agents closer than
@@ -173,7 +174,10 @@ class Simulator:
         self._stop_on = stop_on
         dt = opt.control_period
         n_ticks = int(round(duration / dt))
-        log = SimulationLog.allocate(n_ticks + 1, self.plants, meta)
+        chan = getattr(self.controller, "channels", None) or {}
+        values = getattr(self.controller, "values", None) or {}
+        log = SimulationLog.allocate(n_ticks + 1, self.plants, meta, chan)
+        channels = [(log.channels[c], values[c]) for c in chan]
         log.meta.setdefault("control_period", dt)
         diag = log.diagnostics
         diag.update({"projections": {n: 0 for n in self.names}, "negative_normal_force": {},
@@ -196,6 +200,8 @@ class Simulator:
                 us, F = self._sample(t, domains, xs)
                 log.t[k] = t
                 log.F[k] = F
+                for arr, val in channels:
+                    arr[k:k + 1] = val
                 for n in names:
                     a, st = agents[n], states[n]
                     a.domain[k] = dindex[n][st.domain]

@@ -144,7 +144,7 @@ def bench_simulation(quick: bool) -> None:
     plants = {"dog": Plant("dog", dog, graph_from_sequence("dog", [list(dog.feet)], list(dog.feet), cycle=False)),
               "human": Plant("human", human, graph_from_sequence("human", [list(human.feet)], list(human.feet),
                                                                  cycle=False))}
-    ctrl = PerAgent({"dog": lambda d, x: ud, "human": lambda d, x: uh})
+    ctrl = PerAgent({"dog": lambda d, x, F: ud, "human": lambda d, x, F: uh})
     for n, p in plants.items():
         st = p._step[p.graph.domains[p.graph.vertices[0]].contact_set]
         row("simulation", f"compiled RK4 step ({n}, {p.graph.vertices[0]}), raw eval()", median_us(st.eval, 500))

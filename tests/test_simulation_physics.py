@@ -161,7 +161,7 @@ def test_liftoff_force_guard(human):
     q[2] = 0.9275
     dq = np.zeros(human.n)
     dq[1] = -0.6  # to the right: the left foot unloads
-    sim = Simulator({"h": plant}, PerAgent({"h": lambda d, x: np.zeros(6)}), SimOptions(progress=False))
+    sim = Simulator({"h": plant}, PerAgent({"h": lambda d, x, F: np.zeros(6)}), SimOptions(progress=False))
     log = sim.run({"h": sim.initial_state("h", g.vertices[0], np.concatenate([q, dq]))}, 1.0)
     lift = [e for e in log.events if e["kind"] == "liftoff"]
     assert len(lift) == 1 and lift[0]["feet"] == ["L"]

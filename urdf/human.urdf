@@ -36,9 +36,14 @@ We use 150 (hip roll), 250 (hip pitch) and 250 (knee) N m.  Velocity limits 12 r
 above the 4-6 rad/s peak joint speeds of walking).
 
 Named points: <side>_foot (point foot at the sole), <side>_hip (hip joint centre, the CBF
-critical point), hand (leash attachment: fixed point on the torso on the left side, 0.25 m
-forward, 0.25 m left of mid-hip, at hip height = 0.93 m when standing; the paper does not
-give it) and torso.
+critical point), hand (the leash attachment of eq. coupled_dyn: a fixed point on the torso
+on the sagittal midline, 0.25 m in front of mid-hip at hip height, 0.93 m when standing, i.e.
+the paper's "hip" option: a harness handle held in front of the pelvis) and torso.
+Why on the midline: the model has point feet and no hip-yaw actuator, so it is neutral in yaw
+and any forward pull on a point off the midline is a yaw moment it never resists (measured:
+0.25 m to the left, a steady 3 N pull turned the heading by -24 deg and felled the walker
+within 4 s).  In front of the hip on the midline the pull acts like a tow bar: it aligns the
+heading with the leash (DESIGN section 7; tests/test_leash.py).
 -->
 <robot name="human">
   <link name="torso">
@@ -52,7 +57,7 @@ give it) and torso.
   <joint name="hand_fixed" type="fixed">
     <parent link="torso"/>
     <child link="hand"/>
-    <origin xyz="0.25 0.25 0"/>
+    <origin xyz="0.25 0 0"/>
   </joint>
   <!-- R leg -->
   <link name="R_hip"/>
