@@ -15,6 +15,10 @@ manifest records names and shapes so that nobody relies on an implicit order.
   control_<set>(q, dq, H0, alpha, alpha_v, alpha_u, theta_limits, gains)
                                               -> (tau, dtau, y, dy, A, b0, b1, Gamma0, Gamma1)
                                                  virtual constraints + HZD controller (virtual_constraints.py)
+  affine_<set>(q, dq, u0, U1) -> (lambda0, Lambda, r, dr, ddr0, Ddr)
+                                              contact forces and critical-point accelerations, affine in
+                                                 z = (v, F) with u = u0 + U1 F + v (cbf.py; safety QP)
+  ecbf_rows(r, dr, ddr0, Ddr, obstacle, params) -> (h, dh, A, b)   one obstacle, all critical points (cbf.py)
   feet_kinematics(q, dq) -> (p, v)               feet positions / velocities (3 x #feet)
   leash_point(q, dq) -> (p, v)                   the leash frame's position / velocity (models with a [leash])
 """
@@ -24,6 +28,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from .cbf import affine_function, ecbf_rows_function
 from .contact import ConstrainedSolver
 from .dynamics import PointFrame, SymbolicModel
 from .errors import ModelError
@@ -224,6 +229,21 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
                 "(eqs. virtual_constraint_outputs, output_dyn_0, HZD_controllers)",
             ))
             controls[cname] = {"holonomic_outputs": n_h, "velocity_output": vel, "outputs": int(vel) + n_h}
+
+            def dynamics(uu, FF, solver=solver, ac=ac):
+                tt = B @ uu - H
+                if leash_J is not None:
+                    tt = tt + spec.leash_sign * (leash_J.T @ FF)
+                return solver.forward_dynamics(tt, ac)
+
+            out.append(Generated(
+                f"affine_{cname}", f"safety_{cname}",
+                affine_function(f"affine_{cname}", q, dq, len(act), dynamics,
+                                [(P[fidx[c]], Jcat[3 * fidx[c]:3 * fidx[c] + 3, :], Acat[:, fidx[c]])
+                                 for c in spec.critical_points]),
+                f"contact forces and critical-point accelerations affine in z = (v, F), u = u0 + U1 F + v, with feet "
+                f"{list(cset)} down (safety QP; eqs. ECBFs_01ver3, ECBFs_02ver3)",
+            ))
         if rows:
             dqp, imp = solver.impact(dq)
             out.append(Generated(
@@ -232,6 +252,10 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
                 f"rigid impact into contact set {list(cset)} (eq. impact)",
             ))
         sets[cname] = list(cset)
+    if spec.critical_points:
+        out.append(Generated("ecbf_rows", "safety", ecbf_rows_function(len(spec.critical_points), len(act) + 3),
+                             "ECBF rows A z + b >= 0 of one obstacle for every critical point (eqs. CBFS_1 .. "
+                             "ECBFs_02ver3)"))
     facts = {
         "gravity": spec.gravity,
         "step_stats": list(STEP_STATS),
@@ -241,6 +265,7 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
         "feet": dict(spec.feet),
         "contact_sets": sets,
         "leash": {"frame": spec.leash_frame, "sign": spec.leash_sign} if spec.leash_frame else None,
+        "critical_points": list(spec.critical_points),
         "gait": {"cycle": [list(s) for s in spec.cycle], "liftoff": spec.liftoff} if spec.cycle else None,
         "control": {"bezier_degree": spec.bezier_degree, "phase": PHASE_DEFINITION, "contact_sets": controls}
         if controls else None,

@@ -19,6 +19,8 @@ A spec is a small TOML file (`codegen/robots/<name>.toml`).  Schema (all keys op
     [gait]
     cycle = [["FL", "FR", "HL", "HR"], ["FL", "HL", "HR"], ...]   # the directed cycle of contact sets
     liftoff = "force"                  # liftoff guard: "force" (normal force reaches 0) or "phase"
+    [safety]                           # control barrier functions (codegen/cbf.py)
+    critical_points = ["FL_hip", ...]  # named frames kept away from obstacles (their xy position)
     [control]                          # virtual-constraint controllers (codegen/virtual_constraints.py)
     bezier_degree = 6                  # degree M of the Bezier polynomials
     holonomic_outputs = { FL_HR = 10 } # rows of H0 per contact set (default: functions.output_counts)
@@ -34,12 +36,13 @@ from pathlib import Path
 from .dynamics import PointFrame
 from .errors import ModelError
 
-_TOP_KEYS = {"name", "urdf", "gravity", "frames", "contacts", "leash", "gait", "control"}
+_TOP_KEYS = {"name", "urdf", "gravity", "frames", "contacts", "leash", "gait", "control", "safety"}
 _FRAME_KEYS = {"link", "offset", "world_offset"}
 _CONTACT_KEYS = {"feet", "extra_sets"}
 _LEASH_KEYS = {"frame", "sign"}
 _GAIT_KEYS = {"cycle", "liftoff"}
 _CONTROL_KEYS = {"bezier_degree", "holonomic_outputs", "velocity_output"}
+_SAFETY_KEYS = {"critical_points"}
 
 
 @dataclass
@@ -57,6 +60,7 @@ class RobotSpec:
     bezier_degree: int = 6
     holonomic_outputs: dict[str, int] = field(default_factory=dict)
     velocity_output: dict[str, bool] = field(default_factory=dict)
+    critical_points: list[str] = field(default_factory=list)
     source: Path | None = None
 
     def contact_sets(self) -> list[tuple[str, ...]]:
@@ -147,6 +151,9 @@ def load_spec(path: str | Path) -> RobotSpec:
     spec.bezier_degree = int(control.get("bezier_degree", 6))
     spec.holonomic_outputs = {str(k): int(v) for k, v in control.get("holonomic_outputs", {}).items()}
     spec.velocity_output = {str(k): bool(v) for k, v in control.get("velocity_output", {}).items()}
+    safety = data.get("safety", {})
+    _check_keys(path, "[safety]", safety, _SAFETY_KEYS)
+    spec.critical_points = [str(c) for c in safety.get("critical_points", [])]
     validate_spec(spec)
     return spec
 
@@ -163,6 +170,9 @@ def validate_spec(spec: RobotSpec) -> None:
                 raise ModelError(where, f"contact set {list(s)} names unknown foot '{foot}'; feet: {list(spec.feet)}")
     if spec.leash_frame is not None and names is not None and spec.leash_frame not in names:
         raise ModelError(where, f"leash frame '{spec.leash_frame}' is not a named frame; frames: {names}")
+    for c in spec.critical_points:
+        if names is not None and c not in names:
+            raise ModelError(where, f"[safety] critical point '{c}' is not a named frame; frames: {names}")
     if spec.liftoff not in ("force", "phase"):
         raise ModelError(where, f"[gait] liftoff must be 'force' or 'phase', got '{spec.liftoff}'")
     if len(spec.cycle) == 1:

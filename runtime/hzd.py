@@ -59,7 +59,28 @@ class HZDController:
                     buf[...] = v.reshape(buf.shape, order="F") if buf.ndim == 2 else v.reshape(buf.shape)
             self._fn[dom] = fn
             self._ig0, self._ig1 = fn.output_names.index("Gamma0"), fn.output_names.index("Gamma1")
+            self._iA = fn.output_names.index("A")
         self._u = np.zeros(self.m)
+
+    def terms(self, domain: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(A_v, Gamma0, Gamma1) views at x (valid until the next call for this domain)."""
+        fn = self._fn[domain]
+        fn.inputs[0][...] = x[:self.n]
+        fn.inputs[1][...] = x[self.n:]
+        fn.eval()
+        o = fn.outputs
+        return o[self._iA], o[self._ig0], o[self._ig1]
+
+    def output_names(self, domain: str) -> list[str]:
+        """One name per output row of the domain: 'velocity' (y1) and, per row of H0, its
+        coordinate (a unit row) or 'combination'."""
+        p = self.params[domain]
+        names = ["velocity"] if p.alpha_v is not None else []
+        for row in p.H0:
+            nz = np.flatnonzero(np.abs(row) > 1e-12)
+            names.append(self.model.coordinates[nz[0]] if len(nz) == 1 and abs(row[nz[0]] - 1) < 1e-12
+                         else "combination")
+        return names
 
     def evaluate(self, domain: str, x: np.ndarray) -> dict[str, np.ndarray]:
         """All outputs of the generated function (copies), e.g. for analysis and tests."""

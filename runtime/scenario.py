@@ -47,6 +47,24 @@ Schema (every key optional unless marked; unknown keys are errors that list the 
     kappa_scale = 1.0              # all four gains times this (0: F_b = 0, Assumption 3)
     psi_ref = 0.0                  # rad, heading theta is measured from
 
+    [safety]                       # the safety QP (runtime/safety.py); the table's presence enables it
+    qp = true                      # false: baseline controllers only; obstacles are still monitored
+    formulation = "output"         # "output" (torque change measured in output space) or "paper" (eq. QP_otptimization)
+    obstacles = [[4.0, 0.3], [6.0, -0.2, 0.1]]   # [x, y] or [x, y, radius] (m); [x, y, radius, vx, vy] moves
+    h_min = 0.25                   # m, distance kept from each critical point to an obstacle's edge
+    lambda = 5.0                   # 1/s, ECBF parameters (ddh + (lambda + omega) dh + lambda omega h >= 0)
+    omega = 5.0
+    dog_rows = true                # ECBF rows of the controlled agent's critical points
+    human_rows = true              # ECBF rows of the leashed agent's critical points (act through F; needs [leash])
+    dog_contact = true             # contact feasibility rows of the controlled agent's stance feet
+    human_contact = true           # ... of the leashed agent's stance feet (in F)
+    mu = 0.6                       # friction coefficient of the contact rows
+    f_min = 0.0                    # N, smallest stance normal force
+    weights = { swing = 1e4, ... } # output weights W of the "output" formulation (runtime/safety.py)
+    epsilon = 1e-3                 # null-space regulariser; leash_weight = 1.0; slack_weight = 1e6
+
+    extends = "obstacles"          # (top level) start from a built-in scenario and override only some keys
+
     [options]                      # simulator options (runtime/simulator.py: SimOptions)
     drift_tol = 1e-9  ...
 """
@@ -61,6 +79,7 @@ import numpy as np
 from .controllers import JointPD, PerAgent
 from .hybrid import graph_from_sequence
 from .leash import Leash, LeashParams
+from .safety import DEFAULT_WEIGHTS, SafetyParams, SafetyQP
 from .plant import Plant, load_model
 from .poses import standing_pose
 from .simulator import SimOptions, Simulator
@@ -110,6 +129,8 @@ class Scenario:
     agents: dict = field(default_factory=dict)
     options: dict = field(default_factory=dict)
     leash: LeashParams | None = None
+    safety: SafetyParams | None = None
+    extends: str = ""
     source: str = ""
 
     def resolved(self) -> dict:
@@ -125,6 +146,9 @@ class Scenario:
         d["leash"] = self.leash.as_dict() if self.leash is not None else {"enabled": False}
         if self.leash is not None:
             d["leash"]["enabled"] = True
+        d["safety"] = self.safety.as_dict() if self.safety is not None else {"enabled": False}
+        if self.extends:
+            d["extends"] = self.extends
         return d
 
 
@@ -154,11 +178,28 @@ def load_scenario(name_or_path: str) -> Scenario:
                                 "(or give a path to a .toml file)")
     if not path.exists():
         raise ScenarioError(f"scenario file {path} not found")
+    data = _read(path)
+    base = data.get("extends")
+    if base is not None:
+        if not isinstance(base, str) or not (SCENARIO_DIR / f"{base}.toml").exists():
+            raise ScenarioError(f"{path}: extends = {base!r} is not a built-in scenario; built-in: {builtin_names()}")
+        data = _merge(_read(SCENARIO_DIR / f"{base}.toml"), data)
+    return parse_scenario(data, path.stem, str(path))
+
+
+def _read(path: Path) -> dict:
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
-    return parse_scenario(data, path.stem, str(path))
+
+
+def _merge(base: dict, over: dict) -> dict:
+    """`over` on top of `base`, tables merged key by key (a user file overrides only what it names)."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 def parse_scenario(data: dict, name: str, source: str = "") -> Scenario:
@@ -168,6 +209,10 @@ def parse_scenario(data: dict, name: str, source: str = "") -> Scenario:
     sc = Scenario(name=name, source=source)
     if "leash" in data:
         sc.leash = _leash(where, data["leash"], data.get("agents", {}))
+    if "safety" in data:
+        sc.safety = _safety(where, data["safety"])
+    if "extends" in data:
+        sc.extends = str(data["extends"])
     for k in ("description", "duration", "control_period", "options"):
         if k in data:
             setattr(sc, k, data[k])
@@ -232,6 +277,76 @@ def _leash(where: str, table, agents: dict) -> LeashParams | None:
     return p
 
 
+def _number(where: str, key: str, v, lo: float | None = None, strict: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+        raise ScenarioError(f"{where} {key}: must be a finite number, got {v!r}")
+    if lo is not None and (v <= lo if strict else v < lo):
+        raise ScenarioError(f"{where} {key}: must be {'>' if strict else '>='} {lo:g}, got {v:g}")
+    return float(v)
+
+
+def _safety(where: str, table) -> SafetyParams:
+    """The [safety] table, checked (obstacle lists, positive ECBF parameters, known keys)."""
+    w = f"{where} [safety]"
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{where}: [safety] must be a table")
+    keys = (_keys(SafetyParams) - {"lam"}) | {"lambda"}
+    _check(w, table, keys)
+    p = SafetyParams()
+    for k, v in table.items():
+        attr = "lam" if k == "lambda" else k
+        default = getattr(p, attr)
+        if isinstance(default, bool):
+            if not isinstance(v, bool):
+                raise ScenarioError(f"{w} {k}: must be true or false, got {v!r}")
+        elif k == "formulation":
+            if v not in ("output", "paper"):
+                raise ScenarioError(f"{w} formulation: must be 'output' or 'paper', got {v!r}")
+        elif k == "obstacles":
+            if not isinstance(v, list):
+                raise ScenarioError(f"{w} obstacles: must be a list of [x, y] or [x, y, radius] (or [x, y, radius, vx, "
+                                    f"vy]), got {v!r}")
+            obs = []
+            for i, o in enumerate(v):
+                if not isinstance(o, list) or len(o) not in (2, 3, 5) or any(
+                        isinstance(c, bool) or not isinstance(c, (int, float)) or not np.isfinite(c) for c in o):
+                    raise ScenarioError(f"{w} obstacles[{i}]: must be [x, y], [x, y, radius] or [x, y, radius, vx, vy] "
+                                        f"of finite numbers, got {o!r}")
+                if len(o) >= 3 and o[2] < 0:
+                    raise ScenarioError(f"{w} obstacles[{i}]: radius must be >= 0, got {o[2]:g}")
+                obs.append([float(c) for c in o])
+            v = obs
+        elif k == "weights":
+            if not isinstance(v, dict):
+                raise ScenarioError(f"{w} weights: must be a table, e.g. {{ swing = 1e4 }}")
+            _check(f"{w} weights", v, set(DEFAULT_WEIGHTS))
+            v = {**DEFAULT_WEIGHTS, **{kk: _number(f"{w} weights", kk, vv, 0.0) for kk, vv in v.items()}}
+        else:
+            strict = k in ("h_min", "lambda", "omega", "epsilon", "eps_abs", "eps_rel")
+            v = _number(w, k, v, 0.0, strict)
+        setattr(p, attr, v)
+    return p
+
+
+def _check_safety_start(sc: Scenario, sim: Simulator, states: dict) -> None:
+    """An obstacle already inside the safety distance at t = 0 cannot be avoided: say which."""
+    p = sc.safety
+    for an, st in states.items():
+        model = sim.plants[an].model
+        pts = model.info.get("critical_points") or []
+        if not pts:
+            continue
+        P = model.function("frame_positions")(st.x[:model.n])
+        for i, o in enumerate(p.obstacles):
+            R = o[2] if len(o) > 2 else 0.0
+            for c in pts:
+                r = P[:2, model.frame_index(c)]
+                dist = float(np.hypot(*(r - np.array(o[:2])))) - R
+                if dist < p.h_min:
+                    raise ScenarioError(f"[safety] obstacles[{i}] = {o}: {an}'s critical point {c} starts {dist:.3f} m "
+                                        f"from it, inside h_min = {p.h_min:g} m (move the obstacle or the agent)")
+
+
 @dataclass
 class Built:
     scenario: Scenario
@@ -243,6 +358,11 @@ class Built:
     @property
     def leash(self) -> Leash | None:
         return self.simulator.controller.leash
+
+    @property
+    def safety(self) -> SafetyQP | None:
+        c = self.simulator.controller
+        return c if isinstance(c, SafetyQP) else None
 
 
 def build(sc: Scenario) -> Built:
@@ -310,12 +430,42 @@ def build(sc: Scenario) -> Built:
             leash = Leash(plants[sc.leash.head].model, plants[sc.leash.hand].model, sc.leash)
         except ValueError as exc:
             raise ScenarioError(f"[leash]: {exc}") from None
-    sim = Simulator(plants, PerAgent(laws, leash=leash), opts)
+    ctrl = PerAgent(laws, leash=leash)
+    if sc.safety is not None:
+        ctrl = _safety_controller(sc, plants, laws, controllers, leash)
+    sim = Simulator(plants, ctrl, opts)
     try:
         states = {an: sim.initial_state(an, d, x0) for an, (d, x0) in initial.items()}
     except ValueError as exc:
         raise ScenarioError(str(exc)) from None
+    if sc.safety is not None:
+        _check_safety_start(sc, sim, states)
     return Built(sc, sim, states, plants, controllers)
+
+
+def _safety_controller(sc: Scenario, plants: dict, laws: dict, controllers: dict, leash) -> SafetyQP:
+    """The QP's controlled agent: the leash's head (the dog), or the one HZD agent; the leashed
+    agent: the leash's hand."""
+    p = sc.safety
+    if leash is not None:
+        controlled, leashed = sc.leash.head, sc.leash.hand
+    else:
+        hzd = [a for a in sc.agents if a in controllers]
+        if len(hzd) != 1:
+            raise ScenarioError(f"[safety]: without a [leash] the QP acts on exactly one agent with an hzd controller; "
+                                f"hzd agents: {hzd}")
+        controlled, leashed = hzd[0], None
+        others = [a for a in sc.agents if a != controlled and plants[a].model.info.get("critical_points")]
+        if others and p.human_rows and p.obstacles:
+            raise ScenarioError(f"[safety] human_rows: agent(s) {others} have critical points but no leash: the QP "
+                                "cannot act on them (add a [leash] table, or set human_rows = false)")
+    for a in (controlled, leashed):
+        if a is not None and a not in controllers:
+            raise ScenarioError(f"[safety]: agent '{a}' needs an hzd controller (its Gamma0 + Gamma1 F and A_v "
+                                "enter the QP)")
+    if leashed is not None and leashed not in controllers:
+        leashed = None
+    return SafetyQP(plants, laws, controlled, p, leash, leashed)
 
 
 def _gait(agent: str, spec: AgentSpec, model):

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import argparse
 import json
+
+import numpy as np
 import sys
 import time
 from pathlib import Path
@@ -62,6 +64,14 @@ def main(argv: list[str] | None = None) -> int:
         from .leash import summarize
 
         log.results["leash"] = summarize(log, built.leash.params)
+    if built.safety is not None:
+        q = built.safety
+        log.results["qp"] = q.summary()
+        d = log.channels["safety/min_distance"]
+        log.results["safety"] = {"min_distance": float(np.min(d)) if len(d) else None, "h_min": q.p.h_min,
+                                 "violations": int(np.count_nonzero(d < q.p.h_min)),
+                                 "first_violation": float(log.t[np.argmax(d < q.p.h_min)]) if np.any(d < q.p.h_min)
+                                 else None, "closest": q.closest}
     log.save(out)
     from .plots import plot_overview, plot_walk
 
@@ -90,6 +100,17 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  leash ({part.replace('_', ' ')}): r in [{L['r_min']:.3f}, {L['r_max']:.3f}] m (band {s['leash']['band']}), "
                   f"{L['time_outside_band']:.2f} s outside the band (at most {100 * L['distance_outside_band_max']:.1f} cm), "
                   f"|F| max {L['F_max']:.1f} N, mean {L['F_mean']:.2f} N, mean theta {L['theta_mean_deg']:.2f} deg")
+    if "qp" in s:
+        Q, S = s["qp"], s["safety"]
+        print(f"  qp ({Q['formulation']}): {Q['solves']} solves, {Q['ticks_with_active_row']} ticks with an active row, "
+              f"shortcut {100 * Q['shortcut_share']:.1f} % of ticks, infeasible {Q['infeasible']} "
+              f"(fallbacks {Q['fallback']}), iterations median {Q['iterations_median']:g} max {Q['iterations_max']}, "
+              f"solve median {Q['solve_time_median_us']:.0f} us p99 {Q['solve_time_p99_us']:.0f} us")
+        if S["min_distance"] is not None and S["closest"].get("agent"):
+            c = S["closest"]
+            print(f"  safety: min distance {S['min_distance']:.3f} m (h_min {S['h_min']:g} m), {S['violations']} ticks "
+                  f"violating; closest: {c['agent']} {c['point']} to obstacle {c['obstacle']} {c['obstacle_xy']} at "
+                  f"t = {c['time']:.3f} s")
     for key in ("negative_normal_force", "slipping", "penetration"):
         if s["diagnostics"].get(key):
             print(f"  warning: {key.replace('_', ' ')}: {json.dumps(s['diagnostics'][key])}")

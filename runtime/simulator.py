@@ -63,6 +63,7 @@ class AgentState:
     arming: bool = False  # some of them are not armed yet
     theta: float = 0.0  # phase theta(q) of the current contact set (from the last step)
     timed: list = field(default_factory=list)  # touchdown edges with a designed phase (overdue check)
+    late_since: float | None = None  # time at which the designed touchdown phase (tau = 1) was passed
 
     def rearm(self, plant: Plant, feet_z: np.ndarray, arm_height: float) -> None:
         """On entering a domain: which touchdown guards must arm, and which can be overdue."""
@@ -71,6 +72,7 @@ class AgentState:
         self.arm_idx = [plant.foot_index[f] for e in out if e.guard == "height" for f in e.feet]
         self.arming = bool(self.arm_idx) and not self.armed[self.arm_idx].all()
         self.timed = [e for e in out if e.guard == "height" and e.phase_end is not None and e.phase_start is not None]
+        self.late_since = None
 
 
 @dataclass
@@ -86,7 +88,7 @@ class SimOptions:
     negative_force_tol: float = 1e-6  # N, a stance foot pulling harder than this is reported
     friction_mu: float = 0.6  # friction ratio above which stance feet are reported as slipping
     max_speed: float = 200.0  # |dq| above this stops the run
-    overdue_tau: float = 1.5  # a designed touchdown still missing at this phase (tau) stops the run
+    overdue_time: float = 0.04  # s: a designed touchdown still missing this long after its phase (tau = 1) stops the run
     resample_at_events: bool = True  # re-evaluate the controller right after an event (see Simulator._tick)
     fall_height: dict = field(default_factory=dict)  # agent -> minimum base height
     progress: bool = True
@@ -332,10 +334,14 @@ class Simulator:
             self._report(n, p, st, res, t_end, log)
         for e in st.timed:
             tau = (st.theta - e.phase_start) / (e.phase_end - e.phase_start)
-            if tau > opt.overdue_tau:
-                zs = {f: round(float(res.feet_p[2, p.foot_index[f]]), 4) for f in e.feet}
-                raise Stop(f"t = {t_end:.4f} s: {n}: touchdown of {list(e.feet)} is overdue (phase tau = {tau:.2f} "
-                           f"in domain {st.domain}; foot height {zs} m): the swing foot did not reach the ground")
+            if tau > 1.0:
+                if st.late_since is None:
+                    st.late_since = t_end
+                elif t_end - st.late_since > opt.overdue_time:
+                    zs = {f: round(float(res.feet_p[2, p.foot_index[f]]), 4) for f in e.feet}
+                    raise Stop(f"t = {t_end:.4f} s: {n}: touchdown of {list(e.feet)} is overdue ({1e3 * (t_end - st.late_since):.0f} ms "
+                               f"after its designed phase, tau = {tau:.2f} in domain {st.domain}; foot height {zs} m): "
+                               "the swing foot did not reach the ground")
         if opt.project and drift > opt.drift_tol:
             st.x[...] = p.project(st.domain, st.x, st.anchors)
             log.diagnostics["projections"][n] += 1

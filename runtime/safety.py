@@ -1,0 +1,368 @@
+"""The safety QP of the hierarchy (paper eq. QP_otptimization), solved every control tick with
+PIQP's dense solver; the low level under the dog's HZD controller and the leash baseline.
+
+Decision z = (u^d, F_r, F_theta) (a dog alone: z = u^d); the leash force is F = E (F_r, F_theta)
+with E = [e_r e_theta] (F_z = 0).  With S = [I, -Gamma1^d E] the torque change is
+e = u^d - Gamma^d(x^d, F) = S z - Gamma0^d, and the cost is
+
+    e^T M e + w_F |(F_r, F_theta) - F_b,polar|^2,
+
+    M = I                        formulation "paper": eq. QP_otptimization as written
+    M = A_v^T W A_v + eps I      formulation "output" (default): the change measured by what it
+                                 does to the virtual-constraint outputs, since A_v e is the
+                                 change of their second derivatives; W weights each output
+                                 (swing legs heavy, torso yaw / roll / lateral light), so the
+                                 QP steers with the torso and the leash and keeps the legs on
+                                 their Bezier paths (DESIGN section 7: with M = I the
+                                 minimum-norm change drives the swing legs and the trot breaks).
+
+Constraints (all affine in z, generated: codegen/cbf.py), each optional:
+  * ECBF rows of every (obstacle, critical point): the dog's hips in z; the human's hips in F
+    alone, with u^h = Gamma0^h + Gamma1^h F substituted (the person's torques are never modified);
+  * contact feasibility: the dog's stance feet (f_z >= f_min, |f_x|, |f_y| <= mu / sqrt 2 f_z:
+    the pyramid inside the friction cone mu) and the person's stance foot in F;
+  * bounds: URDF torque limits, |F_r|, |F_theta| <= F_max (the leash force bound).
+Exact shortcut: z_b = (Gamma^d(F_b), F_b) makes the cost 0, so when z_b satisfies every row and
+bound it is the QP's solution and PIQP is not called.  When PIQP fails (infeasible, numerics,
+max iterations) the ECBF rows get one slack each (penalty w_s s^2, s >= 0) and the QP is solved
+again ("slack" fallback); if that fails too, z_b clipped to the bounds is applied ("baseline"
+fallback).  Every fallback is counted and its first times logged; every entry handed to PIQP
+is checked to be finite (bounds are +-inf where there is none: PIQP fails on +-1e20).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import piqp
+
+STATUS = ("shortcut", "solved", "slack", "baseline")  # logged per tick as qp/status = index
+DEFAULT_WEIGHTS = {"velocity": 1.0, "z": 100.0, "pitch": 100.0, "roll": 10.0, "yaw": 1.0, "x": 1.0, "y": 1.0,
+                   "swing": 1e4, "stance": 1.0}
+
+
+@dataclass
+class SafetyParams:
+    """Scenario table [safety] (defaults: README "Safety QP")."""
+
+    qp: bool = True  # false: no QP, the baseline controllers act alone (obstacles are still monitored)
+    formulation: str = "output"  # "output" | "paper" (module docstring)
+    obstacles: list = field(default_factory=list)  # [[x, y], [x, y, radius], [x, y, radius, vx, vy]] (m, m/s)
+    h_min: float = 0.25  # m, safety distance from a critical point to an obstacle's edge
+    lam: float = 5.0  # 1/s, ECBF lambda (TOML key "lambda")
+    omega: float = 5.0  # 1/s, ECBF omega
+    dog_rows: bool = True  # ECBF rows of the controlled agent's critical points
+    human_rows: bool = True  # ECBF rows of the leashed agent's critical points (in F)
+    dog_contact: bool = True  # contact feasibility of the controlled agent's stance feet
+    human_contact: bool = True  # ... of the leashed agent's stance feet (in F)
+    mu: float = 0.5  # friction coefficient of the contact rows (pyramid mu / sqrt 2): 0.1 below the monitored 0.6
+    #                 so that the drift within a held 1 ms tick stays inside the friction cone
+    f_min: float = 2.0  # N, smallest stance normal force at a sample (margin for the drift within a tick)
+    weights: dict = field(default_factory=lambda: dict(DEFAULT_WEIGHTS))  # W per output kind ("output")
+    epsilon: float = 1e-3  # regulariser eps of M ("output"): resolves the null space of A_v
+    leash_weight: float = 1.0  # w_F
+    slack_weight: float = 1e6  # w_s of the slack fallback
+    eps_abs: float = 1e-8  # PIQP tolerances
+    eps_rel: float = 1e-9
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["lambda"] = d.pop("lam")
+        return d
+
+    def obstacle_array(self) -> np.ndarray:
+        """K x 7 (x, y, radius, vx, vy, ax, ay) of codegen/cbf.py: OBSTACLE."""
+        ob = np.zeros((len(self.obstacles), 7))
+        for i, o in enumerate(self.obstacles):
+            ob[i, :len(o)] = o
+        return ob
+
+
+class _Agent:
+    """One agent's generated QP terms: affine_<set> per domain and ecbf_rows, private buffers."""
+
+    def __init__(self, name: str, plant, hzd) -> None:
+        self.name = name
+        self.plant = plant
+        self.hzd = hzd
+        model = plant.model
+        self.model = model
+        self.m = model.m
+        self.points = list(model.info.get("critical_points") or [])
+        self.aff = {}
+        for dom, p in hzd.params.items():
+            self.aff[dom] = model.function("affine_" + p.contact_set, private=True)
+        self.ecbf = model.function("ecbf_rows", private=True) if self.points else None
+        self.limit = hzd.limit
+
+
+class SafetyQP:
+    """The controller of a leashed pair (or a dog alone) with the safety QP as its low level."""
+
+    def __init__(self, plants: dict, laws: dict, controlled: str, params: SafetyParams, leash=None,
+                 leashed: str | None = None) -> None:
+        self.p = params
+        self.laws = laws
+        self.leash = leash
+        self.dog = _Agent(controlled, plants[controlled], laws[controlled])
+        self.human = _Agent(leashed, plants[leashed], laws[leashed]) if leashed else None
+        self.nF = 2 if leash is not None else 0
+        self.m = self.dog.m
+        self.nz = self.m + self.nF
+        self.obstacles = params.obstacle_array()
+        self.ecbf_par = np.array([params.h_min, params.lam, params.omega])
+        if self.dog.ecbf is not None:
+            self.dog.ecbf.inputs[5][...] = self.ecbf_par
+        if self.human is not None and self.human.ecbf is not None:
+            self.human.ecbf.inputs[5][...] = self.ecbf_par
+        self.mu_p = params.mu / np.sqrt(2.0)
+        lim = self.dog.limit
+        F_max = leash.params.F_max if leash is not None else 0.0
+        self.x_l = np.concatenate([-lim, -F_max * np.ones(self.nF)])
+        self.x_u = np.concatenate([lim, F_max * np.ones(self.nF)])
+        self.W = {dom: np.array([self._weight(dom, nm) for nm in self.dog.hzd.output_names(dom)])
+                  for dom in self.dog.hzd.params}
+        self.solver = piqp.DenseSolver()
+        s = self.solver.settings
+        s.verbose = False
+        s.eps_abs, s.eps_rel = params.eps_abs, params.eps_rel
+        self.E = np.zeros((3, 2))
+        self.stats = {"ticks": 0, "solves": 0, "shortcut": 0, "active_ticks": 0, "infeasible": 0, "slack": 0,
+                      "baseline": 0, "iterations": [], "solve_time": [], "first_fallbacks": [], "rows_max": 0,
+                      "slack_used": {}}
+        # per tick, for the log
+        self._status = np.zeros(1)
+        self._active = np.zeros(1)
+        self._min_dist = np.full(1, np.inf)
+        self._h_min_row = np.full(1, np.inf)
+        self._u_change = np.zeros(1)
+        self.channels = {"qp/status": 1, "qp/active_rows": 1, "qp/torque_change": 1, "safety/min_distance": 1}
+        self.values = {"qp/status": self._status, "qp/active_rows": self._active, "qp/torque_change": self._u_change,
+                       "safety/min_distance": self._min_dist}
+        self.closest = {"distance": np.inf}
+        if leash is not None:
+            from .leash import COORDINATES
+
+            for k, name in enumerate(COORDINATES):
+                self.channels[f"leash/{name}"] = 1
+                self.values[f"leash/{name}"] = leash.c[k:k + 1]
+            self.channels["leash/F_b"] = 3
+            self.values["leash/F_b"] = leash.F_b
+
+    def _weight(self, dom: str, name: str) -> float:
+        w = self.p.weights
+        if name in ("velocity", "x", "y", "z", "yaw", "pitch", "roll"):
+            return float(w.get(name, 1.0))
+        if name == "combination":
+            return float(w["stance"])
+        contacts = self.dog.plant.graph.domains[dom].contacts
+        from .outputs import leg_joints
+
+        swing = {self.dog.model.coordinates[j] for f in self.dog.model.feet if f not in contacts
+                 for j in leg_joints(self.dog.model, f)}
+        return float(w["swing"] if name in swing else w["stance"])
+
+    # ------------------------------------------------------------------ one tick
+    def __call__(self, t: float, domains: dict, x: dict):
+        p = self.p
+        d, hu = self.dog, self.human
+        m, nF, nz = self.m, self.nF, self.nz
+        dd = domains[d.name]
+        xd = x[d.name]
+        A, g0, g1 = d.hzd.terms(dd, xd)
+        if self.leash is not None:
+            L = self.leash
+            L.measure(x[L.params.head], x[L.params.hand])
+            L.baseline()
+            E = L.E
+            Fb = L.F_polar.copy()
+            G1E = g1 @ E
+        else:
+            E = self.E
+            Fb = np.zeros(0)
+            G1E = np.zeros((m, 0))
+        zb = np.concatenate([g0 + G1E @ Fb, Fb])
+        rows, lo, kinds = [], [], []  # kinds: per block of rows, its slack weight in the fallback
+        # ---- the dog (controlled agent): contact rows and ECBF rows in z
+        aff = d.aff[dd]
+        ins = aff.inputs
+        ins[0][...] = xd[:d.model.n]
+        ins[1][...] = xd[d.model.n:]
+        aff.eval()
+        lam0, Lam, r, dr, ddr0, Ddr = aff.outputs
+        if p.dog_contact and lam0.size:
+            Lz = np.hstack([Lam[:, :m], Lam[:, m:] @ E]) if nF else Lam[:, :m]
+            self._contact_rows(lam0, Lz, rows, lo, kinds, "dog_contact")
+        mind = np.inf
+        if len(self.obstacles) and d.ecbf is not None:
+            e = d.ecbf
+            e.inputs[0][...] = r
+            e.inputs[1][...] = dr
+            e.inputs[2][...] = ddr0
+            e.inputs[3][...] = Ddr
+            for k, ob in enumerate(self.obstacles):
+                e.inputs[4][...] = ob
+                e.eval()
+                h, _, Ae, be = e.outputs
+                mind = min(mind, self._note_distance(t, d.name, h, ob, k))
+                if p.dog_rows:
+                    rows.append(np.hstack([Ae[:, :m], Ae[:, m:] @ E]) if nF else Ae[:, :m].copy())
+                    lo.append(-be)
+                    kinds.append("ecbf")
+        # ---- the leashed person: rows in F only
+        if hu is not None:
+            dh = domains[hu.name]
+            xh = x[hu.name]
+            gh0, gh1 = hu.hzd.gamma(dh, xh)
+            a = hu.aff[dh]
+            a.inputs[0][...] = xh[:hu.model.n]
+            a.inputs[1][...] = xh[hu.model.n:]
+            a.inputs[2][...] = gh0
+            a.inputs[3][...] = gh1
+            a.eval()
+            hl0, hLam, hr, hdr, hddr0, hDdr = a.outputs
+            mh = hu.m
+            if p.human_contact and hl0.size:
+                self._contact_rows(hl0, np.hstack([np.zeros((hl0.size, m)), hLam[:, mh:] @ E]), rows, lo, kinds,
+                                   "human_contact")
+            if len(self.obstacles) and hu.ecbf is not None:
+                e = hu.ecbf
+                e.inputs[0][...] = hr
+                e.inputs[1][...] = hdr
+                e.inputs[2][...] = hddr0
+                e.inputs[3][...] = hDdr
+                for k, ob in enumerate(self.obstacles):
+                    e.inputs[4][...] = ob
+                    e.eval()
+                    h, _, Ae, be = e.outputs
+                    mind = min(mind, self._note_distance(t, hu.name, h, ob, k))
+                    if p.human_rows:
+                        rows.append(np.hstack([np.zeros((h.size, m)), Ae[:, mh:] @ E]))
+                        lo.append(-be)
+                        kinds.append("ecbf")
+        self._min_dist[0] = mind
+        z, status = self._solve(t, dd, A, g0, G1E, Fb, zb, rows, lo, kinds) if p.qp else (zb, 0)
+        if not p.qp:
+            z = np.clip(zb, self.x_l, self.x_u)
+        self._status[0] = status
+        ud = z[:m]
+        F = E @ z[m:] if nF else np.zeros(3)
+        self._u_change[0] = float(np.linalg.norm(ud - zb[:m] - G1E @ (z[m:] - Fb))) if nF else \
+            float(np.linalg.norm(ud - zb[:m]))
+        us = {d.name: ud}
+        for n, law in self.laws.items():
+            if n != d.name:
+                us[n] = law(domains[n], x[n], F)
+        return us, F
+
+    def _contact_rows(self, lam0, Lz, rows, lo, kinds, kind) -> None:
+        """f_z >= f_min and |f_x|, |f_y| <= mu' f_z per foot, as G z >= lo."""
+        mu = self.mu_p
+        fz, fx, fy = Lz[2::3], Lz[0::3], Lz[1::3]
+        l0z, l0x, l0y = lam0[2::3], lam0[0::3], lam0[1::3]
+        rows.append(np.vstack([fz, mu * fz - fx, mu * fz + fx, mu * fz - fy, mu * fz + fy]))
+        lo.append(np.concatenate([self.p.f_min - l0z, -(mu * l0z - l0x), -(mu * l0z + l0x), -(mu * l0z - l0y),
+                                  -(mu * l0z + l0y)]))
+        kinds.append(kind)
+
+    def _note_distance(self, t: float, agent: str, h: np.ndarray, ob: np.ndarray, k: int) -> float:
+        """Smallest distance (critical point to the obstacle's edge) from the ECBF's h."""
+        R = ob[2]
+        dist = np.sqrt(np.maximum(h + (self.p.h_min + R) ** 2, 0.0)) - R
+        i = int(np.argmin(dist))
+        if dist[i] < self.closest["distance"]:
+            pts = (self.dog if agent == self.dog.name else self.human).points
+            self.closest = {"distance": float(dist[i]), "agent": agent, "point": pts[i], "obstacle": k,
+                            "obstacle_xy": [float(ob[0]), float(ob[1])], "time": float(t)}
+        return float(dist[i])
+
+    # ------------------------------------------------------------------ the QP
+    def _solve(self, t, dd, A, g0, G1E, Fb, zb, rows, lo, kinds):
+        st = self.stats
+        st["ticks"] += 1
+        m, nF, nz = self.m, self.nF, self.nz
+        G = np.vstack(rows) if rows else np.zeros((0, nz))
+        h_l = np.concatenate(lo) if lo else np.zeros(0)
+        st["rows_max"] = max(st["rows_max"], G.shape[0])
+        viol = G @ zb - h_l
+        inside = np.all(zb >= self.x_l) and np.all(zb <= self.x_u)
+        if inside and (viol.size == 0 or viol.min() >= 0.0):
+            st["shortcut"] += 1
+            self._active[0] = 0
+            return zb, 0
+        st["active_ticks"] += 1
+        self._active[0] = int(np.count_nonzero(viol < 0))
+        # cost: e^T M e + w_F |F - F_b|^2,  e = S z - g0
+        if self.p.formulation == "paper":
+            M = np.eye(m)
+        else:
+            W = self.W[dd]
+            M = A.T @ (W[:, None] * A) + self.p.epsilon * np.eye(m)
+        S = np.hstack([np.eye(m), -G1E])
+        P = 2.0 * (S.T @ M @ S)
+        c = -2.0 * (S.T @ (M @ g0))
+        if nF:
+            P[m:, m:] += 2.0 * self.p.leash_weight * np.eye(nF)
+            c[m:] -= 2.0 * self.p.leash_weight * Fb
+        z, ok = self._piqp(P, c, G, h_l)
+        if ok:
+            return z, 1
+        st["infeasible"] += 1
+        # every row gets a slack s >= 0 with the penalty of its kind (safety first, then the dog's
+        # contacts, then the person's, which the leash force alone often cannot fix)
+        wk = {"ecbf": self.p.slack_weight, "dog_contact": 1e-2 * self.p.slack_weight,
+              "human_contact": 1e-3 * self.p.slack_weight}
+        ws = np.concatenate([np.full(len(r), wk[kd]) for r, kd in zip(rows, kinds)])
+        k = ws.size
+        Ps = np.zeros((nz + k, nz + k))
+        Ps[:nz, :nz] = P
+        Ps[nz:, nz:] = 2.0 * np.diag(ws)
+        cs = np.concatenate([c, np.zeros(k)])
+        Gs = np.hstack([G, np.eye(k)])
+        xl = np.concatenate([self.x_l, np.zeros(k)])
+        xu = np.concatenate([self.x_u, np.full(k, np.inf)])
+        zs, ok = self._piqp(Ps, cs, Gs, h_l, xl, xu)
+        if len(st["first_fallbacks"]) < 20:
+            st["first_fallbacks"].append({"time": float(t), "kind": "slack" if ok else "baseline"})
+        if ok:
+            st["slack"] += 1
+            off = 0
+            for r, kd in zip(rows, kinds):
+                if np.any(zs[nz + off:nz + off + len(r)] > 1e-6):
+                    st["slack_used"][kd] = st["slack_used"].get(kd, 0) + 1
+                off += len(r)
+            return zs[:nz], 2
+        st["baseline"] += 1
+        return np.clip(zb, self.x_l, self.x_u), 3
+
+    def _piqp(self, P, c, G, h_l, x_l=None, x_u=None) -> tuple[np.ndarray, bool]:
+        x_l = self.x_l if x_l is None else x_l
+        x_u = self.x_u if x_u is None else x_u
+        if not (np.all(np.isfinite(P)) and np.all(np.isfinite(c)) and np.all(np.isfinite(G))
+                and np.all(np.isfinite(h_l))):
+            return np.zeros(c.size), False
+        s = self.solver
+        t0 = time.perf_counter()
+        s.setup(np.asfortranarray(P), c, None, None, np.asfortranarray(G), h_l, np.full(h_l.size, np.inf), x_l, x_u)
+        status = s.solve()
+        self.stats["solve_time"].append(time.perf_counter() - t0)
+        self.stats["solves"] += 1
+        r = s.result
+        self.stats["iterations"].append(int(r.info.iter))
+        if status != piqp.PIQP_SOLVED or not np.all(np.isfinite(r.x)):
+            return r.x, False
+        return r.x.copy(), True
+
+    def summary(self) -> dict:
+        st = self.stats
+        it = np.array(st["iterations"]) if st["iterations"] else np.zeros(1)
+        tt = np.array(st["solve_time"]) if st["solve_time"] else np.zeros(1)
+        n = max(st["ticks"], 1)
+        return {"formulation": self.p.formulation, "ticks": st["ticks"], "solves": st["solves"],
+                "ticks_with_active_row": st["active_ticks"], "infeasible": st["infeasible"],
+                "fallback": {"slack": st["slack"], "baseline": st["baseline"]}, "slack_used": st["slack_used"],
+                "first_fallbacks": st["first_fallbacks"],
+                "iterations_median": float(np.median(it)), "iterations_max": int(it.max()),
+                "solve_time_median_us": float(1e6 * np.median(tt)), "solve_time_p99_us": float(1e6 * np.percentile(tt, 99)),
+                "shortcut_share": st["shortcut"] / n, "rows_max": st["rows_max"]}
