@@ -1,10 +1,11 @@
 """`python -m runtime.simulate`: run a scenario, write its log, summary and plot.
 
-    python -m runtime.simulate [--scenario NAME|file.toml] [--duration S] [--out DIR] [--quiet]
+    python -m runtime.simulate [--scenario NAME|file.toml] [--duration S] [--out DIR] [--quiet] [--no-animate]
     python -m runtime.simulate --list
 
 Writes DIR/log.npz (time series), DIR/summary.json (status, events per edge, drift, wall time,
-diagnostics) and DIR/overview.png.  Default DIR: out/<scenario>.
+diagnostics), DIR/overview.png and DIR/animation.html (offline meshcat animation, see
+runtime/animate.py; --no-animate skips it).  Default DIR: out/<scenario>.
 """
 from __future__ import annotations
 
@@ -27,6 +28,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, help="override the scenario's duration (s)")
     ap.add_argument("--out", type=Path, help="output folder (default: out/<scenario>)")
     ap.add_argument("--quiet", action="store_true", help="no progress output")
+    ap.add_argument("--animate", action=argparse.BooleanOptionalAction, default=True,
+                    help="write DIR/animation.html, an offline browser animation of the run (default: on)")
     ap.add_argument("--list", action="store_true", help="list the built-in scenarios and exit")
     args = ap.parse_args(argv)
     if args.list:
@@ -62,6 +65,14 @@ def main(argv: list[str] | None = None) -> int:
     plot = plot_overview(log, out / "overview.png", f"{sc.name}: {sc.description}")
     if built.controllers:
         plot = plot_walk(log, out / "walk.png", f"{sc.name}: {sc.description}")
+    written = [out / "log.npz", out / "summary.json", plot]
+    if args.animate:
+        from .animate import AnimateError, write_animation
+
+        try:
+            written.append(write_animation(out))
+        except AnimateError as exc:
+            print(f"  animate: skipped: {exc}")
     s = log.summary()
     print(f"  status: {s['status']}" + (f" ({s['reason']})" if s["reason"] else ""))
     print(f"  simulated {s['duration']:.3f} s in {s['wall_time']:.2f} s wall "
@@ -77,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     for key in ("negative_normal_force", "slipping", "penetration"):
         if s["diagnostics"].get(key):
             print(f"  warning: {key.replace('_', ' ')}: {json.dumps(s['diagnostics'][key])}")
-    print(f"  wrote {out / 'log.npz'}, {out / 'summary.json'}, {plot}  ({time.perf_counter() - t0:.1f} s)")
+    print(f"  wrote {', '.join(str(w) for w in written)}  ({time.perf_counter() - t0:.1f} s)")
     return 0 if log.status == "ok" else 1
 
 

@@ -39,16 +39,56 @@ Named points: <side>_foot (point foot at the sole), <side>_hip (hip joint centre
 critical point), hand (leash attachment: fixed point on the torso on the left side, 0.25 m
 forward, 0.25 m left of mid-hip, at hip height = 0.93 m when standing; the paper does not
 give it) and torso.
+
+Visual shapes (for the animation, runtime/animate.py; they change no inertial, joint or frame):
+boxes, cylinders and spheres with segment lengths from the same table: trunk box from just below
+the hip joint centres to the shoulders (0.818 H - 0.530 H = 0.50 m), head sphere (radius 0.11 m,
+centre 0.71 m above mid-hip, between chin 0.870 H and crown 1.0 H), thigh cylinder hip to knee,
+shank cylinder knee to ankle (ankle 0.039 H above the sole), foot box (0.152 H long) on the
+sole, a small sphere at the hand point.
 -->
 <robot name="human">
+  <material name="shirt">
+    <color rgba="0.95 0.55 0.1 1"/>
+  </material>
+  <material name="skin">
+    <color rgba="0.87 0.72 0.6 1"/>
+  </material>
+  <material name="trousers">
+    <color rgba="0.45 0.42 0.3 1"/>
+  </material>
+  <material name="shoes">
+    <color rgba="0.15 0.1 0.08 1"/>
+  </material>
   <link name="torso">
+    <visual>
+      <origin xyz="0 0 0.225"/>
+      <geometry>
+        <box size="0.2 0.36 0.55"/>
+      </geometry>
+      <material name="shirt"/>
+    </visual>
+    <visual>
+      <origin xyz="0 0 0.71"/>
+      <geometry>
+        <sphere radius="0.11"/>
+      </geometry>
+      <material name="skin"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 0.3155"/>
       <mass value="50.85"/>
       <inertia ixx="3.70" ixy="0" ixz="0" iyy="3.178" iyz="0" izz="0.66"/>
     </inertial>
   </link>
-  <link name="hand"/>
+  <link name="hand">
+    <visual>
+      <geometry>
+        <sphere radius="0.045"/>
+      </geometry>
+      <material name="skin"/>
+    </visual>
+  </link>
   <joint name="hand_fixed" type="fixed">
     <parent link="torso"/>
     <child link="hand"/>
@@ -75,6 +115,13 @@ give it) and torso.
     <limit effort="150" lower="-0.5" upper="0.5" velocity="12"/>
   </joint>
   <link name="R_thigh">
+    <visual>
+      <origin xyz="0 0 -0.214375"/>
+      <geometry>
+        <cylinder length="0.42875" radius="0.07"/>
+      </geometry>
+      <material name="trousers"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 -0.1856"/>
       <mass value="7.5"/>
@@ -89,6 +136,13 @@ give it) and torso.
     <limit effort="250" lower="-0.35" upper="2.10" velocity="12"/>
   </joint>
   <link name="R_shank">
+    <visual>
+      <origin xyz="0 0 -0.2155"/>
+      <geometry>
+        <cylinder length="0.431" radius="0.05"/>
+      </geometry>
+      <material name="trousers"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 -0.2609"/>
       <mass value="4.575"/>
@@ -102,7 +156,15 @@ give it) and torso.
     <axis xyz="0 1 0"/>
     <limit effort="250" lower="0" upper="2.40" velocity="12"/>
   </joint>
-  <link name="R_foot"/>
+  <link name="R_foot">
+    <visual>
+      <origin xyz="0.075 0 0.035"/>
+      <geometry>
+        <box size="0.266 0.09 0.07"/>
+      </geometry>
+      <material name="shoes"/>
+    </visual>
+  </link>
   <joint name="R_foot_fixed" type="fixed">
     <parent link="R_shank"/>
     <child link="R_foot"/>
@@ -129,6 +191,13 @@ give it) and torso.
     <limit effort="150" lower="-0.5" upper="0.5" velocity="12"/>
   </joint>
   <link name="L_thigh">
+    <visual>
+      <origin xyz="0 0 -0.214375"/>
+      <geometry>
+        <cylinder length="0.42875" radius="0.07"/>
+      </geometry>
+      <material name="trousers"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 -0.1856"/>
       <mass value="7.5"/>
@@ -143,6 +212,13 @@ give it) and torso.
     <limit effort="250" lower="-0.35" upper="2.10" velocity="12"/>
   </joint>
   <link name="L_shank">
+    <visual>
+      <origin xyz="0 0 -0.2155"/>
+      <geometry>
+        <cylinder length="0.431" radius="0.05"/>
+      </geometry>
+      <material name="trousers"/>
+    </visual>
     <inertial>
       <origin xyz="0 0 -0.2609"/>
       <mass value="4.575"/>
@@ -156,7 +232,15 @@ give it) and torso.
     <axis xyz="0 1 0"/>
     <limit effort="250" lower="0" upper="2.40" velocity="12"/>
   </joint>
-  <link name="L_foot"/>
+  <link name="L_foot">
+    <visual>
+      <origin xyz="0.075 0 0.035"/>
+      <geometry>
+        <box size="0.266 0.09 0.07"/>
+      </geometry>
+      <material name="shoes"/>
+    </visual>
+  </link>
   <joint name="L_foot_fixed" type="fixed">
     <parent link="L_shank"/>
     <child link="L_foot"/>
