@@ -68,6 +68,8 @@ class LinkPoses:
 
         self.model = model
         path = REPO / model.info["urdf"]
+        if not path.is_file():
+            raise AnimateError(f"model '{model.name}': its URDF {path} is not there")
         self.urdf = yourdfpy.URDF.load(str(path), load_meshes=False, build_collision_scene_graph=False,
                                        load_collision_meshes=False)
         joints = list(self.urdf.actuated_joint_names)
@@ -255,7 +257,7 @@ def _visual_shape(visual, materials: dict):
         rgba = tuple(m.color.rgba)
     elif m is not None and m.name in materials:
         rgba = materials[m.name]
-    mat = mg.MeshLambertMaterial(color=_hex(rgba), opacity=float(rgba[3]))
+    mat = mg.MeshPhongMaterial(color=_hex(rgba), opacity=float(rgba[3]))
     return geom, mat, origin
 
 
@@ -277,9 +279,9 @@ def build_scene(log: SimulationLog, summary: dict, fps: float = DEFAULT_FPS):
     from meshcat.animation import Animation
 
     ok = np.all(np.isfinite(np.column_stack([a.q for a in log.agents.values()] + [log.t])), axis=1)
-    if not np.any(ok):
+    if len(ok) == 0 or not ok[0]:
         raise AnimateError("the log has no finite state to show")
-    last = int(np.nonzero(ok)[0][-1])
+    last = len(ok) - 1 if np.all(ok) else int(np.argmin(ok)) - 1  # up to the first non-finite tick
     t = log.t[:last + 1]
     idx = frame_indices(t, fps)
     times = t[idx] - t[0]
@@ -341,7 +343,7 @@ def build_scene(log: SimulationLog, summary: dict, fps: float = DEFAULT_FPS):
     lo = np.floor((pts.min(axis=0) - 3.0) * 2) / 2
     hi = np.ceil((pts.max(axis=0) + 3.0) * 2) / 2
     vis["ground/plane"].set_object(mg.Box([hi[0] - lo[0], hi[1] - lo[1], 0.01]),
-                                   mg.MeshLambertMaterial(color=0xd9d9d9))
+                                   mg.MeshBasicMaterial(color=0xdcdcdc))
     vis["ground/plane"].set_transform(_pose(np.eye(3), [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, -0.0051]))
     seg = []
     for x in np.arange(lo[0], hi[0] + 1e-9, 0.5):
@@ -356,9 +358,9 @@ def build_scene(log: SimulationLog, summary: dict, fps: float = DEFAULT_FPS):
         T = _pose(np.eye(3), [o.x, o.y, h / 2]) @ _rot_x(np.pi / 2)
         name = f"obstacles/{o.x:+.3f}_{o.y:+.3f}".replace(".", "p")
         vis[name + "/safety"].set_object(mg.Cylinder(h, o.safety_radius),
-                                         mg.MeshLambertMaterial(color=0xffd633, opacity=0.3))
+                                         mg.MeshPhongMaterial(color=0xffd633, opacity=0.3))
         vis[name + "/safety"].set_transform(T)
-        vis[name + "/core"].set_object(mg.Cylinder(h, max(o.radius, 0.02)), mg.MeshLambertMaterial(color=0x404040))
+        vis[name + "/core"].set_object(mg.Cylinder(h, max(o.radius, 0.02)), mg.MeshPhongMaterial(color=0x404040))
         vis[name + "/core"].set_transform(T)
 
     for c, (n, shp) in enumerate(shapes.items()):
@@ -377,7 +379,7 @@ def build_scene(log: SimulationLog, summary: dict, fps: float = DEFAULT_FPS):
         pa = np.array([models[a].frame_position(fa, log.agents[a].q[k]) for k in idx])
         pb = np.array([models[b].frame_position(fb, log.agents[b].q[k]) for k in idx])
         colours = leash_colour(F_norm[idx], F_max)
-        vis["leash"].set_object(mg.Cylinder(1.0, LEASH_RADIUS), mg.MeshLambertMaterial(color=_hex(colours[0])))
+        vis["leash"].set_object(mg.Cylinder(1.0, LEASH_RADIUS), mg.MeshPhongMaterial(color=_hex(colours[0])))
         leash = (pa, pb, colours)
 
     for f, k in enumerate(idx):
