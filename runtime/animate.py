@@ -270,80 +270,49 @@ def _smooth(x: np.ndarray, n: int) -> np.ndarray:
     return np.stack([np.convolve(pad[:, j], kernel, mode="valid") for j in range(x.shape[1])], axis=1)
 
 
-def build_scene(log: SimulationLog, summary: dict, fps: float = DEFAULT_FPS):
-    """The meshcat Visualizer (recording window) with every object and the animation of the run."""
-    import generated
-
-    meshcat = _meshcat()
-    import meshcat.geometry as mg
-    from meshcat.animation import Animation
-
+def _shown_ticks(log: SimulationLog, fps: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """(tick indices shown, their times from the start, frame rate) up to the first non-finite tick."""
     ok = np.all(np.isfinite(np.column_stack([a.q for a in log.agents.values()] + [log.t])), axis=1)
     if len(ok) == 0 or not ok[0]:
         raise AnimateError("the log has no finite state to show")
-    last = len(ok) - 1 if np.all(ok) else int(np.argmin(ok)) - 1  # up to the first non-finite tick
-    t = log.t[:last + 1]
-    idx = frame_indices(t, fps)
-    times = t[idx] - t[0]
+    last = len(ok) - 1 if np.all(ok) else int(np.argmin(ok)) - 1
+    idx = frame_indices(log.t[:last + 1], fps)
+    times = log.t[idx] - log.t[0]
     rate = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else fps
+    return idx, times, rate
 
-    models = {n: generated.load(a.model) for n, a in log.agents.items()}
-    poses = {n: LinkPoses(m) for n, m in models.items()}
-    obs = obstacles(summary)
-    leashed = [n for n, m in models.items() if m.info.get("leash")]
-    F = log.F[:last + 1]
-    F_norm = np.linalg.norm(np.nan_to_num(F), axis=1)
-    F_max = float(max(np.max(F_norm, initial=0.0), 1.0))
 
-    status = "" if summary.get("status", "ok") == "ok" else f"  [STOPPED: {summary.get('reason', '')}]"
-    lines = [f"{scenario_name(summary) or 'run'}: {t[-1] - t[0]:.2f} s{status}",
-             ", ".join(f"{n} ({a.model})" for n, a in log.agents.items())]
-    if len(leashed) == 2:
-        lines.append(f"leash |F|: green 0 N -> yellow {F_max / 2:.1f} N -> magenta {F_max:.1f} N")
-    if obs:
-        lines.append(f"{len(obs)} obstacle(s): translucent cylinders of the safety radius")
-    vis = meshcat.Visualizer(window=_Recorder("\n".join(lines), float(t[0])))
-    anim = Animation(default_framerate=rate)
+def _link_shapes(poses: LinkPoses) -> dict[str, list]:
+    """Per URDF link with visuals: its (geometry, material, origin) list."""
+    materials = {m.name: tuple(m.color.rgba) for m in poses.urdf.robot.materials if m.color is not None}
+    shapes = {}
+    for link in poses.urdf.robot.links:
+        items = [v for v in (_visual_shape(v, materials) for v in link.visuals) if v is not None]
+        if items:
+            shapes[link.name] = items
+    return shapes
 
-    # link poses and COM per shown frame (COM at every shown frame, traces from the same samples)
-    link_T: dict[str, dict[str, list[np.ndarray]]] = {}
-    com = {}
-    shapes: dict[str, dict[str, list]] = {}
-    for n, a in log.agents.items():
-        P = poses[n]
-        materials = {m.name: tuple(m.color.rgba) for m in P.urdf.robot.materials if m.color is not None}
-        shapes[n] = {}
-        for link in P.urdf.robot.links:
-            s = [v for v in (_visual_shape(vis_, materials) for vis_ in link.visuals) if v is not None]
-            if s:
-                shapes[n][link.name] = s
-        link_T[n] = {k: [] for k in shapes[n]}
-        for k in idx:
-            P.update(a.q[k])
-            for link in shapes[n]:
-                link_T[n][link].append(P.link(link))
-        com[n] = np.array([models[n].center_of_mass(a.q[k]) for k in idx])
 
-    # camera target: smoothed mid-point of the COMs (xy), fixed height
-    mid = np.mean([com[n] for n in com], axis=0)
-    follow = _smooth(mid[:, :2], max(1, int(round(rate))))
-    z_view = float(np.mean(mid[:, 2])) * 0.8
-    spread = max(float(np.max(np.linalg.norm(com[p][:, :2] - com[q_][:, :2], axis=1)))
-                 for p in com for q_ in com)
+def _set_camera(vis, com: dict[str, np.ndarray]) -> None:
+    """A camera behind, beside and above the orbit centre, far enough to frame every agent."""
+    spread = max(float(np.max(np.linalg.norm(a[:, :2] - b[:, :2], axis=1))) for a in com.values() for b in com.values())
     dist = (1.6 + 0.9 * spread) * np.tan(np.radians(37.5)) / np.tan(np.radians(CAMERA_FOV / 2))
     offset = dist * np.array([-0.35, -1.0, 0.45]) / np.linalg.norm([-0.35, -1.0, 0.45])
     camera = vis["/Cameras/default/rotated/<object>"]  # three.js frame: y up, so world (x, y, z) is (x, z, -y)
     camera.set_property("fov", CAMERA_FOV)
     camera.set_property("position", [offset[0], offset[2], -offset[1]])
+
+
+def _set_ground(vis, points: np.ndarray) -> None:
+    """An unlit light-grey plane with a 0.5 m grid, 3 m beyond the xy `points`, instead of meshcat's
+    fixed 10 m grid."""
+    import meshcat.geometry as mg
+
+    lo = np.floor((points.min(axis=0) - 3.0) * 2) / 2
+    hi = np.ceil((points.max(axis=0) + 3.0) * 2) / 2
     vis["/Grid"].set_property("visible", False)
     vis["/Axes"].set_property("visible", False)
-
-    # ground: plane and 0.5 m grid over the run's extent
-    pts = np.vstack([c[:, :2] for c in com.values()] + [np.array([[o.x, o.y] for o in obs]).reshape(-1, 2)])
-    lo = np.floor((pts.min(axis=0) - 3.0) * 2) / 2
-    hi = np.ceil((pts.max(axis=0) + 3.0) * 2) / 2
-    vis["ground/plane"].set_object(mg.Box([hi[0] - lo[0], hi[1] - lo[1], 0.01]),
-                                   mg.MeshBasicMaterial(color=0xdcdcdc))
+    vis["ground/plane"].set_object(mg.Box([hi[0] - lo[0], hi[1] - lo[1], 0.01]), mg.MeshBasicMaterial(color=0xdcdcdc))
     vis["ground/plane"].set_transform(_pose(np.eye(3), [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, -0.0051]))
     seg = []
     for x in np.arange(lo[0], hi[0] + 1e-9, 0.5):
@@ -353,47 +322,94 @@ def build_scene(log: SimulationLog, summary: dict, fps: float = DEFAULT_FPS):
     vis["ground/grid"].set_object(mg.LineSegments(mg.PointsGeometry(np.array(seg, dtype=np.float32).T),
                                                   mg.LineBasicMaterial(color=0x8c8c8c)))
 
-    for o in obs:
-        h = OBSTACLE_HEIGHT
-        T = _pose(np.eye(3), [o.x, o.y, h / 2]) @ _rot_x(np.pi / 2)
-        name = f"obstacles/{o.x:+.3f}_{o.y:+.3f}".replace(".", "p")
-        vis[name + "/safety"].set_object(mg.Cylinder(h, o.safety_radius),
-                                         mg.MeshPhongMaterial(color=0xffd633, opacity=0.3))
-        vis[name + "/safety"].set_transform(T)
-        vis[name + "/core"].set_object(mg.Cylinder(h, max(o.radius, 0.02)), mg.MeshPhongMaterial(color=0x404040))
-        vis[name + "/core"].set_transform(T)
 
+def _set_obstacles(vis, obs: list[Obstacle]) -> None:
+    """Per obstacle: a translucent cylinder of the safety radius around a dark core of its radius."""
+    import meshcat.geometry as mg
+
+    for i, o in enumerate(obs):
+        T = _pose(np.eye(3), [o.x, o.y, OBSTACLE_HEIGHT / 2]) @ _rot_x(np.pi / 2)
+        vis[f"obstacles/{i}/safety"].set_object(mg.Cylinder(OBSTACLE_HEIGHT, o.safety_radius),
+                                                mg.MeshPhongMaterial(color=0xffd633, opacity=0.3))
+        vis[f"obstacles/{i}/safety"].set_transform(T)
+        vis[f"obstacles/{i}/core"].set_object(mg.Cylinder(OBSTACLE_HEIGHT, max(o.radius, 0.02)),
+                                              mg.MeshPhongMaterial(color=0x404040))
+        vis[f"obstacles/{i}/core"].set_transform(T)
+
+
+def _caption(log: SimulationLog, summary: dict, duration: float, leash_max: float | None, n_obstacles: int) -> str:
+    status = "" if summary.get("status", "ok") == "ok" else f"  [STOPPED: {summary.get('reason', '')}]"
+    lines = [f"{scenario_name(summary) or 'run'}: {duration:.2f} s{status}",
+             ", ".join(f"{n} ({a.model})" for n, a in log.agents.items())]
+    if leash_max is not None:
+        lines.append(f"leash |F|: green 0 N -> yellow {leash_max / 2:.1f} N -> magenta {leash_max:.1f} N")
+    if n_obstacles:
+        lines.append(f"{n_obstacles} obstacle(s): translucent cylinders of the safety radius")
+    return "\n".join(lines)
+
+
+def build_scene(log: SimulationLog, summary: dict, fps: float = DEFAULT_FPS):
+    """The meshcat Visualizer (recording window) with every object and the animation of the run:
+    agents' visuals (paths /meshcat/<agent>/<link>/<i>), COM traces, leash, obstacles, ground."""
+    import generated
+
+    meshcat = _meshcat()
+    import meshcat.geometry as mg
+    from meshcat.animation import Animation
+
+    idx, times, rate = _shown_ticks(log, fps)
+    models = {n: generated.load(a.model) for n, a in log.agents.items()}
+    obs = obstacles(summary)
+    leashed = [n for n, m in models.items() if m.info.get("leash")]
+    F_norm = np.linalg.norm(np.nan_to_num(log.F[idx]), axis=1)
+    F_max = float(max(np.max(F_norm, initial=0.0), 1.0)) if len(leashed) == 2 else None
+    vis = meshcat.Visualizer(window=_Recorder(_caption(log, summary, float(times[-1]), F_max, len(obs)),
+                                              float(log.t[0])))
+
+    # link poses (4 x 4, per shown tick) and COM of every agent
+    shapes, link_T, com = {}, {}, {}
+    for n, a in log.agents.items():
+        poses = LinkPoses(models[n])
+        shapes[n] = _link_shapes(poses)
+        link_T[n] = {link: [] for link in shapes[n]}
+        for k in idx:
+            poses.update(a.q[k])
+            for link in shapes[n]:
+                link_T[n][link].append(poses.link(link))
+        com[n] = np.array([models[n].center_of_mass(a.q[k]) for k in idx])
+
+    _set_camera(vis, com)
+    _set_ground(vis, np.vstack([c[:, :2] for c in com.values()] + [np.array([[o.x, o.y] for o in obs]).reshape(-1, 2)]))
+    _set_obstacles(vis, obs)
     for c, (n, shp) in enumerate(shapes.items()):
         for link, items in shp.items():
             for i, (geom, mat, origin) in enumerate(items):
                 vis[f"{n}/{link}/{i}"].set_object(geom, mat)
                 vis[f"{n}/{link}/{i}"].set_transform(origin)
-        trace = com[n].astype(np.float32).T
-        vis[f"{n}/com_trace"].set_object(mg.Line(mg.PointsGeometry(trace),
+        vis[f"{n}/com_trace"].set_object(mg.Line(mg.PointsGeometry(com[n].astype(np.float32).T),
                                                  mg.LineBasicMaterial(color=COM_COLOURS[c % len(COM_COLOURS)])))
-
-    leash = None
-    if len(leashed) == 2:
+    if F_max is not None:  # a unit cylinder along y, scaled to the hand-head distance on the timeline
         a, b = leashed
-        fa, fb = models[a].info["leash"]["frame"], models[b].info["leash"]["frame"]
-        pa = np.array([models[a].frame_position(fa, log.agents[a].q[k]) for k in idx])
-        pb = np.array([models[b].frame_position(fb, log.agents[b].q[k]) for k in idx])
-        colours = leash_colour(F_norm[idx], F_max)
+        ends = [np.array([models[n].frame_position(models[n].info["leash"]["frame"], log.agents[n].q[k]) for k in idx])
+                for n in (a, b)]
+        colours = leash_colour(F_norm, F_max)
         vis["leash"].set_object(mg.Cylinder(1.0, LEASH_RADIUS), mg.MeshPhongMaterial(color=_hex(colours[0])))
-        leash = (pa, pb, colours)
 
-    for f, k in enumerate(idx):
+    # the timeline; the scene root moves by minus the smoothed COM mid-point (the camera follows)
+    mid = np.mean(list(com.values()), axis=0)
+    follow = _smooth(mid[:, :2], max(1, int(round(rate))))
+    z_view = 0.8 * float(np.mean(mid[:, 2]))
+    anim = Animation(default_framerate=rate)
+    for f in range(len(idx)):
         frame = anim.at_frame(vis, float(times[f] * rate))
         frame["/meshcat"].set_transform(_pose(np.eye(3), [-follow[f, 0], -follow[f, 1], -z_view]))
         for n in shapes:
             for link in shapes[n]:
                 frame[f"{n}/{link}"].set_transform(link_T[n][link][f])
-        if leash is not None:
-            pa, pb, colours = leash
-            d = pa[f] - pb[f]
-            length = float(np.linalg.norm(d))
-            frame["leash"].set_transform(_pose(_rotation_y_to(d), (pa[f] + pb[f]) / 2))
-            frame["leash"].set_property("scale", "vector3", [1.0, max(length, 1e-6), 1.0])
+        if F_max is not None:
+            d = ends[0][f] - ends[1][f]
+            frame["leash"].set_transform(_pose(_rotation_y_to(d), (ends[0][f] + ends[1][f]) / 2))
+            frame["leash"].set_property("scale", "vector3", [1.0, max(float(np.linalg.norm(d)), 1e-6), 1.0])
             frame["leash/<object>"].set_property("material.color", "color", [float(v) for v in colours[f]])
     vis.set_animation(anim, play=True, repetitions=float("inf"))
     return vis
@@ -436,7 +452,8 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("run_dir", metavar="RUN_DIR", type=Path, help="a folder written by python -m runtime.simulate")
     ap.add_argument("--out", type=Path, help="HTML file to write (default: RUN_DIR/animation.html)")
-    ap.add_argument("--fps", type=float, default=DEFAULT_FPS, help=f"animation frames per second (default {DEFAULT_FPS:g})")
+    ap.add_argument("--fps", type=float, default=DEFAULT_FPS,
+                    help=f"animation frames per second (default {DEFAULT_FPS:g})")
     args = ap.parse_args(argv)
     if not args.fps > 0:
         print("animate: error: --fps must be positive", file=sys.stderr)

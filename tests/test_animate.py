@@ -218,17 +218,18 @@ def test_simulate_animates_by_default_and_not_with_no_animate(tmp_path):
 CHROMIUM = shutil.which("chromium")
 IN_CI = bool(os.environ.get("CI"))
 needs_chromium = pytest.mark.skipif(CHROMIUM is None and not IN_CI,
-                                    reason="Debian's chromium is not installed (apt-get install chromium; .ci/run does)")
+                                    reason="Debian's chromium is not installed (apt-get install chromium; "
+                                           ".ci/run does)")
 
 
 def screenshot(page, png, profile) -> None:
     """Render `page` in headless Chromium (software WebGL, no network) into an 800 x 600 PNG."""
     assert CHROMIUM, "chromium is missing in CI: .ci/run must install it"
-    res = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
-                          "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-                          "--disable-sync", "--no-first-run", f"--user-data-dir={profile}",
-                          "--virtual-time-budget=5000", "--window-size=800,600", f"--screenshot={png}",
-                          page.resolve().as_uri()], capture_output=True, text=True, timeout=120)
+    flags = ["--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--disable-gpu",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run",
+             f"--user-data-dir={profile}", "--virtual-time-budget=5000", "--window-size=800,600"]
+    res = subprocess.run([CHROMIUM, *flags, f"--screenshot={png}", page.resolve().as_uri()],
+                         capture_output=True, text=True, timeout=120)
     assert png.exists(), f"chromium wrote no screenshot (exit {res.returncode}): {res.stderr[-2000:]}"
 
 
