@@ -8,7 +8,8 @@ docs/gait_format.md).
   points and on the Hermite-cubic interpolant between them, and the Bezier fit q*(tau) of every
   coordinate (alpha_q, n x (M+1)), with b(0) = q+ and b(1) = q- exactly, so that any output
   y = H0 q - H0 b(tau) vanishes on the orbit up to the reported fit error (hzd_output_design.md
-  sections 1.2, 1.10, 2); likewise dq*(tau) (alpha_dq), the phase rate dtheta/dt (alpha_dtheta,
+  sections 1.2, 1.10, 2); likewise the feet heights z_f(q*(tau)) (alpha_feet_z, task-space swing
+  outputs), dq*(tau) (alpha_dq), the phase rate dtheta/dt (alpha_dtheta,
   for a relative-degree-1 velocity output) and the designed torques u*(tau) (alpha_u, feed-forward).
 """
 from __future__ import annotations
@@ -127,6 +128,20 @@ def fit_domain(model: GaitModel, dom: dict, degree: int, dense: int = 10) -> dic
         ends_q.append([dom["q"][:, j], d1, d2][:END_ORDER + 1])
         ends_th.append([np.array([dth[j]]), np.array([ddth[j] / tdot])])
     alpha_q = bezier.fit(taud, qd, degree, dvalues=dqd / taudot, dweight=DWEIGHT, ends=tuple(ends_q))
+    # feet heights z_f(q*(tau)) (task-space swing outputs, codegen/virtual_constraints.py: H1): the same
+    # end-exact Hermite-type fit; at the ends z' = J_z q*', z'' = J_z q*'' + (dJ_z/dq q*') q*'
+    Pd, Jd, _ = model.feet.map(qd.shape[1])(qd, dqd)
+    nf = len(model.foot_frames)
+    Pd = np.array(Pd).reshape(3, nf, -1, order="F")
+    zd = Pd[2]
+    Jz = np.array(Jd)[2::3].reshape(nf, model.n, -1, order="F")
+    dzd = np.einsum("fnp,np->fp", Jz, dqd)
+    ends_z = []
+    for j, e in zip((0, -1), ends_q):
+        Pe, Je, Ae = model.feet(e[0], e[1])
+        Jze = np.array(Je)[2::3]
+        ends_z.append([np.array(Pe)[2], Jze @ e[1], Jze @ e[2] + np.array(Ae)[2]])
+    alpha_fz = bezier.fit(taud, zd, degree, dvalues=dzd / taudot, dweight=DWEIGHT, ends=tuple(ends_z))
     alpha_dq = bezier.fit(taud, dqd, degree)
     # phase rate (value and slope exact at the ends) and torques (values exact at the ends):
     # least squares on the collocation points (u is not a state; no cubic)
@@ -147,4 +162,6 @@ def fit_domain(model: GaitModel, dom: dict, degree: int, dense: int = 10) -> dic
         fit_error_u=np.abs(bezier.evaluate(alpha_u, tau) - dom["u"]).max(axis=1),
         fit_error_q_nodes=err_q_nodes, fit_error_q_dense=err_q_dense, fit_error_dq_dense=err_dq_dense,
         fit_error_dq_chain=err_dq_chain,
+        alpha_feet_z=alpha_fz, fit_error_feet_z=np.abs(bezier.evaluate(alpha_fz, taud) - zd).max(axis=1),
+        fit_error_feet_dz_chain=np.abs(bezier.derivative(alpha_fz, taud) * taudot - dzd).max(axis=1),
     )

@@ -165,6 +165,8 @@ def gait_data(cfg: GaitConfig, model: GaitModel, col: Collocation, w: np.ndarray
                       "min_dtheta": fit["min_dtheta"]},
             "bezier": {"degree": fit["degree"], "alpha_q": fit["alpha_q"], "alpha_dq": fit["alpha_dq"],
                        "alpha_dtheta": fit["alpha_dtheta"], "alpha_u": fit["alpha_u"],
+                       "alpha_feet_z": fit["alpha_feet_z"], "fit_error_feet_z": fit["fit_error_feet_z"],
+                       "fit_error_feet_dz_chain": fit["fit_error_feet_dz_chain"],
                        "fit_error_dtheta": fit["fit_error_dtheta"], "fit_error_u": fit["fit_error_u"],
                        "fit_error_q": fit["fit_error_q_dense"], "fit_error_q_nodes": fit["fit_error_q_nodes"],
                        "fit_error_dq": fit["fit_error_dq_dense"], "fit_error_dq_chain": fit["fit_error_dq_chain"],

@@ -9,7 +9,11 @@ Per contact set v, with the state-based phase (codegen/gait_phase.py)
 the outputs are
 
     y1 = dtheta/dt - b_v(tau)                 relative degree 1 (phase-rate / speed regulation)
-    y2 = H0 q - alpha b(tau)                  relative degree 2 (Bezier b of degree M)
+    y2 = H0 q + H1 z_feet(q) - alpha b(tau)   relative degree 2 (Bezier b of degree M)
+
+where z_feet(q) are the heights of the feet (world z): rows of H1 put a swing foot's height in
+task space among the outputs (so that the foot lands whatever the torso does), rows of H0 are
+linear in the coordinates; H1 = 0 gives the purely joint-space outputs of the paper.
 
 and, since the constrained dynamics are affine in (u, F) (ddq = ddq_0 + Phi (B u + s J_l^T F),
 Phi the projected inverse of D on the contact constraints, symmetric),
@@ -23,7 +27,7 @@ this is exactly the paper's eq. HZD_controllers; on the orbit (y = dy = 0, A u* 
 returns the designed torques u*, so the over-actuated domains (four or three feet on the
 ground) reproduce the designed contact forces and hence the designed force-based liftoffs.
 
-H0, the Bezier coefficients alpha and b_v, theta_plus / theta_minus and the gains are inputs of
+H0, H1, the Bezier coefficients alpha and b_v, theta_plus / theta_minus and the gains are inputs of
 the generated function, so a new gait or a new output design needs no recompile.  A = L Phi B
 is built from Phi L^T (one constrained solve per output, no n x n inverse).
 """
@@ -41,20 +45,26 @@ PHASE_DEFINITION = ("theta(q) = cos(q_yaw) (q_x - xs) + sin(q_yaw) (q_y - ys), (
 
 def bezier(alpha: ca.SX, tau: ca.SX, M: int) -> tuple[ca.SX, ca.SX, ca.SX]:
     """b(tau), db/dtau, d2b/dtau2 for coefficients alpha (rows x (M+1)) on [0, 1], continued
-    outside by the second-order Taylor polynomial at the nearest end, so that b is C2 in tau:
-    the controller (which uses b'') stays continuous when a domain starts a little before
-    tau = 0 or runs past tau = 1 (late touchdown), and the return map stays smooth."""
+    outside the interval:
+      * before tau = 0 (a domain entered a little early) by the second-order Taylor polynomial
+        at 0, so that b is C2 there;
+      * after tau = 1 (a late touchdown) by the tangent line at 1 (C1: b'' drops to 0).  The C2
+        continuation turned a landing foot back up: its height decelerates into the touchdown
+        (d2z/dtau2 > 0, dz/dtau < 0 small), so the parabola rises again within a few per cent of
+        the domain (a 20 ms trot domain: 1.6 ms) and the foot hovered until the overdue stop.
+        The tangent keeps every output moving as it did at the designed touchdown, so a late
+        foot keeps descending at its touchdown speed.  On the orbit the touchdown is at tau = 1
+        exactly, so the designed orbit and its return map are unchanged; off it the controller
+        is C1 in the state (the return map stays differentiable)."""
     b, db, ddb = _bezier_inside(alpha, tau, M)
-    ends = []
-    for t0 in (0.0, 1.0):
-        e = _bezier_inside(alpha, ca.SX(t0), M)
-        ends.append(e)
-    (b0, d0, dd0), (b1, d1, dd1) = ends
+    b0, d0, dd0 = _bezier_inside(alpha, ca.SX(0.0), M)
+    b1, d1, _ = _bezier_inside(alpha, ca.SX(1.0), M)
     after, before = tau > 1, tau < 0
     s1, s0 = tau - 1, tau
-    b = ca.if_else(after, b1 + d1 * s1 + 0.5 * dd1 * s1 ** 2, ca.if_else(before, b0 + d0 * s0 + 0.5 * dd0 * s0 ** 2, b))
-    db = ca.if_else(after, d1 + dd1 * s1, ca.if_else(before, d0 + dd0 * s0, db))
-    ddb = ca.if_else(after, dd1, ca.if_else(before, dd0, ddb))
+    zero = ca.SX.zeros(alpha.shape[0])
+    b = ca.if_else(after, b1 + d1 * s1, ca.if_else(before, b0 + d0 * s0 + 0.5 * dd0 * s0 ** 2, b))
+    db = ca.if_else(after, d1, ca.if_else(before, d0 + dd0 * s0, db))
+    ddb = ca.if_else(after, zero, ca.if_else(before, dd0, ddb))
     return b, db, ddb
 
 
@@ -87,6 +97,7 @@ def controller_function(
     n_holonomic: int,
     M: int,
     velocity_output: bool = True,
+    feet_points: list[PointFrame] | None = None,
 ) -> ca.Function:
     """The generated `control_<set>` function (see the module docstring).  Without the velocity
     output (underactuated point-foot stance, where dtheta/dt is set by the zero dynamics) the
@@ -95,6 +106,12 @@ def controller_function(
     q, dq = m.q, m.dq
     ny = int(velocity_output) + n_holonomic
     H0 = ca.SX.sym("H0", n_holonomic, n)
+    feet_points = feet_points or []
+    nf = len(feet_points)
+    H1 = ca.SX.sym("H1", n_holonomic, nf)
+    zf = ca.vertcat(*[m.point_position(f)[2] for f in feet_points]) if nf else ca.SX(0, 1)
+    Jz = ca.vertcat(*[m.point_jacobian(f)[2, :] for f in feet_points]) if nf else ca.SX(0, n)
+    az = ca.vertcat(*[m.point_dJdq(f)[2] for f in feet_points]) if nf else ca.SX(0, 1)
     alpha = ca.SX.sym("alpha", n_holonomic, M + 1)
     alpha_v = ca.SX.sym("alpha_v", 1, M + 1)
     lim = ca.SX.sym("theta_limits", 2)  # theta_plus, theta_minus
@@ -110,13 +127,13 @@ def controller_function(
     b, db, ddb = bezier(alpha, tau, M)
     bv, dbv, _ = bezier(alpha_v, tau, M)
     y1 = dtheta - bv[0]
-    y2 = H0 @ q - b
-    dy2 = H0 @ dq - db * dtau
+    y2 = H0 @ q + H1 @ zf - b
+    dy2 = H0 @ dq + H1 @ (Jz @ dq) - db * dtau
     # rows of L (outputs' second / first derivative = L ddq + c)
     L1 = J_th
     c1 = dJ_th - dbv[0] * dtau
-    L2 = H0 - db @ (J_th / span)
-    c2 = -ddb * dtau ** 2 - db * (dJ_th / span)
+    L2 = H0 + H1 @ Jz - db @ (J_th / span)
+    c2 = H1 @ az - ddb * dtau ** 2 - db * (dJ_th / span)
     L = ca.vertcat(L1, L2) if velocity_output else L2
     c = ca.vertcat(c1, c2) if velocity_output else c2
     # Phi L^T, one constrained solve per output row: D x = L_i^T + J^T lam, J x = 0
@@ -142,7 +159,7 @@ def controller_function(
     sol = _dense_ldl_solve(S, rhs)
     Z = ca.horzcat(*[ca.vertcat(*col) for col in sol])  # ny x 4
     G = ca.horzcat(u_ff, ca.SX.zeros(B.shape[1], 3)) - A.T @ Z
-    ins = [("q", q), ("dq", dq), ("H0", H0), ("alpha", alpha)] + ([("alpha_v", alpha_v)] if velocity_output else []) \
+    ins = [("q", q), ("dq", dq), ("H0", H0)] + ([("H1", H1)] if nf else []) + [("alpha", alpha)] + ([("alpha_v", alpha_v)] if velocity_output else []) \
         + [("alpha_u", alpha_u), ("theta_limits", lim), ("gains", gains)]
     outs = [("tau", tau), ("dtau", dtau), ("y", ca.vertcat(y1, y2) if velocity_output else y2), ("dy", dy2),
             ("A", A), ("b0", b0), ("b1", b1), ("Gamma0", G[:, 0]), ("Gamma1", G[:, 1:4])]

@@ -37,6 +37,7 @@ class GaitDomain:
     alpha_dtheta: np.ndarray  # 1 x (M+1)
     alpha_u: np.ndarray  # m x (M+1)
     max_fit_error_q: float
+    alpha_feet_z: np.ndarray | None = None  # #feet x (M+1): feet heights along q*(tau) (task-space outputs)
 
 
 @dataclass
@@ -88,7 +89,8 @@ def load_gait(name: str) -> Gait:
             d["index"], d["name"], tuple(d["contact"]), float(d["duration"]), np.array(d["t"]), np.array(d["q"]),
             np.array(d["dq"]), np.array(d["u"]), np.array(d["lambda"]), float(ph["theta_plus"]),
             float(ph["theta_minus"]), np.array(ph["tau"]), int(b["degree"]), np.array(b["alpha_q"]),
-            np.array(b["alpha_dtheta"]), np.array(b["alpha_u"]), float(b["max_fit_error_q"])))
+            np.array(b["alpha_dtheta"]), np.array(b["alpha_u"]), float(b["max_fit_error_q"]),
+            np.array(b["alpha_feet_z"]) if "alpha_feet_z" in b else None))
     return Gait(g["name"], g["agent"], g["robot"]["name"], float(g["gait"]["speed"]), float(g["gait"]["period"]),
                 doms, g, path)
 

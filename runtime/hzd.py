@@ -24,6 +24,7 @@ class DomainParams:
     alpha_u: np.ndarray  # m x (M+1): designed torques (null-space feed-forward)
     theta_limits: np.ndarray  # (theta_plus, theta_minus)
     gains: np.ndarray  # (kp, kd, kv)
+    H1: np.ndarray | None = None  # n_h x #feet: rows on the feet heights (task-space outputs); None = 0
 
 
 @dataclass
@@ -47,7 +48,8 @@ class HZDController:
         for dom, p in params.items():
             fn = model.function("control_" + p.contact_set, private=True)
             names = fn.input_names
-            vals = {"H0": p.H0, "alpha": p.alpha, "alpha_v": p.alpha_v, "alpha_u": p.alpha_u,
+            vals = {"H0": p.H0, "H1": p.H1 if p.H1 is not None else np.zeros((p.H0.shape[0], len(model.feet))),
+                    "alpha": p.alpha, "alpha_v": p.alpha_v, "alpha_u": p.alpha_u,
                     "theta_limits": p.theta_limits, "gains": p.gains}
             for k, nm in enumerate(names):
                 if nm in vals and vals[nm] is not None:
@@ -61,6 +63,25 @@ class HZDController:
             self._ig0, self._ig1 = fn.output_names.index("Gamma0"), fn.output_names.index("Gamma1")
             self._iA = fn.output_names.index("A")
         self._u = np.zeros(self.m)
+        # heading reference: the Bezier rows of the yaw output are shifted by psi_ref (a Bezier
+        # curve with every coefficient + c is the curve + c), so the trot walks along psi_ref
+        iyaw = model.coordinate_index("yaw") if "yaw" in model.coordinates else None
+        self._yaw_rows = {}
+        for dom, p in params.items():
+            fn = self._fn[dom]
+            rows = [i for i, r in enumerate(p.H0) if iyaw is not None and r[iyaw] == 1.0 and np.count_nonzero(r) == 1
+                    and (p.H1 is None or not np.any(p.H1[i]))]
+            if rows:
+                self._yaw_rows[dom] = (fn.inputs[fn.input_names.index("alpha")], rows, p.alpha[rows].copy())
+        self.psi_ref = 0.0
+
+    def set_heading(self, psi: float) -> None:
+        """Shift the yaw outputs' reference to psi (rad; 0 = the gait's own heading)."""
+        if psi == self.psi_ref:
+            return
+        self.psi_ref = psi
+        for buf, rows, a0 in self._yaw_rows.values():
+            buf[rows, :] = a0 + psi
 
     def terms(self, domain: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(A_v, Gamma0, Gamma1) views at x (valid until the next call for this domain)."""
@@ -72,14 +93,20 @@ class HZDController:
         return o[self._iA], o[self._ig0], o[self._ig1]
 
     def output_names(self, domain: str) -> list[str]:
-        """One name per output row of the domain: 'velocity' (y1) and, per row of H0, its
-        coordinate (a unit row) or 'combination'."""
+        """One name per output row of the domain: 'velocity' (y1) and, per holonomic row, its
+        coordinate (a unit row of H0), '<foot>_z' (a unit row of H1: a foot's height) or 'combination'."""
         p = self.params[domain]
         names = ["velocity"] if p.alpha_v is not None else []
-        for row in p.H0:
-            nz = np.flatnonzero(np.abs(row) > 1e-12)
-            names.append(self.model.coordinates[nz[0]] if len(nz) == 1 and abs(row[nz[0]] - 1) < 1e-12
-                         else "combination")
+        feet = list(self.model.feet)
+        H1 = p.H1 if p.H1 is not None else np.zeros((p.H0.shape[0], len(feet)))
+        for row, row1 in zip(p.H0, H1):
+            nz, nz1 = np.flatnonzero(np.abs(row) > 1e-12), np.flatnonzero(np.abs(row1) > 1e-12)
+            if len(nz) == 1 and not len(nz1) and abs(row[nz[0]] - 1) < 1e-12:
+                names.append(self.model.coordinates[nz[0]])
+            elif len(nz1) == 1 and not len(nz) and abs(row1[nz1[0]] - 1) < 1e-12:
+                names.append(f"{feet[nz1[0]]}_z")
+            else:
+                names.append("combination")
         return names
 
     def evaluate(self, domain: str, x: np.ndarray) -> dict[str, np.ndarray]:

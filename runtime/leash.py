@@ -101,6 +101,10 @@ class Leash:
         self._base.eval()
         return self.F_b
 
+    def set_heading(self, psi: float, dpsi: float = 0.0) -> None:
+        """Measure theta from the reference heading psi (rate dpsi)."""
+        self._geo_in[4][...] = (psi, dpsi)
+
     def set_kappa_scale(self, s: float) -> None:
         self.params.kappa_scale = float(s)
         self._base.inputs[2][...] = self.params.kappa

@@ -4,7 +4,11 @@ sections 1.2, 2.2, 2.3) and the per-domain controller parameters built from a st
 Per domain the holonomic outputs are rows of H0 (linear in q, y2 = H0 q - H0 q*(tau)):
   * the agent's base rows (dog: z, yaw, pitch, roll; human: pitch, roll only, so that the
     controller is heading-free and the human is "stable modulo yaw"),
-  * every joint of every swing leg (joints that move a foot that is not on the ground),
+  * every joint of every swing leg (joints that move a foot that is not on the ground); with
+    `swing_height`, each foot that lands at the end of the domain has its height in task space
+    among the outputs (a row of H1: y = H0 q + H1 z_feet(q) - b(tau)) in place of one of its
+    leg's joints (the one that keeps sigma_min(A_v) largest), so that the landing foot reaches
+    the ground whatever the torso does (issue 10: a trot that survives being corrected),
   * the remaining rows picked greedily among the stance-leg joints and the means of like joints
     across stance legs, each time the candidate that maximises the smallest singular value of
     the decoupling matrix A_v over the domain's collocation points.
@@ -13,6 +17,7 @@ the Bezier fit error), so any full-rank choice is admissible; `output_design.py`
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +27,7 @@ from .hzd import DomainParams, HZDController
 
 BASE_ROWS = {"dog": ["z", "yaw", "pitch", "roll"], "human": ["pitch", "roll"]}
 DEFAULT_GAINS = (2500.0, 100.0, 50.0)  # kp, kd (omega_n = 50 rad/s, zeta = 1), kv
+SWING_HEIGHT = {"dog": True, "human": False}  # task-space swing-foot heights among the default outputs
 
 
 def leg_joints(model, foot: str) -> list[int]:
@@ -37,6 +43,7 @@ class Selection:
     rows: list[str]  # human-readable row names
     H0: np.ndarray
     min_sigma: float  # smallest singular value of A along the domain's nodes
+    H1: np.ndarray | None = None  # rows on the feet heights (None: joint-space outputs only)
 
 
 def _row(idx: list[int], n: int) -> np.ndarray:
@@ -45,14 +52,21 @@ def _row(idx: list[int], n: int) -> np.ndarray:
     return r
 
 
-def domain_params(model, gd: GaitDomain, H0: np.ndarray, gains=DEFAULT_GAINS) -> DomainParams:
+def domain_params(model, gd: GaitDomain, H0: np.ndarray, gains=DEFAULT_GAINS,
+                  H1: np.ndarray | None = None) -> DomainParams:
     info = model.info["control"]["contact_sets"][_cset(model, gd.contact)]
     M = model.info["control"]["bezier_degree"]
-    aq = elevate(gd.alpha_q, M)
+    H0 = np.asarray(H0, float)
+    alpha = H0 @ elevate(gd.alpha_q, M)
+    if H1 is not None and np.any(H1):
+        if gd.alpha_feet_z is None:
+            raise ValueError(f"{model.name} domain {gd.name}: task-space foot outputs need the gait's alpha_feet_z "
+                             "(regenerate the gait with `make gaits`)")
+        alpha = alpha + H1 @ elevate(gd.alpha_feet_z, M)
     return DomainParams(
-        _cset(model, gd.contact), np.asarray(H0, float), H0 @ aq,
+        _cset(model, gd.contact), H0, alpha,
         elevate(gd.alpha_dtheta, M) if info["velocity_output"] else None, elevate(gd.alpha_u, M),
-        np.array([gd.theta_plus, gd.theta_minus]), np.asarray(gains, float))
+        np.array([gd.theta_plus, gd.theta_minus]), np.asarray(gains, float), None if H1 is None else np.asarray(H1, float))
 
 
 def _cset(model, contact) -> str:
@@ -65,26 +79,44 @@ def sigma_min(ctl: HZDController, domain: str, gd: GaitDomain) -> float:
                      for q, dq in zip(gd.q, gd.dq)))
 
 
-def sigma_along(model, gd: GaitDomain, H0: np.ndarray) -> float:
-    """sigma_min for the outputs H0 (a controller of this one domain)."""
-    return sigma_min(HZDController(model, {"d": domain_params(model, gd, H0)}, saturate=False), "d", gd)
+def sigma_along(model, gd: GaitDomain, H0: np.ndarray, H1: np.ndarray | None = None) -> float:
+    """sigma_min for the outputs (H0, H1) (a controller of this one domain)."""
+    return sigma_min(HZDController(model, {"d": domain_params(model, gd, H0, H1=H1)}, saturate=False), "d", gd)
 
 
-def select_outputs(model, gd: GaitDomain, base_rows: list[str]) -> Selection:
+def select_outputs(model, gd: GaitDomain, base_rows: list[str], landing: tuple[str, ...] = (),
+                   replace: dict[str, int] | None = None) -> Selection:
+    """Outputs of one domain (module docstring); `landing`: feet whose height replaces one of their
+    leg's joints (`replace`: foot -> index of that joint in its leg, default: the best by sigma_min)."""
+    if landing and replace is None:
+        best = None
+        for combo in itertools.product(*[range(len(leg_joints(model, f))) for f in landing]):
+            sel = select_outputs(model, gd, base_rows, landing, dict(zip(landing, combo)))
+            if best is None or sel.min_sigma > best.min_sigma:
+                best = sel
+        return best
     n = model.n
+    feet = list(model.feet)
     info = model.info["control"]["contact_sets"][_cset(model, gd.contact)]
     nh = info["holonomic_outputs"]
-    rows, names = [], []
+    rows, task, names = [], [], []  # task: per row, the foot whose height it is (None: a row of H0)
     for b in base_rows:
         rows.append(np.eye(n)[model.coordinate_index(b)])
+        task.append(None)
         names.append(b)
     stance_legs = {f: leg_joints(model, f) for f in gd.contact}
     for f in model.feet:
         if f in gd.contact:
             continue
-        for j in leg_joints(model, f):
-            rows.append(np.eye(n)[j])
-            names.append(model.coordinates[j])
+        for k, j in enumerate(leg_joints(model, f)):
+            if f in landing and replace[f] == k:
+                rows.append(np.zeros(n))
+                task.append(f)
+                names.append(f"{f}_z")
+            else:
+                rows.append(np.eye(n)[j])
+                task.append(None)
+                names.append(model.coordinates[j])
     if len(rows) > nh:
         raise ValueError(f"{model.name} domain {gd.name}: {len(rows)} base + swing rows exceed the {nh} outputs")
     cands: dict[str, np.ndarray] = {}
@@ -95,24 +127,39 @@ def select_outputs(model, gd: GaitDomain, base_rows: list[str]) -> Selection:
         idx = [js[k] for js in stance_legs.values()]
         if len(idx) > 1:
             cands["mean(" + ",".join(model.coordinates[i] for i in idx) + ")"] = _row(idx, n)
+    def H1_of(tk):
+        H1 = np.zeros((len(tk), len(feet)))
+        for i, f in enumerate(tk):
+            if f is not None:
+                H1[i, feet.index(f)] = 1.0
+        return H1 if any(f is not None for f in tk) else None
+
     while len(rows) < nh:
-        best = max(cands, key=lambda c: sigma_along(model, gd, np.array(rows + [cands[c]])))
+        best = max(cands, key=lambda c: sigma_along(model, gd, np.array(rows + [cands[c]]), H1_of(task + [None])))
         rows.append(cands.pop(best))
+        task.append(None)
         names.append(best)
-    H0 = np.array(rows)
-    return Selection(names, H0, sigma_along(model, gd, H0))
+    H0, H1 = np.array(rows), H1_of(task)
+    return Selection(names, H0, sigma_along(model, gd, H0, H1), H1)
 
 
 def gait_controller(model, gait: Gait, H0s: dict[str, np.ndarray] | None = None, gains=DEFAULT_GAINS,
-                    base_rows: list[str] | None = None) -> tuple[HZDController, dict[str, Selection]]:
-    """HZD controller for every domain of the gait (domain names as in Gait.domain_names())."""
+                    base_rows: list[str] | None = None, swing_height: bool | None = None) \
+        -> tuple[HZDController, dict[str, Selection]]:
+    """HZD controller for every domain of the gait (domain names as in Gait.domain_names());
+    `swing_height` (default: SWING_HEIGHT[agent]) puts the swing feet's heights among the outputs."""
     base = base_rows if base_rows is not None else BASE_ROWS[gait.agent]
+    sh = SWING_HEIGHT.get(gait.agent, False) if swing_height is None else swing_height
     params, sels = {}, {}
-    for name, gd in zip(gait.domain_names(), gait.domains):
+    doms = gait.domains
+    for i, (name, gd) in enumerate(zip(gait.domain_names(), doms)):
         if H0s and name in H0s:
             H0 = np.asarray(H0s[name], float)
             sels[name] = Selection([], H0, sigma_along(model, gd, H0))
         else:
-            sels[name] = select_outputs(model, gd, base)
-        params[name] = domain_params(model, gd, sels[name].H0, gains)
+            nxt = doms[(i + 1) % len(doms)].contact
+            landing = tuple(f for f in model.feet if f in nxt and f not in gd.contact) \
+                if sh and gd.alpha_feet_z is not None else ()
+            sels[name] = select_outputs(model, gd, base, landing)
+        params[name] = domain_params(model, gd, sels[name].H0, gains, sels[name].H1)
     return HZDController(model, params), sels

@@ -37,6 +37,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import piqp
 
+from .heading import HeadingCBF, HeadingParams
+
 STATUS = ("shortcut", "solved", "slack", "baseline")  # logged per tick as qp/status = index
 DEFAULT_WEIGHTS = {"velocity": 1.0, "z": 100.0, "pitch": 100.0, "roll": 10.0, "yaw": 1.0, "x": 1.0, "y": 1.0,
                    "swing": 1e4, "stance": 1.0}
@@ -50,8 +52,10 @@ class SafetyParams:
     formulation: str = "output"  # "output" | "paper" (module docstring)
     obstacles: list = field(default_factory=list)  # [[x, y], [x, y, radius], [x, y, radius, vx, vy]] (m, m/s)
     h_min: float = 0.25  # m, safety distance from a critical point to an obstacle's edge
-    lam: float = 5.0  # 1/s, ECBF lambda (TOML key "lambda")
-    omega: float = 5.0  # 1/s, ECBF omega
+    lam: float = 10.0  # 1/s, ECBF lambda of the controlled agent's rows (TOML key "lambda")
+    omega: float = 10.0  # 1/s, ECBF omega
+    human_lambda: float | None = None  # 1/s, ECBF lambda, omega of the leashed agent's rows (None: lam, omega):
+    human_omega: float | None = None  # it is steered through the leash force alone, which needs a longer horizon
     dog_rows: bool = True  # ECBF rows of the controlled agent's critical points
     human_rows: bool = True  # ECBF rows of the leashed agent's critical points (in F)
     dog_contact: bool = True  # contact feasibility of the controlled agent's stance feet
@@ -65,6 +69,7 @@ class SafetyParams:
     slack_weight: float = 1e6  # w_s of the slack fallback
     eps_abs: float = 1e-8  # PIQP tolerances
     eps_rel: float = 1e-9
+    heading: HeadingParams = field(default_factory=HeadingParams)  # the heading layer (runtime/heading.py)
 
     def as_dict(self) -> dict:
         d = asdict(self)
@@ -111,11 +116,12 @@ class SafetyQP:
         self.m = self.dog.m
         self.nz = self.m + self.nF
         self.obstacles = params.obstacle_array()
-        self.ecbf_par = np.array([params.h_min, params.lam, params.omega])
         if self.dog.ecbf is not None:
-            self.dog.ecbf.inputs[5][...] = self.ecbf_par
+            self.dog.ecbf.inputs[5][...] = (params.h_min, params.lam, params.omega)
         if self.human is not None and self.human.ecbf is not None:
-            self.human.ecbf.inputs[5][...] = self.ecbf_par
+            self.human.ecbf.inputs[5][...] = (params.h_min,
+                                              params.lam if params.human_lambda is None else params.human_lambda,
+                                              params.omega if params.human_omega is None else params.human_omega)
         self.mu_p = params.mu / np.sqrt(2.0)
         lim = self.dog.limit
         F_max = leash.params.F_max if leash is not None else 0.0
@@ -141,6 +147,13 @@ class SafetyQP:
         self.values = {"qp/status": self._status, "qp/active_rows": self._active, "qp/torque_change": self._u_change,
                        "safety/min_distance": self._min_dist}
         self.closest = {"distance": np.inf}
+        self.heading = None
+        if params.qp and params.heading.enabled and len(self.obstacles):
+            self.heading = HeadingCBF(params.heading, self.obstacles, params.h_min, self._rho(self.dog),
+                                      self._rho(self.human) if self.human is not None else 0.0)
+            self.channels["safety/psi_ref"] = 1
+            self._psi = np.zeros(1)
+            self.values["safety/psi_ref"] = self._psi
         if leash is not None:
             from .leash import COORDINATES
 
@@ -150,12 +163,26 @@ class SafetyQP:
             self.channels["leash/F_b"] = 3
             self.values["leash/F_b"] = leash.F_b
 
+    @staticmethod
+    def _rho(agent: "_Agent") -> float:
+        """Radius of the disc around the base (xy) that holds the agent's critical points (at the
+        designed start of its gait)."""
+        if not agent.points:
+            return 0.0
+        gait = agent.hzd.gait if hasattr(agent.hzd, "gait") else None
+        q = gait.state(0)[:agent.model.n] if gait is not None else np.zeros(agent.model.n)
+        P = agent.model.function("frame_positions")(q)
+        pts = np.array([P[:2, agent.model.frame_index(c)] for c in agent.points])
+        return float(np.max(np.linalg.norm(pts - q[:2], axis=1)))
+
     def _weight(self, dom: str, name: str) -> float:
         w = self.p.weights
         if name in ("velocity", "x", "y", "z", "yaw", "pitch", "roll"):
             return float(w.get(name, 1.0))
         if name == "combination":
             return float(w["stance"])
+        if name.endswith("_z") and name[:-2] in self.dog.model.feet:  # a landing foot's height (task space)
+            return float(w["swing"])
         contacts = self.dog.plant.graph.domains[dom].contacts
         from .outputs import leg_joints
 
@@ -170,6 +197,14 @@ class SafetyQP:
         m, nF, nz = self.m, self.nF, self.nz
         dd = domains[d.name]
         xd = x[d.name]
+        if self.heading is not None:
+            nd = d.model.n
+            xh = x[hu.name] if hu is not None else None
+            psi = self.heading(t, xd[:2], xd[nd:nd + 2], xh[:2] if xh is not None else None)
+            self._psi[0] = psi
+            d.hzd.set_heading(psi)
+            if self.leash is not None:
+                self.leash.set_heading(psi, self.heading.omega)
         A, g0, g1 = d.hzd.terms(dd, xd)
         if self.leash is not None:
             L = self.leash
@@ -365,4 +400,5 @@ class SafetyQP:
                 "first_fallbacks": st["first_fallbacks"],
                 "iterations_median": float(np.median(it)), "iterations_max": int(it.max()),
                 "solve_time_median_us": float(1e6 * np.median(tt)), "solve_time_p99_us": float(1e6 * np.percentile(tt, 99)),
-                "shortcut_share": st["shortcut"] / n, "rows_max": st["rows_max"]}
+                "shortcut_share": st["shortcut"] / n, "rows_max": st["rows_max"],
+                "heading": None if self.heading is None else {"conflicts": self.heading.conflicts}}

@@ -54,6 +54,8 @@ Schema (every key optional unless marked; unknown keys are errors that list the 
     h_min = 0.25                   # m, distance kept from each critical point to an obstacle's edge
     lambda = 5.0                   # 1/s, ECBF parameters (ddh + (lambda + omega) dh + lambda omega h >= 0)
     omega = 5.0
+    human_lambda = 1.5             # 1/s, ECBF parameters of the leashed agent's rows (steered through F only, a
+    human_omega = 1.5              #   slow channel: a longer horizon); default: lambda, omega
     dog_rows = true                # ECBF rows of the controlled agent's critical points
     human_rows = true              # ECBF rows of the leashed agent's critical points (act through F; needs [leash])
     dog_contact = true             # contact feasibility rows of the controlled agent's stance feet
@@ -62,6 +64,10 @@ Schema (every key optional unless marked; unknown keys are errors that list the 
     f_min = 0.0                    # N, smallest stance normal force
     weights = { swing = 1e4, ... } # output weights W of the "output" formulation (runtime/safety.py)
     epsilon = 1e-3                 # null-space regulariser; leash_weight = 1.0; slack_weight = 1e6
+    [safety.heading]               # the heading layer (runtime/heading.py): psi_ref(t) of the dog's yaw output and
+    enabled = true                 #   of the leash angle by a CBF on the pair's planar kinematics
+    margin = 0.15                  # m beyond h_min; k1 = k2 = k3 = 1.0 (1/s); omega_max = 0.2 (rad/s)
+    k_psi = 1.0                    # 1/s and k_y = 0.5 (1/m): steer back to the line y = y_ref (0.0)
 
     extends = "obstacles"          # (top level) start from a built-in scenario and override only some keys
 
@@ -79,6 +85,7 @@ import numpy as np
 from .controllers import JointPD, PerAgent
 from .hybrid import graph_from_sequence
 from .leash import Leash, LeashParams
+from .heading import HeadingParams
 from .safety import DEFAULT_WEIGHTS, SafetyParams, SafetyQP
 from .plant import Plant, load_model
 from .poses import standing_pose
@@ -179,11 +186,17 @@ def load_scenario(name_or_path: str) -> Scenario:
     if not path.exists():
         raise ScenarioError(f"scenario file {path} not found")
     data = _read(path)
-    base = data.get("extends")
-    if base is not None:
+    chain = [path.stem]
+    while "extends" in data:
+        base = data.pop("extends")
         if not isinstance(base, str) or not (SCENARIO_DIR / f"{base}.toml").exists():
             raise ScenarioError(f"{path}: extends = {base!r} is not a built-in scenario; built-in: {builtin_names()}")
+        if base in chain:
+            raise ScenarioError(f"{path}: extends loops through {chain + [base]}")
+        chain.append(base)
         data = _merge(_read(SCENARIO_DIR / f"{base}.toml"), data)
+    if len(chain) > 1:
+        data["extends"] = chain[1]
     return parse_scenario(data, path.stem, str(path))
 
 
@@ -316,13 +329,26 @@ def _safety(where: str, table) -> SafetyParams:
                     raise ScenarioError(f"{w} obstacles[{i}]: radius must be >= 0, got {o[2]:g}")
                 obs.append([float(c) for c in o])
             v = obs
+        elif k == "heading":
+            if not isinstance(v, dict):
+                raise ScenarioError(f"{w} heading: must be a table [safety.heading]")
+            _check(f"{w}.heading", v, _keys(HeadingParams))
+            hp = HeadingParams()
+            for kk, vv in v.items():
+                if isinstance(getattr(hp, kk), bool):
+                    if not isinstance(vv, bool):
+                        raise ScenarioError(f"{w}.heading {kk}: must be true or false, got {vv!r}")
+                else:
+                    vv = _number(f"{w}.heading", kk, vv, None if kk == "y_ref" else 0.0, kk != "y_ref" and kk != "margin")
+                setattr(hp, kk, vv)
+            v = hp
         elif k == "weights":
             if not isinstance(v, dict):
                 raise ScenarioError(f"{w} weights: must be a table, e.g. {{ swing = 1e4 }}")
             _check(f"{w} weights", v, set(DEFAULT_WEIGHTS))
             v = {**DEFAULT_WEIGHTS, **{kk: _number(f"{w} weights", kk, vv, 0.0) for kk, vv in v.items()}}
         else:
-            strict = k in ("h_min", "lambda", "omega", "epsilon", "eps_abs", "eps_rel")
+            strict = k in ("h_min", "lambda", "omega", "human_lambda", "human_omega", "epsilon", "eps_abs", "eps_rel")
             v = _number(w, k, v, 0.0, strict)
         setattr(p, attr, v)
     return p

@@ -58,19 +58,20 @@ class AgentState:
     x: np.ndarray
     t_enter: float
     anchors: np.ndarray  # 3 x nfeet: where each stance foot touched down
-    armed: np.ndarray  # per foot: has the swing foot risen above `arm_height` in this domain
-    arm_idx: list = field(default_factory=list)  # feet whose touchdown guards leave this domain
-    arming: bool = False  # some of them are not armed yet
+    armed: np.ndarray  # per foot: has the swing foot risen above `arm_height` since it lifted off
     theta: float = 0.0  # phase theta(q) of the current contact set (from the last step)
     timed: list = field(default_factory=list)  # touchdown edges with a designed phase (overdue check)
     late_since: float | None = None  # time at which the designed touchdown phase (tau = 1) was passed
 
-    def rearm(self, plant: Plant, feet_z: np.ndarray, arm_height: float) -> None:
-        """On entering a domain: which touchdown guards must arm, and which can be overdue."""
-        self.armed = feet_z > arm_height
+    def rearm(self, plant: Plant, feet_z: np.ndarray, arm_height: float, keep: np.ndarray | None = None) -> None:
+        """On entering a domain: which touchdown guards must arm, and which can be overdue.
+        `keep`: feet that were already in the air before this domain keep their armed state (a
+        foot that rose above arm_height two domains ago and is low now, about to land, stays armed)."""
+        armed = feet_z > arm_height
+        if keep is not None:
+            armed |= keep & self.armed
+        self.armed = armed
         out = plant.graph.out_edges(self.domain)
-        self.arm_idx = [plant.foot_index[f] for e in out if e.guard == "height" for f in e.feet]
-        self.arming = bool(self.arm_idx) and not self.armed[self.arm_idx].all()
         self.timed = [e for e in out if e.guard == "height" and e.phase_end is not None and e.phase_start is not None]
         self.late_since = None
 
@@ -85,6 +86,7 @@ class SimOptions:
     drift_tol: float = 1e-9  # m, project back onto the contacts above this drift
     project: bool = True
     penetration_tol: float = 1e-3  # m, a swing foot deeper than this is reported
+    ground_stop: float = 5e-3  # m, a swing foot deeper than this (no edge lands it here) stops the run
     negative_force_tol: float = 1e-6  # N, a stance foot pulling harder than this is reported
     friction_mu: float = 0.6  # friction ratio above which stance feet are reported as slipping
     max_speed: float = 200.0  # |dq| above this stops the run
@@ -324,14 +326,14 @@ class Simulator:
         opt = self.opt
         p = self.plants[n]
         st.x[...] = res.x
-        if st.arming:
-            st.armed |= res.feet_p[2] > opt.arm_height
-            st.arming = not st.armed[st.arm_idx].all()
+        st.armed |= res.feet_p[2] > opt.arm_height  # every swing foot (it may land in a later domain)
         drift, fmin, ratio, zmin, sx, vmax, st.theta = res.stats.tolist()
         a = log.agents[n]
         a.drift[min(k + 1, len(a.drift) - 1)] = drift
         if fmin < -opt.negative_force_tol or ratio > opt.friction_mu or zmin < -opt.penetration_tol:
             self._report(n, p, st, res, t_end, log)
+            if zmin < -opt.ground_stop:
+                self._off_cycle_touchdown(n, p, st, res, t_end)
         for e in st.timed:
             tau = (st.theta - e.phase_start) / (e.phase_end - e.phase_start)
             if tau > 1.0:
@@ -357,6 +359,17 @@ class Simulator:
             i = int(np.argmax(np.abs(st.x[p.n:])))
             raise Stop(f"t = {t_end:.4f} s: {n}: runaway velocity d{p.model.coordinates[i]} = {st.x[p.n + i]:.3g} "
                        f"(limit {opt.max_speed:g})")
+
+    def _off_cycle_touchdown(self, n: str, p: Plant, st: AgentState, res, t: float) -> None:
+        """A swing foot well below the ground: it landed where the hybrid cycle has no edge (e.g.
+        a hind foot before the front foot whose touchdown the domain waits for)."""
+        d = p.graph.domains[st.domain]
+        waiting = [f for e in p.graph.out_edges(st.domain) if e.guard == "height" for f in e.feet]
+        deep = {f: round(float(res.feet_p[2, p.foot_index[f]]), 4) for f in p.feet
+                if f not in d.contacts and res.feet_p[2, p.foot_index[f]] < -self.opt.ground_stop}
+        raise Stop(f"t = {t:.4f} s: {n}: swing foot {sorted(deep)} went {deep} m into the ground in domain {st.domain}"
+                   + (f", which waits for the touchdown of {waiting}" if waiting else "")
+                   + ": the touchdown order left the designed cycle")
 
     def _report(self, n: str, p: Plant, st: AgentState, res, t: float, log: SimulationLog) -> None:
         """Report, never silently ignore: pulling stance feet, slipping, swing feet in the ground."""
@@ -398,7 +411,8 @@ class Simulator:
         new = p.graph.domains[e.target]
         for f in new.contacts:
             st.anchors[:, p.foot_index[f]] = fp[:, p.foot_index[f]]
-        st.rearm(p, fp[2], self.opt.arm_height)
+        old_swing = np.array([f not in p.graph.domains[e.source].contacts for f in p.feet])
+        st.rearm(p, fp[2], self.opt.arm_height, keep=old_swing)
         st.theta = p.theta(st.domain, st.x)
         ev = {"time": tau, "agent": n, "edge": e.name, "kind": e.kind, "feet": list(e.feet),
               "complex_edge": cedge, "domain_after": e.target,

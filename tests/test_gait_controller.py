@@ -49,6 +49,10 @@ def test_orbit_lies_in_the_zero_dynamics(setup):
         p = ctl.params[name]
         eq, edq, eth = _fit_errors(raw)
         row = np.abs(p.H0).sum(axis=1)
+        H1 = p.H1 if p.H1 is not None else np.zeros((p.H0.shape[0], len(model.feet)))
+        bz = raw["bezier"]
+        ez = np.abs(H1) @ np.asarray(bz.get("fit_error_feet_z", np.zeros(len(model.feet))))  # task rows
+        edz = np.abs(H1) @ np.asarray(bz.get("fit_error_feet_dz_chain", np.zeros(len(model.feet))))
         P = len(gd.t)
         for j in range(P):
             x = np.concatenate([gd.q[j], gd.dq[j]])
@@ -64,8 +68,9 @@ def test_orbit_lies_in_the_zero_dynamics(setup):
                 assert np.abs(y2).max() <= TOL_END_Y, f"{gait.name} {name} end {j}: |y| = {np.abs(y2).max():.3g}"
                 assert np.abs(dy2).max() <= TOL_END_DY, f"{gait.name} {name} end {j}: |dy| = {np.abs(dy2).max():.3g}"
             else:
-                assert np.all(np.abs(y2) <= row * eq * 1.01 + 1e-9), f"{gait.name} {name} point {j}: y = {y2}"
-                assert np.all(np.abs(dy2) <= row * edq * 1.01 + 1e-6), f"{gait.name} {name} point {j}: dy = {dy2}"
+                assert np.all(np.abs(y2) <= (row * eq + ez) * 1.01 + 1e-9), f"{gait.name} {name} point {j}: y = {y2}"
+                assert np.all(np.abs(dy2) <= (row * edq + edz) * 1.01 + 1e-6), \
+                    f"{gait.name} {name} point {j}: dy = {dy2}"
         out = ctl.evaluate(name, np.concatenate([gd.q[P // 2], gd.dq[P // 2]]))
         assert abs(out["tau"][0] - gd.tau[P // 2]) < 1e-9  # same phase variable as the gait file
 

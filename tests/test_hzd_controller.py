@@ -1,5 +1,6 @@
 """The generated virtual-constraint controller (issue 5): A_v, b_v = b0 + b1 F and
-Gamma0 + Gamma1 F against a numeric recomputation, and outputs driven to zero in a domain."""
+Gamma0 + Gamma1 F against a numeric recomputation (joint-space rows H0 and task-space rows H1 on
+the feet heights), and outputs driven to zero in a domain."""
 from __future__ import annotations
 
 from math import comb
@@ -21,12 +22,13 @@ def _bez_in(alpha, tau, d=0):
 
 
 def bez(alpha, tau):
-    """b(tau), continued outside [0, 1] by the second-order Taylor polynomial at the nearest end."""
+    """b(tau), continued before 0 by the second-order Taylor polynomial at 0 and after 1 by the
+    tangent line at 1 (codegen/virtual_constraints.py: bezier)."""
     if 0.0 <= tau <= 1.0:
         return _bez_in(alpha, tau)
-    t0 = 0.0 if tau < 0 else 1.0
-    s = tau - t0
-    return _bez_in(alpha, t0) + _bez_in(alpha, t0, 1) * s + 0.5 * _bez_in(alpha, t0, 2) * s * s
+    if tau > 1.0:
+        return _bez_in(alpha, 1.0) + _bez_in(alpha, 1.0, 1) * (tau - 1.0)
+    return _bez_in(alpha, 0.0) + _bez_in(alpha, 0.0, 1) * tau + 0.5 * _bez_in(alpha, 0.0, 2) * tau * tau
 
 
 def theta_num(model, feet, q):
@@ -45,7 +47,8 @@ def outputs_num(model, feet, p, q, dq, ddq, vel, h=1e-4):
 
     def y2(t):
         qq = q + dq * t + 0.5 * ddq * t * t
-        return p.H0 @ qq - bez(p.alpha, (th(t) - p.theta_limits[0]) / span)
+        zf = np.array([model.frame_position(model.feet[f], qq)[2] for f in model.feet])
+        return p.H0 @ qq + p.H1 @ zf - bez(p.alpha, (th(t) - p.theta_limits[0]) / span)
 
     th0, thp, thm = th(0), th(h), th(-h)
     dth = (thp - thm) / (2 * h)
@@ -72,9 +75,12 @@ def random_case(model, cset, rng, M):
         q, dq = random_state(model, rng, speed=1.0)
         rows = rng.choice(np.arange(2, model.n), size=nh, replace=False)
         H0 = np.eye(model.n)[rows] + 0.2 * rng.normal(size=(nh, model.n))
+        H1 = np.zeros((nh, len(model.feet)))  # one task-space row: a foot's height (plus a coupling)
+        H1[rng.integers(nh), rng.integers(len(model.feet))] = 1.0
+        H1 += 0.1 * rng.normal(size=H1.shape)
         p = DomainParams(cset, H0, 0.05 * rng.normal(size=(nh, M + 1)),
                          rng.normal(size=(1, M + 1)) if info["velocity_output"] else None,
-                         rng.normal(size=(model.m, M + 1)), np.array([-0.1, 0.2]), np.array([400.0, 40.0, 20.0]))
+                         rng.normal(size=(model.m, M + 1)), np.array([-0.1, 0.2]), np.array([400.0, 40.0, 20.0]), H1)
         A = HZDController(model, {"d": p}, saturate=False).evaluate("d", np.concatenate([q, dq]))["A"]
         if np.linalg.cond(A) < 3e3:
             return q, dq, p

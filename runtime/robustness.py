@@ -1,0 +1,89 @@
+"""`python -m runtime.robustness`: how large a brief torque correction the dog's trot survives
+(issue 10, step 0; the baseline of DESIGN section 7).
+
+Each trial runs the unperturbed `dog` scenario (the stored trot from its designed state, HZD
+controller) for `--duration` seconds and adds, for `--width` seconds at a random time in
+`--window`, a torque correction of norm N N m in a random direction over the actuated joints
+(then the URDF limits clip, as always).  A trial survives when the run ends with status ok.
+
+    python -m runtime.robustness [--norms 0.5 2 5 10 20 40 80] [--seeds 10] [--json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+
+def trial(norm: float, seed: int, duration: float = 4.0, width: float = 0.01,
+          window: tuple[float, float] = (1.0, 2.0), swing_height: bool | None = None) -> dict:
+    """One run; returns {norm, seed, t0, status, reason}."""
+    from .scenario import build, load_scenario
+
+    sc = load_scenario("dog")
+    sc.duration = duration
+    spec = sc.agents["dog"]
+    spec.perturb_q, spec.perturb_dq = {}, {}
+    if swing_height is not None:
+        from . import outputs
+
+        old = outputs.SWING_HEIGHT["dog"]
+        outputs.SWING_HEIGHT["dog"] = swing_height
+    try:
+        b = build(sc)
+    finally:
+        if swing_height is not None:
+            outputs.SWING_HEIGHT["dog"] = old
+    rng = np.random.default_rng(seed)
+    t0 = float(rng.uniform(*window))
+    d = rng.normal(size=b.plants["dog"].m)
+    du = norm * d / np.linalg.norm(d)
+    limit = b.controllers["dog"].limit
+    inner = b.simulator.controller
+
+    def ctrl(t, domains, x):
+        us, F = inner(t, domains, x)
+        if t0 <= t < t0 + width:
+            us = dict(us)
+            us["dog"] = np.clip(us["dog"] + du, -limit, limit)
+        return us, F
+
+    b.simulator.controller = ctrl
+    b.simulator.opt.progress = False
+    log = b.simulator.run(b.initial, duration)
+    return {"norm": norm, "seed": seed, "t0": t0, "status": log.status, "reason": log.reason}
+
+
+def survival(norms, seeds: int, **kw) -> dict[float, int]:
+    return {n: sum(trial(n, s, **kw)["status"] == "ok" for s in range(seeds)) for n in norms}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m runtime.robustness", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--norms", type=float, nargs="+", default=[0.5, 2, 5, 10, 20, 40, 80])
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--duration", type=float, default=4.0)
+    ap.add_argument("--width", type=float, default=0.01, help="duration of the correction (s)")
+    ap.add_argument("--joint-space", action="store_true", help="joint-space swing outputs only (no foot heights)")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    kw = dict(duration=args.duration, width=args.width, swing_height=False if args.joint_space else None)
+    rows = []
+    for n in args.norms:
+        res = [trial(n, s, **kw) for s in range(args.seeds)]
+        ok = sum(r["status"] == "ok" for r in res)
+        rows.append({"norm": n, "survived": ok, "trials": args.seeds,
+                     "failures": [{"seed": r["seed"], "t0": round(r["t0"], 3), "reason": r["reason"]}
+                                  for r in res if r["status"] != "ok"]})
+        if not args.json:
+            print(f"  {n:6g} N m for {1e3 * args.width:g} ms: {ok}/{args.seeds} survive", flush=True)
+    if args.json:
+        print(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
