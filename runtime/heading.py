@@ -11,18 +11,22 @@ is measured from psi_ref) lets the unchanged controllers do the walking: the dog
 psi_ref, the leash pulls the person in behind it.
 
 Model (unicycle, measured speed v of the dog's base, heading psi = psi_ref, decision omega =
-dpsi/dt): the dog's base p (a disc of radius rho_d covering its critical points) and the
-person's in-track point p_h = p - L e(psi) (L: the measured dog-to-person distance, the person
-follows in the dog's track), for every obstacle (r_o, R_o) with R = R_o + h_min + rho + margin:
+dpsi/dt).  An obstacle (r_o, radius R_o) is seen in the heading frame of a point p: along
+a = (r_o - p).e, lateral l = (r_o - p).e_perp.  Passing it at |l| >= R (R = R_o + h_min + rho
++ margin, rho the largest lateral offset of the agent's critical points from its base) is safe, so while it
+is ahead (-a_min < a < D, the look-ahead distance) the barrier is the collision cone
 
-    dog:    h = |p - r_o|^2 - R^2,   dh = 2 v d.e,   ddh = 2 v^2 + 2 v (d.e_perp) omega
-            ddh + (k1 + k2) dh + k1 k2 h >= 0                     (relative degree 2: an ECBF)
-    person: h_h = |p_h - r_o|^2 - R_h^2,  dh_h = 2 d_h.(v e - L omega e_perp) >= -k3 h_h   (degree 1)
+    h = l^2 - R^2,     dh/dt = 2 l dl/dt,     dl/dt = -a omega        (the dog's base p)
+                                              dl/dt = (L - a) omega   (the person's in-track point
+                                                                      p - L e, L the dog-to-person distance)
+    dh/dt >= -k v / max(a, a_min) h                                    (a CBF of relative degree 1)
 
-Each row is a bound on omega, so the QP  min (omega - omega_nom)^2  s.t. the rows and
-|omega| <= omega_max  is solved exactly by clipping omega_nom to the feasible interval (when the
-rows conflict, the omega that violates the worst row least).  omega_nom steers back to the
-reference line y = y_ref: psi_goal = -atan(k_y (y - y_ref)), omega_nom = k_psi (psi_goal - psi).
+(the urgency k v / a grows as the time to reach the obstacle shrinks).  Each row is a bound on
+omega, so the QP  min (omega - omega_nom)^2  s.t. the rows and |omega| <= omega_max  is solved
+exactly by clipping omega_nom to the feasible interval (when the rows conflict, the omega that
+violates the worst row least; an obstacle dead ahead, l = 0, is passed on the side of the
+reference line).  omega_nom steers back to the line y = y_ref: psi_goal = -atan(k_y (y - y_ref)),
+omega_nom = k_psi (psi_goal - psi).
 """
 from __future__ import annotations
 
@@ -36,11 +40,13 @@ class HeadingParams:
     """Scenario table [safety.heading] (defaults: README "Safety")."""
 
     enabled: bool = True
-    margin: float = 0.15  # m added to h_min (the torque-level rows keep h_min; this keeps them inactive)
-    k1: float = 1.0  # 1/s, ECBF gains of the dog rows
-    k2: float = 1.0
-    k3: float = 1.0  # 1/s, CBF gain of the person rows
-    omega_max: float = 0.2  # rad/s: the trot turns at 0.2 rad/s; at 0.5 rad/s a swing foot is left hovering
+    margin: float = 0.1  # m added to h_min (the torque-level rows keep h_min; this keeps them inactive)
+    k: float = 1.0  # CBF urgency (dimensionless: dh/dt >= -k v / a h)
+    lookahead: float = 5.0  # m, obstacles farther ahead than this are not steered for yet
+    a_min: float = 0.5  # m, obstacles are kept until this far behind; the urgency is capped at k v / a_min
+    omega_max: float = 0.1  # rad/s, bound on the heading rate
+    psi_max: float = 0.1  # rad, bound on |psi_ref - 0|: the leashed pair follows heading waves of 0.1 rad
+    #                       (8 s period) and the person trips at 0.2 rad (measured: README "Safety")
     k_psi: float = 1.0  # 1/s, heading gain of the nominal steering
     k_y: float = 0.5  # 1/m, return-to-line gain
     y_ref: float = 0.0  # m, the line the pair walks along when no obstacle is near
@@ -62,8 +68,24 @@ class HeadingCBF:
         self.psi = 0.0
         self.omega = 0.0
         self.t = None
-        self.active = 0  # rows binding at the last call
+        self.active = 0  # 1 when a row changed omega at the last call
         self.conflicts = 0  # ticks whose rows had no common omega
+
+    def _rows(self, p: np.ndarray, e: np.ndarray, ep: np.ndarray, R: np.ndarray, v: float, L: float | None):
+        """(c, b) with rows c omega >= b for the point p (L: None for the dog's base, else the
+        person's in-track point p = p_dog - L e)."""
+        P = self.p
+        d = self.ob[:, :2] - p
+        a, l = d @ e, d @ ep
+        near = (a > -P.a_min) & (a < P.lookahead) & (np.abs(l) < R + 1.0)
+        a, l, R = a[near], l[near], R[near]
+        # dead ahead: pass on the side of the reference line (l -> the sign that moves p toward it)
+        side = np.where(np.abs(l) < 1e-3, np.sign(p[1] - P.y_ref + 1e-9) * 1e-3, l)
+        h = side ** 2 - R ** 2
+        rate = -a if L is None else (L - a)  # dl/dt per unit omega
+        c = 2 * side * rate
+        b = -P.k * v / np.maximum(a, P.a_min) * h
+        return c, b
 
     def __call__(self, t: float, p: np.ndarray, v_xy: np.ndarray, p_person: np.ndarray | None) -> float:
         """Advance psi to time t with the omega of the last call, then choose the next omega."""
@@ -74,43 +96,35 @@ class HeadingCBF:
         e = np.array([np.cos(self.psi), np.sin(self.psi)])
         ep = np.array([-e[1], e[0]])
         v = max(float(v_xy @ e), 0.1)
-        lo, hi = -P.omega_max, P.omega_max
-        worst = []  # (a, b): rows a omega >= b
+        lo = max(-P.omega_max, 2.0 * (-P.psi_max - self.psi))  # keep |psi| <= psi_max (rate 2 1/s toward it)
+        hi = min(P.omega_max, 2.0 * (P.psi_max - self.psi))
+        rows = []
         if len(self.ob):
-            d = p - self.ob[:, :2]
-            h = np.einsum("ij,ij->i", d, d) - self.R_d ** 2
-            dh = 2 * v * d @ e
-            a = 2 * v * d @ ep
-            b = -(2 * v * v + (P.k1 + P.k2) * dh + P.k1 * P.k2 * h)
-            rows = [(a, b)]
+            rows.append(self._rows(p, e, ep, self.R_d, v, None))
             if P.person_rows and p_person is not None:
                 L = float(np.linalg.norm(p - p_person))
-                ph = p - L * e
-                dd = ph - self.ob[:, :2]
-                hh = np.einsum("ij,ij->i", dd, dd) - self.R_h ** 2
-                rows.append((-2 * L * dd @ ep, -(2 * v * dd @ e + P.k3 * hh)))
-            self.active = 0
-            for a, b in rows:
-                for ai, bi in zip(a, b):
-                    if abs(ai) < 1e-12:
-                        if bi > 0:
-                            worst.append((ai, bi))
-                        continue
-                    if ai > 0:
-                        lo = max(lo, bi / ai)
-                    else:
-                        hi = min(hi, bi / ai)
-                    worst.append((ai, bi))
+                rows.append(self._rows(p - L * e, e, ep, self.R_h, v, L))
+        worst = []
+        for c, b in rows:
+            for ci, bi in zip(c, b):
+                worst.append((ci, bi))
+                if abs(ci) < 1e-12:
+                    continue
+                if ci > 0:
+                    lo = max(lo, bi / ci)
+                else:
+                    hi = min(hi, bi / ci)
         psi_goal = -np.arctan(P.k_y * (p[1] - P.y_ref))
-        nom = P.k_psi * (psi_goal - self.psi)
+        nom = float(np.clip(P.k_psi * (np.clip(psi_goal, -P.psi_max, P.psi_max) - self.psi), -P.omega_max,
+                            P.omega_max))
         if lo <= hi:
             w = float(np.clip(nom, lo, hi))
-            self.active = int(w != np.clip(nom, -P.omega_max, P.omega_max))
-        else:  # no omega satisfies every row: the one with the smallest worst violation
+        else:  # no omega satisfies every row: the one with the smallest worst violation (within the bounds)
             self.conflicts += 1
-            cand = np.linspace(-P.omega_max, P.omega_max, 81)
-            viol = np.max([np.maximum(bi - ai * cand, 0.0) for ai, bi in worst], axis=0)
-            w = float(cand[np.argmin(viol)])
-            self.active = 1
+            b_lo = max(-P.omega_max, 2.0 * (-P.psi_max - self.psi))
+            b_hi = min(P.omega_max, 2.0 * (P.psi_max - self.psi))
+            cand = np.linspace(b_lo, max(b_lo, b_hi), 81)
+            w = float(cand[np.argmin(np.max([np.maximum(bi - ci * cand, 0.0) for ci, bi in worst], axis=0))])
+        self.active = int(w != nom)
         self.omega = w
         return self.psi

@@ -60,9 +60,8 @@ class SafetyParams:
     human_rows: bool = True  # ECBF rows of the leashed agent's critical points (in F)
     dog_contact: bool = True  # contact feasibility of the controlled agent's stance feet
     human_contact: bool = True  # ... of the leashed agent's stance feet (in F)
-    mu: float = 0.5  # friction coefficient of the contact rows (pyramid mu / sqrt 2): 0.1 below the monitored 0.6
-    #                 so that the drift within a held 1 ms tick stays inside the friction cone
-    f_min: float = 2.0  # N, smallest stance normal force at a sample (margin for the drift within a tick)
+    mu: float = 0.6  # friction coefficient of the contact rows (pyramid mu / sqrt 2 inside the cone: the gaits' design)
+    f_min: float = 1.0  # N, smallest stance normal force at a sample (margin for the drift within a held tick)
     weights: dict = field(default_factory=lambda: dict(DEFAULT_WEIGHTS))  # W per output kind ("output")
     epsilon: float = 1e-3  # regulariser eps of M ("output"): resolves the null space of A_v
     leash_weight: float = 1.0  # w_F
@@ -125,8 +124,14 @@ class SafetyQP:
         self.mu_p = params.mu / np.sqrt(2.0)
         lim = self.dog.limit
         F_max = leash.params.F_max if leash is not None else 0.0
-        self.x_l = np.concatenate([-lim, -F_max * np.ones(self.nF)])
-        self.x_u = np.concatenate([lim, F_max * np.ones(self.nF)])
+        # |F| <= F_max: a regular octagon inside the circle (box rows in the bounds, diagonals as rows)
+        c8 = F_max * np.cos(np.pi / 8)
+        self.x_l = np.concatenate([-lim, -c8 * np.ones(self.nF)])
+        self.x_u = np.concatenate([lim, c8 * np.ones(self.nF)])
+        if self.nF:
+            D = np.zeros((4, self.nz))
+            D[:, self.m:] = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]]) / np.sqrt(2)
+            self._F_rows, self._F_lo = -D, -c8 * np.ones(4)  # -D z >= -c8
         self.W = {dom: np.array([self._weight(dom, nm) for nm in self.dog.hzd.output_names(dom)])
                   for dom in self.dog.hzd.params}
         self.solver = piqp.DenseSolver()
@@ -165,15 +170,17 @@ class SafetyQP:
 
     @staticmethod
     def _rho(agent: "_Agent") -> float:
-        """Radius of the disc around the base (xy) that holds the agent's critical points (at the
-        designed start of its gait)."""
+        """Largest lateral offset of the agent's critical points from its base, in its heading
+        frame (at the designed start of its gait): passing an obstacle, that is what the
+        clearance needs on top of h_min."""
         if not agent.points:
             return 0.0
         gait = agent.hzd.gait if hasattr(agent.hzd, "gait") else None
         q = gait.state(0)[:agent.model.n] if gait is not None else np.zeros(agent.model.n)
         P = agent.model.function("frame_positions")(q)
-        pts = np.array([P[:2, agent.model.frame_index(c)] for c in agent.points])
-        return float(np.max(np.linalg.norm(pts - q[:2], axis=1)))
+        pts = np.array([P[:2, agent.model.frame_index(c)] for c in agent.points]) - q[:2]
+        ep = np.array([-np.sin(q[3]), np.cos(q[3])])
+        return float(np.max(np.abs(pts @ ep)))
 
     def _weight(self, dom: str, name: str) -> float:
         w = self.p.weights
@@ -259,8 +266,13 @@ class SafetyQP:
             hl0, hLam, hr, hdr, hddr0, hDdr = a.outputs
             mh = hu.m
             if p.human_contact and hl0.size:
-                self._contact_rows(hl0, np.hstack([np.zeros((hl0.size, m)), hLam[:, mh:] @ E]), rows, lo, kinds,
-                                   "human_contact")
+                # the leash must not make the person's stance feet worse than the baseline F_b
+                # leaves them: a row the person's own controller already violates (a heel-strike
+                # transient) is relaxed to its value at F_b instead of making the QP infeasible
+                Gh = np.hstack([np.zeros((hl0.size, m)), hLam[:, mh:] @ E])
+                n0 = len(rows)
+                self._contact_rows(hl0, Gh, rows, lo, kinds, "human_contact")
+                lo[n0] = np.minimum(lo[n0], rows[n0] @ zb)
             if len(self.obstacles) and hu.ecbf is not None:
                 e = hu.ecbf
                 e.inputs[0][...] = hr
@@ -277,6 +289,10 @@ class SafetyQP:
                         lo.append(-be)
                         kinds.append("ecbf")
         self._min_dist[0] = mind
+        if nF:
+            rows.append(self._F_rows)
+            lo.append(self._F_lo)
+            kinds.append("bound")
         z, status = self._solve(t, dd, A, g0, G1E, Fb, zb, rows, lo, kinds) if p.qp else (zb, 0)
         if not p.qp:
             z = np.clip(zb, self.x_l, self.x_u)
@@ -347,7 +363,7 @@ class SafetyQP:
         # every row gets a slack s >= 0 with the penalty of its kind (safety first, then the dog's
         # contacts, then the person's, which the leash force alone often cannot fix)
         wk = {"ecbf": self.p.slack_weight, "dog_contact": 1e-2 * self.p.slack_weight,
-              "human_contact": 1e-3 * self.p.slack_weight}
+              "human_contact": 1e-3 * self.p.slack_weight, "bound": 1e2 * self.p.slack_weight}
         ws = np.concatenate([np.full(len(r), wk[kd]) for r, kd in zip(rows, kinds)])
         k = ws.size
         Ps = np.zeros((nz + k, nz + k))

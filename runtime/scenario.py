@@ -66,7 +66,7 @@ Schema (every key optional unless marked; unknown keys are errors that list the 
     epsilon = 1e-3                 # null-space regulariser; leash_weight = 1.0; slack_weight = 1e6
     [safety.heading]               # the heading layer (runtime/heading.py): psi_ref(t) of the dog's yaw output and
     enabled = true                 #   of the leash angle by a CBF on the pair's planar kinematics
-    margin = 0.15                  # m beyond h_min; k1 = k2 = k3 = 1.0 (1/s); omega_max = 0.2 (rad/s)
+    margin = 0.15                  # m beyond h_min; k = 1.0 (urgency), lookahead = 5.0 m, a_min = 0.5 m, omega_max = 0.2 rad/s
     k_psi = 1.0                    # 1/s and k_y = 0.5 (1/m): steer back to the line y = y_ref (0.0)
 
     extends = "obstacles"          # (top level) start from a built-in scenario and override only some keys

@@ -88,7 +88,8 @@ class SimOptions:
     penetration_tol: float = 1e-3  # m, a swing foot deeper than this is reported
     ground_stop: float = 5e-3  # m, a swing foot deeper than this (no edge lands it here) stops the run
     negative_force_tol: float = 1e-6  # N, a stance foot pulling harder than this is reported
-    friction_mu: float = 0.6  # friction ratio above which stance feet are reported as slipping
+    friction_mu: float = 0.6  # friction coefficient: stance feet with |f_t| > mu f_z + slip_tol are reported as slipping
+    slip_tol: float = 0.5  # N of tangential force beyond the cone (an unloading foot's ratio |f_t| / f_z is meaningless)
     max_speed: float = 200.0  # |dq| above this stops the run
     overdue_time: float = 0.04  # s: a designed touchdown still missing this long after its phase (tau = 1) stops the run
     resample_at_events: bool = True  # re-evaluate the controller right after an event (see Simulator._tick)
@@ -381,10 +382,9 @@ class Simulator:
             fz = lam[3 * i + 2]
             if f not in leaving and fz < -self.opt.negative_force_tol:
                 _note(diag["negative_normal_force"], f"{n}:{f}", t, fz, min)
-            if fz > 0:
-                ratio = float(np.hypot(lam[3 * i], lam[3 * i + 1]) / fz)
-                if ratio > self.opt.friction_mu:
-                    _note(diag["slipping"], f"{n}:{f}", t, ratio, max)
+            ft = float(np.hypot(lam[3 * i], lam[3 * i + 1]))
+            if fz > 0 and ft > self.opt.friction_mu * fz + self.opt.slip_tol:
+                _note(diag["slipping"], f"{n}:{f}", t, ft / fz, max)
         for f in p.feet:
             if f not in d.contacts:
                 z = res.feet_p[2, p.foot_index[f]]
