@@ -60,7 +60,8 @@ class SafetyParams:
     human_rows: bool = True  # ECBF rows of the leashed agent's critical points (in F)
     dog_contact: bool = True  # contact feasibility of the controlled agent's stance feet
     human_contact: bool = True  # ... of the leashed agent's stance feet (in F)
-    mu: float = 0.6  # friction coefficient of the contact rows (pyramid mu / sqrt 2 inside the cone: the gaits' design)
+    mu: float = 0.58  # friction coefficient of the contact rows (pyramid mu / sqrt 2 inside the cone): the trot is
+    #                  designed at 0.6, so 0.02 below it absorbs the drift of the forces within a held 1 ms tick
     f_min: float = 1.0  # N, smallest stance normal force at a sample (margin for the drift within a held tick)
     weights: dict = field(default_factory=lambda: dict(DEFAULT_WEIGHTS))  # W per output kind ("output")
     epsilon: float = 1e-3  # regulariser eps of M ("output"): resolves the null space of A_v

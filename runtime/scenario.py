@@ -60,8 +60,8 @@ Schema (every key optional unless marked; unknown keys are errors that list the 
     human_rows = true              # ECBF rows of the leashed agent's critical points (act through F; needs [leash])
     dog_contact = true             # contact feasibility rows of the controlled agent's stance feet
     human_contact = true           # ... of the leashed agent's stance feet (in F)
-    mu = 0.6                       # friction coefficient of the contact rows
-    f_min = 0.0                    # N, smallest stance normal force
+    mu = 0.58                      # friction coefficient of the contact rows (the trot is designed at 0.6)
+    f_min = 1.0                    # N, smallest stance normal force
     weights = { swing = 1e4, ... } # output weights W of the "output" formulation (runtime/safety.py)
     epsilon = 1e-3                 # null-space regulariser; leash_weight = 1.0; slack_weight = 1e6
     [safety.heading]               # the heading layer (runtime/heading.py): psi_ref(t) of the dog's yaw output and

@@ -20,7 +20,7 @@ from pathlib import Path
 from .plant import MissingModel
 from .scenario import ScenarioError, build, builtin_names, load_scenario
 
-DEFAULT_SCENARIO = "dog"  # the leashed obstacle scenario replaces it once it exists
+DEFAULT_SCENARIO = "obstacles"  # the leashed pair through obstacles with the safety layer (paper Fig. 3c)
 
 
 def main(argv: list[str] | None = None) -> int:
