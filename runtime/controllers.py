@@ -34,8 +34,9 @@ class PerAgent:
     `channels` (name -> width) and `values` (name -> the last call's values) are what the
     simulator logs per tick besides u and F."""
 
-    def __init__(self, laws: dict, F: np.ndarray | None = None, leash=None) -> None:
+    def __init__(self, laws: dict, F: np.ndarray | None = None, leash=None, sync=None) -> None:
         self.laws = laws
+        self.sync = sync  # runtime/sync.py: the dog's stride synchronisation (None: off)
         self.F = np.zeros(3) if F is None else np.asarray(F, dtype=float)
         self.leash = leash
         self.channels: dict[str, int] = {}
@@ -58,5 +59,7 @@ class PerAgent:
         return self.leash.baseline().copy()
 
     def __call__(self, t, domains, x):
+        if self.sync is not None:
+            self.sync(domains, x)
         F = self.force(x)
         return {n: law(domains[n], x[n], F) for n, law in self.laws.items()}, F

@@ -38,7 +38,11 @@ class LeashParams:
         return self.kappa_scale * np.array([self.k_r, self.c_r, self.k_theta, self.c_theta])
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        d = {k: v for k, v in asdict(self).items() if k != "sync"}
+        sync = getattr(self, "sync", None)
+        if sync is not None:
+            d["stride_sync"] = sync.as_dict()
+        return d
 
 
 class Leash:

@@ -201,7 +201,7 @@ def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: fl
         if r < tol:
             break
     log(f"  map iteration: residual {best_r:.3e} after {k + 1} strides")
-    chart = SectionChart(rmap, best_x)
+    chart = rmap.chart(best_x) if hasattr(rmap, "chart") else SectionChart(rmap, best_x)
     xi = np.zeros(chart.dim)
     it = 0
     P0, D = jacobian(rmap, chart, xi, eps)
@@ -229,6 +229,173 @@ def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: fl
     mult = np.linalg.eigvals(D)
     mult = mult[np.argsort(-np.abs(mult))]
     return PoincareResult(x_fp, float(res), T, D, mult, chart.invariant, float(np.max(np.abs(mult))), it, chart.dim)
+
+
+class ComplexReturnMap:
+    """The return map P^c of the leashed pair (paper Theorem 1): the complex state x^c = (x^d, x^h)
+    just after the person's section touchdown -> x^c at its next occurrence (one human stride:
+    N^h = 1).  The dog is mid-domain at the section; `dog_domain` is the domain it is in there
+    (a fixed point needs the same one each time).  The common planar translation (both agents
+    shifted together) is the symmetry factored out; yaw is not one (the leash and the dog's yaw
+    output hold the heading psi_ref)."""
+
+    def __init__(self, plants: dict, controller, section_agent: str, section_edge: Edge, dog: str,
+                 dog_domain: str, options: SimOptions | None = None, max_time: float = 5.0,
+                 period: float | None = None) -> None:
+        opts = options or SimOptions()
+        opts.progress = False
+        self.plants = plants
+        self.names = list(plants)
+        self.sim = Simulator(plants, controller, opts)
+        self.agent, self.edge, self.dog, self.dog_domain = section_agent, section_edge, dog, dog_domain
+        self.max_time = max_time
+        dt = opts.control_period
+        self.grid_offset = float((0.5 * dt - period) % dt) if period else 0.0
+        self.sizes = {n: 2 * p.n for n, p in plants.items()}
+        self.domains = {n: (section_edge.target if n == section_agent else dog_domain) for n in self.names}
+        self.evaluations = 0
+        self.last_time = 0.0
+        # a controller with a discrete state (the stride synchronisation's span scales) carries it
+        # through the map: x^c = (x^d, x^h, s)
+        self.sync = getattr(controller, "sync", None)
+        self.n_extra = len(self.sync.state()) if self.sync is not None else 0
+
+    def split(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        out, k = {}, 0
+        for n in self.names:
+            out[n] = x[k:k + self.sizes[n]]
+            k += self.sizes[n]
+        out["_extra"] = x[k:]
+        return out
+
+    def join(self, xs: dict) -> np.ndarray:
+        extra = xs.get("_extra")
+        if extra is None:
+            extra = self.sync.state() if self.sync is not None else np.zeros(0)
+        return np.concatenate([xs[n] for n in self.names] + [np.asarray(extra, float)])
+
+    def __call__(self, x0: np.ndarray) -> tuple[np.ndarray, float]:
+        xs = self.split(x0)
+        if self.sync is not None:
+            self.sync.set_state(xs["_extra"], current_domain=self.dog_domain)
+        init = {n: self.sim.initial_state(n, self.domains[n], xs[n]) for n in self.names}
+        edge = self.edge.name
+        log = self.sim.run(init, self.max_time, grid_offset=self.grid_offset,
+                           stop_on=lambda ev: ev["agent"] == self.agent and ev["edge"] == edge)
+        self.evaluations += 1
+        if log.status != "ok" or not log.events or log.events[-1]["edge"] != edge:
+            raise RuntimeError(f"complex return map: no return to the section {edge} within {self.max_time} s "
+                               f"({log.status}: {log.reason})")
+        st = self.sim.last_states
+        if st[self.dog].domain != self.dog_domain:
+            raise RuntimeError(f"complex return map: at the section the dog is in domain {st[self.dog].domain}, not "
+                               f"{self.dog_domain}: the pair's relative phase moved (no period-one complex gait)")
+        self.last_time = float(log.events[-1]["time"])
+        return self.join({n: st[n].x.copy() for n in self.names}), self.last_time
+
+    def _stance_centroid(self, x: np.ndarray) -> np.ndarray:
+        p = self.plants[self.agent]
+        fp, _ = p.feet_kinematics(self.split(x)[self.agent])
+        idx = [p.foot_index[f] for f in p.graph.domains[self.domains[self.agent]].contacts]
+        return fp[:2, idx].mean(axis=1)
+
+    def reduce(self, x: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """x shifted (both agents together) so that the section agent's stance foot is where ref's is."""
+        d = self._stance_centroid(ref) - self._stance_centroid(x)
+        x = x.copy()
+        k = 0
+        for n in self.names:
+            x[k:k + 2] += d
+            k += self.sizes[n]
+        return x
+
+    def chart(self, x_ref: np.ndarray) -> "ComplexChart":
+        return ComplexChart(self, x_ref)
+
+
+class ComplexChart:
+    """Section coordinates of the pair: per agent, q tangent to its stance-foot heights and dq in
+    the null space of its stance Jacobian (the dog's current domain, the person's new stance),
+    minus the common planar translation."""
+
+    def __init__(self, rmap: ComplexReturnMap, x_ref: np.ndarray) -> None:
+        self.rmap = rmap
+        self.x_ref = x_ref.copy()
+        blocks_q, blocks_v, self.offsets = [], [], {}
+        xs = rmap.split(x_ref)
+        Ntot = sum(p.n for p in rmap.plants.values())
+        G = np.zeros((Ntot, 2))
+        kq = 0
+        for n in rmap.names:
+            p = rmap.plants[n]
+            q = xs[n][:p.n]
+            fr = [p.model.frame_index(p.model.feet[f]) for f in p.graph.domains[rmap.domains[n]].contacts]
+            J = p.model.function("frame_jacobians")(q)
+            Jc = np.vstack([J[3 * k:3 * k + 3] for k in fr])
+            blocks_q.append(null_space(Jc[2::3]))
+            blocks_v.append(null_space(Jc))
+            G[kq + p.model.coordinate_index("x"), 0] = 1.0
+            G[kq + p.model.coordinate_index("y"), 1] = 1.0
+            kq += p.n
+        from scipy.linalg import block_diag
+
+        Nq = block_diag(*blocks_q)
+        Gn = G / np.linalg.norm(G, axis=0)
+        Nq = Nq - Gn @ (Gn.T @ Nq)
+        U, sv, _ = np.linalg.svd(Nq, full_matrices=False)
+        self.Bq = U[:, sv > 1e-9]
+        self.Bv = block_diag(*blocks_v)
+        self.invariant = ["common x", "common y"]
+        self.ne = rmap.n_extra
+        self.dim = self.Bq.shape[1] + self.Bv.shape[1] + self.ne
+
+    def _qv(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        xs = self.rmap.split(x)
+        return (np.concatenate([xs[n][:self.rmap.plants[n].n] for n in self.rmap.names]),
+                np.concatenate([xs[n][self.rmap.plants[n].n:] for n in self.rmap.names]))
+
+    def _from_qv(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        out, k = [], 0
+        for n in self.rmap.names:
+            m = self.rmap.plants[n].n
+            out.append(np.concatenate([q[k:k + m], v[k:k + m]]))
+            k += m
+        return np.concatenate(out)
+
+    def point(self, xi: np.ndarray) -> np.ndarray:
+        q, v = self._qv(self.x_ref)
+        kq, kv = self.Bq.shape[1], self.Bv.shape[1]
+        x = self._from_qv(q + self.Bq @ xi[:kq], v + self.Bv @ xi[kq:kq + kv])
+        x = np.concatenate([x, self.rmap.split(self.x_ref)["_extra"] + xi[kq + kv:]])
+        xs = self.rmap.split(x)
+        for n in self.rmap.names:  # back onto each agent's stance constraints
+            p = self.rmap.plants[n]
+            fp, _ = p.feet_kinematics(xs[n])
+            anchors = fp.copy()
+            anchors[2] = 0.0
+            xs[n] = p.project(self.rmap.domains[n], xs[n], anchors)
+        return self.rmap.join(xs)
+
+    def coords(self, x: np.ndarray) -> np.ndarray:
+        xr = self.rmap.reduce(x, self.x_ref)
+        q, v = self._qv(xr)
+        q0, v0 = self._qv(self.x_ref)
+        return np.concatenate([self.Bq.T @ (q - q0), self.Bv.T @ (v - v0),
+                               self.rmap.split(xr)["_extra"] - self.rmap.split(self.x_ref)["_extra"]])
+
+
+def relative_phase(log, dog: str, agent: str, section_edge: str, dog_edge: str) -> np.ndarray:
+    """At each occurrence of the person's section edge: (time, the dog's stride phase in [0, 1)),
+    the phase measured from the dog's last `dog_edge` (the start of its stride)."""
+    ev = log.events if hasattr(log, "events") else log
+    hs = [e["time"] for e in ev if e["agent"] == agent and e["edge"] == section_edge]
+    d0 = np.array([e["time"] for e in ev if e["agent"] == dog and e["edge"] == dog_edge])
+    out = []
+    for t in hs:
+        k = int(np.searchsorted(d0, t)) - 1
+        if 0 <= k < len(d0) - 1:
+            out.append((t, (t - d0[k]) / (d0[k + 1] - d0[k])))
+    return np.array(out).reshape(-1, 2)
 
 
 def gait_section(agent: str, gait, model, liftoff: str = "phase") -> tuple[Plant, Edge, bool]:
@@ -259,6 +426,90 @@ def setup(agent: str, gait_name: str | None = None, liftoff: str = "phase", desi
     return rm, gait
 
 
+def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: float = 20.0, log=print):
+    """(ComplexReturnMap, x_guess, quasi-periodicity report) of the leashed pair: the scenario
+    (without obstacle rows; its contact-feasibility QP and stride synchronisation as configured)
+    with the leash gains scaled by kappa_scale, run for `warmup` s; the state at the last
+    section event is the guess, and the dog's stride phase at each section event (its drift per
+    human stride) decides whether a period-one complex gait can exist."""
+    from .scenario import build, load_scenario
+
+    def built():
+        sc = load_scenario(scenario)
+        if sc.leash is None:
+            raise ValueError(f"scenario '{scenario}' has no [leash]")
+        sc.leash.kappa_scale = float(kappa_scale)
+        if sc.safety is not None:
+            sc.safety.obstacles = []
+        b = build(sc)
+        b.simulator.opt.progress = False
+        return sc, b
+
+    sc, b = built()
+    human, dog = sc.leash.hand, sc.leash.head
+    edge = b.plants[human].graph.edges[-1]  # the touchdown that starts the person's domain 0
+    dog_edge = b.plants[dog].graph.edges[-1].name
+    log(f"  warm-up: {warmup:g} s of '{scenario}' with the leash gains x {kappa_scale:g}")
+    box = {"n": 0, "t": 0.0}
+
+    def stop(ev):  # end at the first section event after the warm-up time
+        return ev["agent"] == human and ev["edge"] == edge.name and ev["time"] >= warmup
+
+    wlog = b.simulator.run(b.initial, warmup + 3.0, stop_on=stop)
+    if not wlog.events or wlog.events[-1]["edge"] != edge.name:
+        raise RuntimeError(f"the warm-up run did not reach the section: {wlog.status} {wlog.reason}")
+    st = b.simulator.last_states
+    _, b2 = built()
+    rm = ComplexReturnMap(b2.plants, b2.simulator.controller, human, edge, dog, st[dog].domain, max_time=5.0,
+                          period=b2.controllers[human].gait.period)
+    extra = b.simulator.controller.sync.state() if getattr(b.simulator.controller, "sync", None) else np.zeros(0)
+    x0 = rm.join({dog: st[dog].x.copy(), human: st[human].x.copy(), "_extra": extra})
+    events = wlog.events
+    rel = relative_phase(events, dog, human, edge.name, dog_edge)
+    drift = (np.diff(rel[:, 1]) + 0.5) % 1.0 - 0.5 if len(rel) > 2 else np.zeros(0)
+    strides = np.diff([e["time"] for e in events if e["agent"] == human and e["edge"] == edge.name])
+    dstr = np.diff([e["time"] for e in events if e["agent"] == dog and e["edge"] == dog_edge])
+    report = {"section": edge.name, "dog_domain_at_section": rm.dog_domain, "t_section": float(events[-1]["time"]),
+              "human_stride_time": float(np.median(strides[-5:])) if len(strides) else None,
+              "dog_stride_time": float(np.median(dstr[-5:])) if len(dstr) else None,
+              "relative_phase_drift_per_human_stride": float(np.median(drift[-8:])) if len(drift) else None,
+              "dog_phase_at_section_last": rel[-8:, 1].tolist(),
+              "stride_sync": bool(rm.sync is not None)}
+    if report["human_stride_time"] and report["dog_stride_time"]:
+        report["dog_strides_per_human_stride"] = report["human_stride_time"] / report["dog_stride_time"]
+    return rm, x0, report
+
+
+def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup: float = 20.0, newton: int = 4,
+                    eps: float = 1e-6, log=print) -> dict:
+    """Theorem 1 for the leashed pair at one kappa scale: the quasi-periodicity report and, when the
+    relative phase does not drift, the fixed point of P^c with its multipliers."""
+    rm, x0, rep = complex_setup(scenario, kappa_scale, warmup, log)
+    out = {"kappa_scale": float(kappa_scale), **rep, "section_dimension": rm.chart(x0).dim, "invariant_directions": [
+        {"name": "common x", "multiplier": [1.0, 0.0]}, {"name": "common y", "multiplier": [1.0, 0.0]}]}
+    d = rep["relative_phase_drift_per_human_stride"]
+    log(f"  the dog is in {rep['dog_domain_at_section']} at the section; {rep.get('dog_strides_per_human_stride', 0):.4f} "
+        f"dog strides per human stride; relative phase drift {d:+.4f} stride per human stride")
+    if d is not None and abs(d) > 1e-3:
+        out.update({"period_one": False, "fixed_point_residual": None, "multipliers": [], "spectral_radius": None,
+                    "reason": f"no period-one complex gait: at every section the dog's stride phase moves by {d:+.4f} "
+                              f"(the person walks {rep.get('dog_strides_per_human_stride', 0):.4f} dog strides per "
+                              "stride, not a whole number): the leashed motion is quasi-periodic"})
+        return out
+    try:
+        res = analyse(rm, x0, newton_steps=newton, eps=eps, log=log)
+    except RuntimeError as exc:
+        out.update({"period_one": False, "fixed_point_residual": None, "multipliers": [], "spectral_radius": None,
+                    "reason": str(exc)})
+        return out
+    js = res.as_json()
+    js.pop("fixed_point", None)
+    js.pop("invariant_directions", None)
+    out.update(js)
+    out["period_one"] = bool(res.fixed_point_residual < 1e-6)
+    return out
+
+
 def sigma_min_along_orbit(ctl, gait) -> dict[str, float]:
     """Per domain, the smallest singular value of the decoupling matrix A_v at the gait's points."""
     from .outputs import sigma_min
@@ -273,7 +524,14 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(prog="python -m runtime.poincare", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--agent", choices=sorted(DEFAULT_GAITS), required=True)
+    ap.add_argument("--agent", choices=sorted(DEFAULT_GAITS))
+    ap.add_argument("--complex", action="store_true", help="the leashed pair (paper Theorem 1): P^c over one human stride")
+    ap.add_argument("--kappa", type=float, default=1.0, help="--complex: leash gains scaled by this (default 1)")
+    ap.add_argument("--sweep", type=float, nargs="*", default=None,
+                    help="--complex: the kappa continuation of Theorem 1 over these scales (default 0 0.25 0.5 0.75 1)")
+    ap.add_argument("--scenario", default="leashed", help="--complex: the leashed scenario (default: leashed)")
+    ap.add_argument("--warmup", type=float, default=20.0, help="--complex: seconds simulated before the section")
+    ap.add_argument("--plot", type=str, default=None, help="--complex --sweep: write the sweep plot here (PNG)")
     ap.add_argument("--gait", help="stored gait (default: the agent's)")
     ap.add_argument("--design", default="auto", help="'auto' (stored output design if any), 'default', or a file")
     ap.add_argument("--liftoff", default="phase", choices=["force", "phase"],
@@ -284,6 +542,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON object (no progress output)")
     args = ap.parse_args(argv)
     log = (lambda *a: None) if args.json else print
+    if args.complex:
+        return _main_complex(args, log)
+    if not args.agent:
+        ap.error("give --agent dog|human, or --complex for the leashed pair")
     try:
         rm, gait = setup(args.agent, args.gait, args.liftoff, args.design)
     except Exception as exc:  # missing gait / library: say what to do
@@ -309,6 +571,65 @@ def main(argv: list[str] | None = None) -> int:
         print("  smallest singular value of A_v along the orbit: "
               + ", ".join(f"{k} {v:.3g}" for k, v in sig.items()))
     return 0
+
+
+def _main_complex(args, log) -> int:
+    import json
+    import sys
+
+    scales = args.sweep if args.sweep is not None else None
+    try:
+        if scales is None:
+            out = analyse_complex(args.kappa, args.scenario, args.warmup, args.newton, args.eps, log)
+        else:
+            scales = scales or [0.0, 0.25, 0.5, 0.75, 1.0]
+            sweep = []
+            for sc in scales:
+                log(f"kappa scale {sc:g}:")
+                try:
+                    sweep.append(analyse_complex(sc, args.scenario, args.warmup, args.newton, args.eps, log))
+                except RuntimeError as exc:
+                    sweep.append({"kappa_scale": sc, "period_one": False, "reason": str(exc), "spectral_radius": None,
+                                  "multipliers": []})
+            out = dict(sweep[-1])
+            out["kappa_sweep"] = sweep
+            if args.plot:
+                _plot_sweep(sweep, args.plot)
+    except (ValueError, RuntimeError) as exc:
+        print(f"poincare: error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        print(f"  kappa scale {out['kappa_scale']:g}: " + (f"fixed point residual {out['fixed_point_residual']:.2e}, "
+              f"spectral radius {out['spectral_radius']:.4f}" if out.get("period_one") else out.get("reason", "")))
+    return 0
+
+
+def _plot_sweep(sweep: list[dict], path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    s = [d["kappa_scale"] for d in sweep]
+    ax[0].plot(s, [d.get("relative_phase_drift_per_human_stride") or 0 for d in sweep], "o-")
+    ax[0].axhline(0, color="k", lw=0.6)
+    ax[0].set_xlabel("kappa scale s (leash gains x s)")
+    ax[0].set_ylabel("dog stride phase drift per human stride")
+    ax[0].set_title("relative phase at the section (0: period-one complex gait possible)")
+    rho = [d.get("spectral_radius") for d in sweep]
+    ax[1].plot([a for a, r in zip(s, rho) if r is not None], [r for r in rho if r is not None], "o-")
+    ax[1].axhline(1, color="r", lw=0.8, ls="--")
+    ax[1].set_xlabel("kappa scale s")
+    ax[1].set_ylabel("spectral radius of P^c")
+    ax[1].set_title("Theorem 1: spectral radius where a fixed point exists")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

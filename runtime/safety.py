@@ -106,8 +106,9 @@ class SafetyQP:
     """The controller of a leashed pair (or a dog alone) with the safety QP as its low level."""
 
     def __init__(self, plants: dict, laws: dict, controlled: str, params: SafetyParams, leash=None,
-                 leashed: str | None = None) -> None:
+                 leashed: str | None = None, sync=None) -> None:
         self.p = params
+        self.sync = sync
         self.laws = laws
         self.leash = leash
         self.dog = _Agent(controlled, plants[controlled], laws[controlled])
@@ -203,6 +204,8 @@ class SafetyQP:
         p = self.p
         d, hu = self.dog, self.human
         m, nF, nz = self.m, self.nF, self.nz
+        if self.sync is not None:
+            self.sync(domains, x)
         dd = domains[d.name]
         xd = x[d.name]
         if self.heading is not None:

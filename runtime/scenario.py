@@ -46,6 +46,9 @@ Schema (every key optional unless marked; unknown keys are errors that list the 
     F_max = 20.0                   # N, smooth bound on |F|
     kappa_scale = 1.0              # all four gains times this (0: F_b = 0, Assumption 3)
     psi_ref = 0.0                  # rad, heading theta is measured from
+    stride_sync = false            # the dog adapts its stride to make sync_ratio strides per human stride with a
+    sync_ratio = 3                 #   locked relative phase (runtime/sync.py); sync_gain = 0.35, sync_offset = 0.0,
+                                   #   sync_scale = nominal span scale (default: from the designed stride lengths)
 
     [safety]                       # the safety QP (runtime/safety.py); the table's presence enables it
     qp = true                      # false: baseline controllers only; obstacles are still monitored
@@ -85,6 +88,7 @@ import numpy as np
 from .controllers import JointPD, PerAgent
 from .hybrid import graph_from_sequence
 from .leash import Leash, LeashParams
+from .sync import StrideSync, SyncParams
 from .heading import HeadingParams
 from .safety import DEFAULT_WEIGHTS, SafetyParams, SafetyQP
 from .plant import Plant, load_model
@@ -255,13 +259,30 @@ def parse_scenario(data: dict, name: str, source: str = "") -> Scenario:
     return sc
 
 
+SYNC_KEYS = {"stride_sync": "enabled", "sync_ratio": "ratio", "sync_gain": "gain", "sync_scale": "scale",
+             "sync_offset": "offset"}
+
+
 def _leash(where: str, table, agents: dict) -> LeashParams | None:
     """The [leash] table, checked; None when `enabled = false`."""
     if not isinstance(table, dict):
         raise ScenarioError(f"{where}: [leash] must be a table")
-    allowed = _keys(LeashParams) | {"enabled"}
+    allowed = _keys(LeashParams) | {"enabled"} | set(SYNC_KEYS)
     _check(f"{where} [leash]", table, allowed)
     t = dict(table)
+    sync = SyncParams()
+    for k, attr in SYNC_KEYS.items():
+        if k in t:
+            v = t.pop(k)
+            if attr == "enabled":
+                if not isinstance(v, bool):
+                    raise ScenarioError(f"{where} [leash] {k}: must be true or false, got {v!r}")
+            elif attr == "ratio":
+                if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                    raise ScenarioError(f"{where} [leash] {k}: must be a positive integer, got {v!r}")
+            else:
+                v = _number(f"{where} [leash]", k, v, 0.0 if attr in ("gain", "scale") else None, attr == "scale")
+            setattr(sync, attr, v)
     enabled = t.pop("enabled", True)
     if not isinstance(enabled, bool):
         raise ScenarioError(f"{where} [leash] enabled: must be true or false, got {enabled!r}")
@@ -287,6 +308,7 @@ def _leash(where: str, table, agents: dict) -> LeashParams | None:
         raise ScenarioError(f"{where} [leash]: needs 0 < r_min < r_max, got r_min = {p.r_min:g}, r_max = {p.r_max:g}")
     if p.delta <= 0 or p.F_max <= 0:
         raise ScenarioError(f"{where} [leash]: delta and F_max must be > 0, got delta = {p.delta:g}, F_max = {p.F_max:g}")
+    p.sync = sync
     return p
 
 
@@ -456,9 +478,16 @@ def build(sc: Scenario) -> Built:
             leash = Leash(plants[sc.leash.head].model, plants[sc.leash.hand].model, sc.leash)
         except ValueError as exc:
             raise ScenarioError(f"[leash]: {exc}") from None
-    ctrl = PerAgent(laws, leash=leash)
+    sync = None
+    if sc.leash is not None and sc.leash.sync.enabled:
+        head, hand = sc.leash.head, sc.leash.hand
+        if head not in controllers or hand not in controllers:
+            raise ScenarioError("[leash] stride_sync: both leashed agents need hzd controllers (their gaits' phases)")
+        sync = StrideSync(controllers[head], controllers[hand], head, hand, sc.leash.sync)
+    ctrl = PerAgent(laws, leash=leash, sync=sync)
     if sc.safety is not None:
         ctrl = _safety_controller(sc, plants, laws, controllers, leash)
+        ctrl.sync = sync
     sim = Simulator(plants, ctrl, opts)
     try:
         states = {an: sim.initial_state(an, d, x0) for an, (d, x0) in initial.items()}
@@ -477,10 +506,11 @@ def _safety_controller(sc: Scenario, plants: dict, laws: dict, controllers: dict
         controlled, leashed = sc.leash.head, sc.leash.hand
     else:
         hzd = [a for a in sc.agents if a in controllers]
-        if len(hzd) != 1:
-            raise ScenarioError(f"[safety]: without a [leash] the QP acts on exactly one agent with an hzd controller; "
-                                f"hzd agents: {hzd}")
-        controlled, leashed = hzd[0], None
+        robots = [a for a in hzd if (plants[a].model.leash or {}).get("sign", 0) < 0]  # a leash head: the guide dog
+        if len(hzd) != 1 and len(robots) != 1:
+            raise ScenarioError(f"[safety]: without a [leash] the QP acts on one agent with an hzd controller (the "
+                                f"guide robot); hzd agents: {hzd}")
+        controlled, leashed = (hzd[0] if len(hzd) == 1 else robots[0]), None
         others = [a for a in sc.agents if a != controlled and plants[a].model.info.get("critical_points")]
         if others and p.human_rows and p.obstacles:
             raise ScenarioError(f"[safety] human_rows: agent(s) {others} have critical points but no leash: the QP "

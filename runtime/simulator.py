@@ -231,6 +231,7 @@ class Simulator:
             log.truncate(k + 1)
         log.wall_time = time.perf_counter() - t0
         self._finish_forces(log)
+        self.last_states = states  # where the run ended (a return map reads the other agents' states here)
         return log
 
     def _finish_forces(self, log: SimulationLog) -> None:
