@@ -25,9 +25,11 @@ class LeashParams:
     r_min: float = 1.25  # m, safe zone [r_min, r_max] (paper)
     r_max: float = 1.75
     delta: float = 0.02  # m, length over which the spring / damper fade in beyond the band (C^2 ramps)
-    k_r: float = 300.0  # N/m, radial spring beyond the band
+    # gains: chosen by `python -m runtime.leash_gains` (README "Leash"): the grid point with the
+    # smallest mean |F| among those meeting the leashed scenario's acceptance numbers
+    k_r: float = 800.0  # N/m, radial spring beyond the band
     c_r: float = 30.0  # N s/m, radial damping beyond the band
-    k_theta: float = 15.0  # N/rad, PD on theta -> 0
+    k_theta: float = 5.0  # N/rad, PD on theta -> 0
     c_theta: float = 15.0  # N s/rad
     F_max: float = 20.0  # N, |F| < F_max (smooth saturation): a firm tug at the hand
     kappa_scale: float = 1.0  # s in kappa = s (k_r, c_r, k_theta, c_theta); 0 gives F_b = 0 (Assumption 3)

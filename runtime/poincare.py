@@ -447,10 +447,21 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
 
     sc, b = built()
     human, dog = sc.leash.hand, sc.leash.head
-    edge = b.plants[human].graph.edges[-1]  # the touchdown that starts the person's domain 0
     dog_edge = b.plants[dog].graph.edges[-1].name
     log(f"  warm-up: {warmup:g} s of '{scenario}' with the leash gains x {kappa_scale:g}")
-    box = {"n": 0, "t": 0.0}
+    wlog = b.simulator.run(b.initial, warmup)
+    if wlog.status != "ok":
+        raise RuntimeError(f"the warm-up run stopped: {wlog.reason}")
+    # the section: the person's touchdown at which the dog is farthest from its own stride events
+    # (a section event close to another agent's event makes the map kink)
+    touchdowns = [e for e in b.plants[human].graph.edges if e.impact]
+
+    def dog_phase(e):
+        rel = relative_phase(wlog.events, dog, human, e.name, dog_edge)
+        return rel[-1, 1] if len(rel) else 0.0
+
+    edge = min(touchdowns, key=lambda e: abs(dog_phase(e) - 0.5))
+    sc, b = built()
 
     def stop(ev):  # end at the first section event after the warm-up time
         return ev["agent"] == human and ev["edge"] == edge.name and ev["time"] >= warmup
@@ -490,7 +501,7 @@ def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup:
     d = rep["relative_phase_drift_per_human_stride"]
     log(f"  the dog is in {rep['dog_domain_at_section']} at the section; {rep.get('dog_strides_per_human_stride', 0):.4f} "
         f"dog strides per human stride; relative phase drift {d:+.4f} stride per human stride")
-    if d is not None and abs(d) > 1e-3:
+    if d is not None and abs(d) > 0.02:  # a drift this large is no lock; a converging lock is finished by Newton
         out.update({"period_one": False, "fixed_point_residual": None, "multipliers": [], "spectral_radius": None,
                     "reason": f"no period-one complex gait: at every section the dog's stride phase moves by {d:+.4f} "
                               f"(the person walks {rep.get('dog_strides_per_human_stride', 0):.4f} dog strides per "

@@ -154,6 +154,7 @@ class SafetyQP:
         self.values = {"qp/status": self._status, "qp/active_rows": self._active, "qp/torque_change": self._u_change,
                        "safety/min_distance": self._min_dist}
         self.closest = {"distance": np.inf}
+        self.profile = None  # set to {} to accumulate the time per part of the tick (make bench)
         self.heading = None
         if params.qp and params.heading.enabled and len(self.obstacles):
             self.heading = HeadingCBF(params.heading, self.obstacles, params.h_min, self._rho(self.dog),
@@ -204,6 +205,9 @@ class SafetyQP:
         p = self.p
         d, hu = self.dog, self.human
         m, nF, nz = self.m, self.nF, self.nz
+        prof = self.profile
+        if prof is not None:
+            t0 = time.perf_counter()
         if self.sync is not None:
             self.sync(domains, x)
         dd = domains[d.name]
@@ -229,6 +233,8 @@ class SafetyQP:
             Fb = np.zeros(0)
             G1E = np.zeros((m, 0))
         zb = np.concatenate([g0 + G1E @ Fb, Fb])
+        if prof is not None:
+            t1 = time.perf_counter()
         rows, lo, kinds = [], [], []  # kinds: per block of rows, its slack weight in the fallback
         # ---- the dog (controlled agent): contact rows and ECBF rows in z
         aff = d.aff[dd]
@@ -297,7 +303,11 @@ class SafetyQP:
             rows.append(self._F_rows)
             lo.append(self._F_lo)
             kinds.append("bound")
+        if prof is not None:
+            t2 = time.perf_counter()
         z, status = self._solve(t, dd, A, g0, G1E, Fb, zb, rows, lo, kinds) if p.qp else (zb, 0)
+        if prof is not None:
+            t3 = time.perf_counter()
         if not p.qp:
             z = np.clip(zb, self.x_l, self.x_u)
         self._status[0] = status
@@ -309,6 +319,11 @@ class SafetyQP:
         for n, law in self.laws.items():
             if n != d.name:
                 us[n] = law(domains[n], x[n], F)
+        if prof is not None:
+            t4 = time.perf_counter()
+            for k, v in (("controllers", t1 - t0 + t4 - t3), ("rows", t2 - t1), ("qp", t3 - t2)):
+                prof[k] = prof.get(k, 0.0) + v
+            prof["calls"] = prof.get("calls", 0) + 1
         return us, F
 
     def _contact_rows(self, lam0, Lz, rows, lo, kinds, kind) -> None:

@@ -39,9 +39,9 @@ Schema (every key optional unless marked; unknown keys are errors that list the 
     r_min = 1.25                   # m, safe zone [r_min, r_max]: no radial force inside
     r_max = 1.75
     delta = 0.02                   # m, spring / damper fade-in length beyond the band (C^2 corners)
-    k_r = 300.0                    # N/m, radial spring beyond the band
+    k_r = 800.0                    # N/m, radial spring beyond the band (gains: python -m runtime.leash_gains)
     c_r = 30.0                     # N s/m, radial damping beyond the band
-    k_theta = 15.0                 # N/rad, PD on theta -> 0
+    k_theta = 5.0                  # N/rad, PD on theta -> 0
     c_theta = 15.0                 # N s/rad
     F_max = 20.0                   # N, smooth bound on |F|
     kappa_scale = 1.0              # all four gains times this (0: F_b = 0, Assumption 3)
@@ -259,8 +259,8 @@ def parse_scenario(data: dict, name: str, source: str = "") -> Scenario:
     return sc
 
 
-SYNC_KEYS = {"stride_sync": "enabled", "sync_ratio": "ratio", "sync_gain": "gain", "sync_scale": "scale",
-             "sync_offset": "offset"}
+SYNC_KEYS = {"stride_sync": "enabled", "sync_ratio": "ratio", "sync_gain": "gain", "sync_gain_i": "gain_i",
+             "sync_scale": "scale", "sync_offset": "offset"}
 
 
 def _leash(where: str, table, agents: dict) -> LeashParams | None:
@@ -281,7 +281,8 @@ def _leash(where: str, table, agents: dict) -> LeashParams | None:
                 if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                     raise ScenarioError(f"{where} [leash] {k}: must be a positive integer, got {v!r}")
             else:
-                v = _number(f"{where} [leash]", k, v, 0.0 if attr in ("gain", "scale") else None, attr == "scale")
+                v = _number(f"{where} [leash]", k, v, 0.0 if attr in ("gain", "gain_i", "scale") else None,
+                            attr == "scale")
             setattr(sync, attr, v)
     enabled = t.pop("enabled", True)
     if not isinstance(enabled, bool):

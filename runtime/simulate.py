@@ -81,6 +81,16 @@ def main(argv: list[str] | None = None) -> int:
     plot = plot_overview(log, out / "overview.png", f"{sc.name}: {sc.description}")
     if built.controllers:
         plot = plot_walk(log, out / "walk.png", f"{sc.name}: {sc.description}")
+    if built.leash is not None:
+        from .plots import plot_leash
+
+        plot = plot_leash(log, out / "leash.png", (built.leash.params.r_min, built.leash.params.r_max),
+                          f"{sc.name}: {sc.description}")
+    if built.safety is not None and built.safety.p.obstacles:
+        from .plots import plot_safety
+
+        plot = plot_safety(log, out / "safety.png", built.safety.p.obstacles, built.safety.p.h_min,
+                           f"{sc.name}: {sc.description}")
     written = [out / "log.npz", out / "summary.json", plot]
     if args.animate:
         from .animate import AnimateError, write_animation

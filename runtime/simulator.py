@@ -130,7 +130,9 @@ class Simulator:
             fp, fv = p.feet_kinematics(x)
         if contacts and np.max(np.abs(fv[:, [p.foot_index[f] for f in contacts]])) > 1e-12:
             x = p.project(domain, x, fp)  # initial velocities consistent with the contacts
-        st = AgentState(domain, x, 0.0, fp.copy(), fp[2] > self.opt.arm_height)
+        # a swing foot is armed when it is clear of the ground or already coming down (a state given
+        # mid-swing, e.g. by a return map, has no memory of the foot having risen)
+        st = AgentState(domain, x, 0.0, fp.copy(), (fp[2] > self.opt.arm_height) | (fv[2] < 0))
         st.rearm(p, fp[2], self.opt.arm_height)
         st.theta = p.theta(domain, x)
         return st

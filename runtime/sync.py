@@ -17,11 +17,15 @@ touchdown, so no guard depends on the scaled phase), the phase error
                                      phi_d = t0_j / T_d                          (the dog's, at entry of domain j)
 
 sets that domain's phase span to s (theta_plus, theta_plus + s (theta_minus - theta_plus)) with
-s = clip(s0 - g e, s_lo, s_hi): the body travels s times the designed distance before the
-swing feet land, so the stride lengthens or shortens.  s0 is the scale at which N dog strides
-match the designed human stride; the proportional term removes the rest.  The scales of the
-sync domains are part of the closed loop's state (`state()` / `set_state()`: the complex
-Poincare map carries them).
+
+    s = clip(s_i - g e, s_lo, s_hi),     s_i <- s_i - g_i e
+
+(a PI law): the body travels s times the designed distance before the swing feet land, so the
+stride lengthens or shortens.  s_i starts at s0, the scale at which N dog strides match the
+designed human stride; the integral absorbs the person's actual stride under the leash, so the
+lock settles at e = 0 (the relative phase c) whatever it is.  The scales of the sync domains and
+s_i are part of the closed loop's state (`state()` / `set_state()`: the complex Poincare map
+carries them).
 """
 from __future__ import annotations
 
@@ -37,8 +41,9 @@ class SyncParams:
     enabled: bool = False
     ratio: int = 3  # N dog strides per human stride
     gain: float = 0.35  # g: span scale change per stride of phase error
+    gain_i: float = 0.05  # g_i: integral gain (per update)
     scale: float | None = None  # s0 (None: from the designed stride lengths)
-    offset: float = 0.0  # c: target relative phase (strides)
+    offset: float = 0.0  # c: target relative phase (strides); 0 puts the person's touchdown mid-stride of the dog
     s_lo: float = 0.75
     s_hi: float = 1.15
 
@@ -69,6 +74,7 @@ class StrideSync:
             fn = dog_hzd._fn[nm]
             self._buf[nm] = (fn.inputs[fn.input_names.index("theta_limits")], dog_hzd.params[nm].theta_limits.copy())
         self.scales = {nm: 1.0 for nm in self.domains}
+        self.s_i = self.s0
         self._last = None
         self.errors: list[float] = []
         for nm in self.domains:
@@ -92,12 +98,14 @@ class StrideSync:
         phi_h = (self.human_index[dh] + min(max(tau, 0.0), 1.0)) / self.n_h
         e = (self.p.ratio * phi_h - self.phase_d[dd] - self.p.offset + 0.5) % 1.0 - 0.5
         self.errors.append(float(e))
-        self._apply(dd, float(np.clip(self.s0 - self.p.gain * e, self.p.s_lo, self.p.s_hi)))
+        self.s_i = float(np.clip(self.s_i - self.p.gain_i * e, self.p.s_lo, self.p.s_hi))
+        self._apply(dd, float(np.clip(self.s_i - self.p.gain * e, self.p.s_lo, self.p.s_hi)))
 
     def state(self) -> np.ndarray:
-        return np.array([self.scales[nm] for nm in self.domains])
+        return np.array([self.scales[nm] for nm in self.domains] + [self.s_i])
 
     def set_state(self, s: np.ndarray, current_domain: str | None = None) -> None:
         for nm, v in zip(self.domains, s):
             self._apply(nm, float(v))
+        self.s_i = float(s[len(self.domains)])
         self._last = current_domain

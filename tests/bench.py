@@ -2,8 +2,9 @@
 
     python tests/bench.py [--quick] [--only codegen,dynamics,...] [--json out.json]
 
-Sections: `dynamics` (generated vs Pinocchio from Python), `codegen` (clean build and no-change
-rerun, in a temporary folder); later issues add simulation sections.  Nothing here asserts a
+Sections: `dynamics` (generated vs Pinocchio from Python), `simulation` and `closed_loop` (one
+agent), `cooperative` (the leashed pair), `safety` (the obstacles scenario: QP statistics and the
+per-tick split), `codegen` (clean build and no-change rerun, in a temporary folder).  Nothing here asserts a
 time: the numbers are printed (and optionally saved) for people to read.
 """
 from __future__ import annotations
@@ -185,8 +186,58 @@ def bench_closed_loop(quick: bool) -> None:
         row("closed_loop", f"{name}: real-time factor", 1e3 / t, "x", note="baseline: real time = 1x")
 
 
+def _scenario_run(name: str, duration: float, profile: bool = False, mutate=None):
+    from runtime.scenario import build, load_scenario
+
+    sc = load_scenario(name)
+    if mutate:
+        mutate(sc)
+    b = build(sc)
+    b.simulator.opt.progress = False
+    if profile and b.safety is not None:
+        b.safety.profile = {}
+    log = b.simulator.run(b.initial, duration)
+    return b, log
+
+
+def bench_cooperative(quick: bool) -> None:
+    print("\n[cooperative] the leashed pair per 1 ms tick from Python (both HZD controllers, leash, dynamics)")
+    dur = 2.0 if quick else 6.0
+
+    def no_safety(sc):
+        sc.safety = None
+
+    for label, mut in (("leash baseline only (no QP)", no_safety), ("scenario leashed (contact-feasibility QP)", None)):
+        b, log = _scenario_run("leashed", dur, mutate=mut)
+        t = log.wall_time / (len(log.t) - 1) * 1e6
+        row("cooperative", f"{label}: one tick", t, note=f"{log.status}, {dur:g} s simulated")
+        row("cooperative", f"{label}: real-time factor", 1e3 / t, "x", note="baseline: real time = 1x")
+
+
+def bench_safety(quick: bool) -> None:
+    print("\n[safety] scenario obstacles (dog + human + leash + heading layer + 11-obstacle QP at 1 kHz)")
+    dur = 8.0 if quick else 25.0
+    b, log = _scenario_run("obstacles", dur, profile=True)
+    q = b.safety
+    s = q.summary()
+    n = len(log.t) - 1
+    t = log.wall_time / n * 1e6
+    prof = q.profile
+    calls = max(prof.get("calls", 1), 1)
+    row("safety", "one tick, end to end", t, note=f"{log.status}, {dur:g} s of the scenario simulated")
+    row("safety", "real-time factor", 1e3 / t, "x", note="baseline: real time = 1x; goal >= 10x (issue 10)")
+    row("safety", "  controllers (HZD terms, leash, heading, sync), per call", 1e6 * prof["controllers"] / calls)
+    row("safety", "  ECBF + contact rows (generated terms + assembly), per call", 1e6 * prof["rows"] / calls)
+    row("safety", "  QP (shortcut check, PIQP, fallbacks), per call", 1e6 * prof["qp"] / calls)
+    rest = t - 1e6 * (prof["controllers"] + prof["rows"] + prof["qp"]) / n
+    row("safety", "  integration (RK4 steps) + events + logging, per tick", rest)
+    row("safety", "PIQP solve median", s["solve_time_median_us"], note=f"p99 {s['solve_time_p99_us']:.0f} us")
+    row("safety", "PIQP iterations median", s["iterations_median"], "it", note=f"max {s['iterations_max']}")
+    row("safety", "share of ticks solved exactly by the shortcut", 100 * s["shortcut_share"], "%")
+
+
 SECTIONS = {"dynamics": bench_dynamics, "simulation": bench_simulation, "closed_loop": bench_closed_loop,
-            "codegen": bench_codegen}
+            "cooperative": bench_cooperative, "safety": bench_safety, "codegen": bench_codegen}
 
 
 def main() -> int:

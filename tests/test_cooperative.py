@@ -1,0 +1,78 @@
+"""The leashed pair end to end (issues 9 and 10, "Must show"), through `python -m runtime.simulate`:
+
+    leashed    (Fig. 3b, 60 s): over the last 5 s the average speeds differ by <= 0.01 m/s, the
+               person's stride-averaged heading is within 1 deg of psi_ref, r stays within 5 cm of
+               the band, status ok, and no stance foot of the dog pulls or slips
+    unleashed  (Fig. 3a, 30 s): the dog's heading returns to 0 (< 0.5 deg), the person's settles
+               elsewhere (> 1 deg off), both keep walking
+    obstacles  (Fig. 3c, the main job): with the safety layer 0 violations of h_min and status ok;
+               with qp = false at least one collision (a critical point inside h_min)
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from conftest import REPO
+
+
+def _run(tmp_path, scenario: str, extra: str = "") -> dict:
+    src = scenario
+    if extra:
+        src = tmp_path / f"{scenario}_variant.toml"
+        src.write_text(f'extends = "{scenario}"\n{extra}\n')
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "runtime.simulate", "--scenario", str(src), "--out", str(out), "--quiet",
+                        "--no-animate"], cwd=REPO, capture_output=True, text=True, timeout=1200)
+    assert r.returncode in (0, 1), r.stderr
+    return json.loads((out / "summary.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def leashed(tmp_path_factory):
+    return _run(tmp_path_factory.mktemp("leashed"), "leashed")
+
+
+def test_leashed_pair_converges_to_a_common_speed_and_heading(leashed):
+    s = leashed
+    assert s["status"] == "ok", s["reason"]
+    w = s["walk_last_5s"]
+    assert abs(w["dog"]["speed"] - w["human"]["speed"]) <= 0.01
+    assert abs(w["human"]["heading_deg"] - 0.0) <= 1.0
+    assert s["leash"]["last_5s"]["distance_outside_band_max"] <= 0.05
+    diag = s["diagnostics"]
+    for key in ("negative_normal_force", "slipping"):
+        assert not [k for k in diag.get(key, {}) if k.startswith("dog:")], diag[key]
+    assert s["scenario"]["leash"]["enabled"] and s["scenario"]["leash"]["r_min"] == 1.25  # resolved scenario recorded
+
+
+def test_unleashed_dog_returns_to_its_heading_the_person_does_not(tmp_path):
+    s = _run(tmp_path, "unleashed")
+    assert s["status"] == "ok", s["reason"]
+    w = s["walk_last_5s"]
+    assert abs(w["dog"]["heading_deg"]) < 0.5
+    assert abs(w["human"]["heading_deg"]) > 1.0
+    assert w["human"]["speed"] < w["dog"]["speed"] - 0.05  # 1.1 against 1.2 m/s: no leash, no common speed
+
+
+@pytest.fixture(scope="module")
+def obstacles(tmp_path_factory):
+    return _run(tmp_path_factory.mktemp("obstacles"), "obstacles")
+
+
+def test_obstacles_with_the_safety_layer_no_collision(obstacles):
+    s = obstacles
+    assert s["status"] == "ok", s["reason"]
+    assert s["safety"]["violations"] == 0 and s["safety"]["min_distance"] >= s["safety"]["h_min"]
+    assert s["qp"]["solves"] > 0 and s["qp"]["fallback"]["baseline"] == 0
+    diag = s["diagnostics"]
+    for key in ("negative_normal_force", "slipping"):
+        assert not [k for k in diag.get(key, {}) if k.startswith("dog:")], diag[key]
+
+
+def test_obstacles_without_the_qp_collide(tmp_path):
+    s = _run(tmp_path, "obstacles", "[safety]\nqp = false\n")
+    assert s["safety"]["violations"] > 0 and s["safety"]["min_distance"] < s["safety"]["h_min"]
