@@ -8,6 +8,12 @@ Featherstone's recursions on the CasADi SX spatial algebra of `spatial.py`:
   * forward kinematics, world positions / rotations of frames, their Jacobians and dJ dq,
     centre of mass, energy and momentum.
 Gravity is -9.81 m/s^2 along world z (DESIGN section 3).
+
+The recursions run over the tree's bodies with joint positions theta_i = m_i q[c_i] + o_i
+(`tree.Body`: m = 1, o = 0 except for ``<mimic>`` joints), so with G the constant bodies x
+coordinates matrix G[i, c_i] = m_i every result is in the independent coordinates:
+D = G^T D_bodies G, H = G^T H_bodies(q, G dq), J = J_bodies G.  Body -1 is the world (links
+welded to it by a fixed base have constant poses and zero Jacobians).
 """
 from __future__ import annotations
 
@@ -44,6 +50,16 @@ class SymbolicModel:
         self._poses = None
         self._xforms = None
         self._vpass = None
+        self.theta = [self._joint(b, self.q, b.offset) for b in tree.bodies]
+        self.dtheta = [self._joint(b, self.dq, 0.0) for b in tree.bodies]
+
+    @staticmethod
+    def _joint(body, x: ca.SX, offset: float) -> ca.SX:
+        """multiplier * x[coord] + offset of one body (just x[coord] for an ordinary joint)."""
+        v = x[body.coord]
+        if body.multiplier != 1.0:
+            v = body.multiplier * v
+        return v + offset if offset != 0.0 else v
 
     # ----------------------------------------------------------------- kinematics
     def xforms(self) -> list[tuple[ca.SX, ca.SX, ca.SX]]:
@@ -51,7 +67,7 @@ class SymbolicModel:
         if self._xforms is None:
             out = []
             for i, b in enumerate(self.tree.bodies):
-                R, p = sp.joint_transform(b.origin, b.jtype, b.axis, self.q[i])
+                R, p = sp.joint_transform(b.origin, b.jtype, b.axis, self.theta[i])
                 out.append((R, p, R.T))
             self._xforms = out
         return self._xforms
@@ -73,6 +89,8 @@ class SymbolicModel:
     def link_pose(self, link: str) -> tuple[ca.SX, ca.SX]:
         """World rotation and position of a URDF link frame (moving or lumped fixed link)."""
         body, T = self.tree.link_frames[link]
+        if body < 0:  # welded to the world
+            return ca.SX(ca.DM(T[:3, :3])), ca.SX(ca.DM(T[:3, 3]))
         Rb, pb = self.poses()[body]
         return Rb @ ca.DM(T[:3, :3]), pb + Rb @ ca.DM(T[:3, 3])
 
@@ -91,23 +109,31 @@ class SymbolicModel:
         """3 x n world Jacobian of a named point from the joint axes (no AD).
 
         Column j (j an ancestor of the point's body): s_j x (p - o_j) for a revolute joint,
-        s_j for a prismatic one, with s_j the world joint axis and o_j its world origin.
+        s_j for a prismatic one, with s_j the world joint axis and o_j its world origin; a mimic
+        joint adds its column times its multiplier to its master's.
         """
         body = self.tree.link_frames[frame.link][0]
         p = self.point_position(frame) - ca.DM(frame.world_offset)  # the world offset does not move
         J = ca.SX.zeros(3, self.n)
+        filled: set[int] = set()
         j = body
         while j >= 0:
             b = self.tree.bodies[j]
             Rj, oj = self.poses()[j]
             s = Rj @ ca.DM(b.axis)
-            J[:, j] = sp.cross(s, p - oj) if b.jtype == "revolute" else s
+            col = sp.cross(s, p - oj) if b.jtype == "revolute" else s
+            if b.multiplier != 1.0:
+                col = b.multiplier * col
+            J[:, b.coord] = J[:, b.coord] + col if b.coord in filled else col
+            filled.add(b.coord)
             j = b.parent
         return J
 
     def point_dJdq(self, frame: PointFrame) -> ca.SX:
         """dJ/dt dq of a named point: its classical acceleration at ddq = 0, no gravity."""
         body, T = self.tree.link_frames[frame.link]
+        if body < 0:
+            return ca.SX.zeros(3)
         r = ca.DM(T[:3, 3]) + ca.DM(T[:3, :3]) @ ca.DM(frame.offset)  # in body coordinates
         v, c = self.velocity_pass()
         w, vo = v[body]
@@ -125,7 +151,7 @@ class SymbolicModel:
             for i, b in enumerate(self.tree.bodies):
                 _, p, E = self.xforms()[i]
                 S = sp.motion_subspace(b.jtype, b.axis)
-                vJ = (S[0] * self.dq[i], S[1] * self.dq[i])
+                vJ = (S[0] * self.dtheta[i], S[1] * self.dtheta[i])
                 if b.parent < 0:
                     vi, ci = vJ, (ca.SX.zeros(3), ca.SX.zeros(3))
                 else:
@@ -162,6 +188,7 @@ class SymbolicModel:
         inertias = self._inertias()
         v, c = self.velocity_pass()
         gz = ca.DM([0.0, 0.0, self.gravity if gravity else 0.0])
+        ddtheta = None if ddq is None else [self._joint(b, ddq, 0.0) for b in bodies]
         f = []
         acc = []  # propagated joint-acceleration part (only when ddq is given)
         for i, b in enumerate(bodies):
@@ -169,7 +196,7 @@ class SymbolicModel:
             if ddq is not None:
                 _, p, E = self.xforms()[i]
                 S = sp.motion_subspace(b.jtype, b.axis)
-                ad = (S[0] * ddq[i], S[1] * ddq[i])
+                ad = (S[0] * ddtheta[i], S[1] * ddtheta[i])
                 if b.parent >= 0:
                     ap = sp.xform_motion(E, p, acc[b.parent])
                     ad = (ap[0] + ad[0], ap[1] + ad[1])
@@ -179,11 +206,14 @@ class SymbolicModel:
             Ia = sp.inertia_times_motion(inertias[i], ai)
             cf = sp.cross_force(v[i], Iv)
             f.append((Ia[0] + cf[0], Ia[1] + cf[1]))
-        tau = [None] * len(bodies)
+        tau = [None] * self.n
         for i in range(len(bodies) - 1, -1, -1):
             b = bodies[i]
             S = sp.motion_subspace(b.jtype, b.axis)
-            tau[i] = ca.dot(S[0], f[i][0]) + ca.dot(S[1], f[i][1])
+            t = ca.dot(S[0], f[i][0]) + ca.dot(S[1], f[i][1])
+            if b.multiplier != 1.0:
+                t = b.multiplier * t
+            tau[b.coord] = t if tau[b.coord] is None else tau[b.coord] + t  # G^T tau_bodies
             if b.parent >= 0:
                 _, p, E = self.xforms()[i]
                 fp = sp.xform_force_transpose(E, p, f[i])
@@ -198,27 +228,47 @@ class SymbolicModel:
         return ca.substitute(self.rnea(None), self.dq, ca.SX.zeros(self.n))
 
     def crba(self) -> ca.SX:
-        """Mass-inertia matrix D(q) (Featherstone Table 6.2)."""
+        """Mass-inertia matrix D(q) (Featherstone Table 6.2), folded into the coordinates
+        (D = G^T D_bodies G; for a tree without mimic joints, G = I)."""
         bodies = self.tree.bodies
-        n = self.n
+        nb = len(bodies)
         Ic = self._inertias()
-        for i in range(n - 1, -1, -1):
+        for i in range(nb - 1, -1, -1):
             if bodies[i].parent >= 0:
                 _, p, E = self.xforms()[i]
                 Ic[bodies[i].parent] = sp.add_inertia(Ic[bodies[i].parent], sp.xform_inertia_to_parent(E, p, Ic[i]))
-        D = ca.SX.zeros(n, n)
-        for i in range(n):
-            S = sp.motion_subspace(bodies[i].jtype, bodies[i].axis)
+        D = ca.SX.zeros(self.n, self.n)
+        filled: set[tuple[int, int]] = set()
+
+        def add(r: int, c: int, value: ca.SX, scale: float) -> None:
+            """Accumulate into the lower triangle (mirrored at the end)."""
+            r, c = max(r, c), min(r, c)
+            if scale != 1.0:
+                value = scale * value
+            D[r, c] = D[r, c] + value if (r, c) in filled else value
+            filled.add((r, c))
+
+        for i in range(nb):
+            bi = bodies[i]
+            S = sp.motion_subspace(bi.jtype, bi.axis)
             F = sp.inertia_times_motion(Ic[i], S)
-            D[i, i] = ca.dot(S[0], F[0]) + ca.dot(S[1], F[1])
+            add(bi.coord, bi.coord, ca.dot(S[0], F[0]) + ca.dot(S[1], F[1]), bi.multiplier ** 2)
             j = i
             while bodies[j].parent >= 0:
                 _, p, E = self.xforms()[j]
                 F = sp.xform_force_transpose(E, p, F)
                 j = bodies[j].parent
-                Sj = sp.motion_subspace(bodies[j].jtype, bodies[j].axis)
-                D[i, j] = ca.dot(Sj[0], F[0]) + ca.dot(Sj[1], F[1])
-                D[j, i] = D[i, j]
+                bj = bodies[j]
+                Sj = sp.motion_subspace(bj.jtype, bj.axis)
+                dij = ca.dot(Sj[0], F[0]) + ca.dot(Sj[1], F[1])
+                scale = bi.multiplier * bj.multiplier
+                if bi.coord == bj.coord:
+                    add(bi.coord, bi.coord, dij, 2.0 * scale)
+                else:
+                    add(bi.coord, bj.coord, dij, scale)
+        for r, c in filled:
+            if r != c:
+                D[c, r] = D[r, c]
         return D
 
     def energy(self, D: ca.SX) -> tuple[ca.SX, ca.SX]:
@@ -257,7 +307,7 @@ def _body_angular_velocity(model: SymbolicModel, i: int) -> ca.SX:
         b = bodies[j]
         w = E @ w
         if b.jtype == "revolute":
-            w = w + ca.DM(b.axis) * model.dq[j]
+            w = w + ca.DM(b.axis) * model.dtheta[j]
     return w
 
 

@@ -37,6 +37,7 @@ class Generated:
     group: str  # C file it goes to
     function: ca.Function
     doc: str
+    matrices: tuple[str, ...] = ()  # inputs / outputs that stay 2-D even with one column (one frame, n = 1)
 
 
 def _fn(name: str, ins: list[tuple[str, ca.SX]], outs: list[tuple[str, ca.SX]]) -> ca.Function:
@@ -149,27 +150,27 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
     T, V = m.energy(D)
     lin, ang = m.momentum()
     out = [
-        Generated("mass_matrix", "dynamics", _fn("mass_matrix", [("q", q)], [("D", D)]), "D(q), CRBA"),
+        Generated("mass_matrix", "dynamics", _fn("mass_matrix", [("q", q)], [("D", D)]), "D(q), CRBA", ("D",)),
         Generated("bias_forces", "dynamics", _fn("bias_forces", [("q", q), ("dq", dq)], [("H", H)]),
                   "H = C(q,dq) dq + G(q), RNEA"),
         Generated("gravity_forces", "dynamics", _fn("gravity_forces", [("q", q)], [("G", m.gravity_forces())]),
                   "G(q)"),
-        Generated("input_matrix", "dynamics", _fn("input_matrix", [], [("B", B)]), "B = [0; I]"),
+        Generated("input_matrix", "dynamics", _fn("input_matrix", [], [("B", B)]), "B = [0; I]", ("B",)),
         Generated("energy", "dynamics", _fn("energy", [("q", q), ("dq", dq)], [("T", T), ("V", V)]),
                   "kinetic and potential energy"),
         Generated("momentum", "dynamics", _fn("momentum", [("q", q), ("dq", dq)], [("p", lin), ("L", ang)]),
                   "linear momentum, angular momentum about the world origin"),
         Generated("frame_positions", "kinematics", _fn("frame_positions", [("q", q)], [("P", Pcat)]),
-                  "world positions of the named frames, one column each"),
+                  "world positions of the named frames, one column each", ("P",)),
         Generated("frame_rotations", "kinematics", _fn("frame_rotations", [("q", q)], [("R", Rcat)]),
-                  "world rotations of the named frames, [R_1 ... R_nf]"),
+                  "world rotations of the named frames, [R_1 ... R_nf]", ("R",)),
         Generated("frame_jacobians", "kinematics", _fn("frame_jacobians", [("q", q)], [("J", Jcat)]),
-                  "stacked 3 x n world translational Jacobians"),
+                  "stacked 3 x n world translational Jacobians", ("J",)),
         Generated("frame_dJdq", "kinematics", _fn("frame_dJdq", [("q", q), ("dq", dq)], [("dJdq", Acat)]),
-                  "dJ/dt dq of every named frame, one column each"),
+                  "dJ/dt dq of every named frame, one column each", ("dJdq",)),
         Generated("center_of_mass", "kinematics",
                   _fn("center_of_mass", [("q", q)], [("c", com), ("J_c", m.jacobian(com))]),
-                  "centre of mass and its Jacobian"),
+                  "centre of mass and its Jacobian", ("J_c",)),
     ]
     sets = {}
     controls = {}
@@ -179,7 +180,8 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
                    [("p", ca.horzcat(*fp) if fp else ca.SX(3, 0)),
                     ("v", ca.horzcat(*[Jcat[3 * fidx[spec.feet[f]]:3 * fidx[spec.feet[f]] + 3, :] @ dq for f in feet])
                      if fp else ca.SX(3, 0))])
-    out.append(Generated("feet_kinematics", "kinematics", feet_kin, "world positions and velocities of the feet"))
+    out.append(Generated("feet_kinematics", "kinematics", feet_kin, "world positions and velocities of the feet",
+                         ("p", "v")))
     leash_J = None
     if spec.leash_frame is not None:
         leash_J = Jcat[3 * fidx[spec.leash_frame]:3 * fidx[spec.leash_frame] + 3, :]
@@ -207,6 +209,7 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
                                              ca.Function("theta", [q], [phase(m, [frames[fidx[spec.feet[f]]] for f in cset])])
                                              if cset else None),
             f"one RK4 step of length h in contact set {list(cset)} with inputs held (zero-order hold)",
+            ("anchors", "feet_p", "feet_v"),
         ))
         if rows and tuple(cset) in [tuple(sorted(c, key=feet.index)) for c in spec.cycle]:
             ddq_free, _ = solver.forward_dynamics(-H, ac)
@@ -217,6 +220,7 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
                                     [frames[fidx[spec.feet[f]]] for f in cset], n_h, spec.bezier_degree, vel),
                 f"virtual constraints, A_v, b_v = b0 + b1 F and Gamma = Gamma0 + Gamma1 F with feet {list(cset)} down "
                 "(eqs. virtual_constraint_outputs, output_dyn_0, HZD_controllers)",
+                ("H0", "alpha", "alpha_v", "alpha_u", "A", "b1", "Gamma1"),
             ))
             controls[cname] = {"holonomic_outputs": n_h, "velocity_output": vel, "outputs": int(vel) + n_h}
         if rows:
@@ -228,6 +232,9 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
             ))
         sets[cname] = list(cset)
     facts = {
+        "floating_base": tree.floating_base,
+        "mimic": tree.mimic,
+        "fixed_mass": tree.fixed_mass,
         "gravity": spec.gravity,
         "step_stats": list(STEP_STATS),
         "frames": [f.name for f in frames],

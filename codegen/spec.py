@@ -6,6 +6,9 @@ A spec is a small TOML file (`codegen/robots/<name>.toml`).  Schema (all keys op
     name = "vision60"                  # model name (default: the file stem)
     urdf = "../../urdf/vision60.urdf"  # relative to the spec file
     gravity = 9.81                     # m/s^2 along -z (0 for momentum checks)
+    fixed_base = false                 # true: the root link is welded to the world (arms, hands); no x..roll
+    strict_inertia = false             # true: every inertia warning (a link lumped with others, a tiny
+                                       #   violation of a lumped body) is an error
     [frames.<frame>]                   # named points (default: every URDF link, no offsets)
     link = "FL_toe"                    #   URDF link the point is fixed to
     offset = [0, 0, 0]                 #   in the link frame
@@ -34,7 +37,8 @@ from pathlib import Path
 from .dynamics import PointFrame
 from .errors import ModelError
 
-_TOP_KEYS = {"name", "urdf", "gravity", "frames", "contacts", "leash", "gait", "control"}
+_TOP_KEYS = {"name", "urdf", "gravity", "fixed_base", "strict_inertia", "frames", "contacts", "leash", "gait",
+             "control"}
 _FRAME_KEYS = {"link", "offset", "world_offset"}
 _CONTACT_KEYS = {"feet", "extra_sets"}
 _LEASH_KEYS = {"frame", "sign"}
@@ -54,6 +58,8 @@ class RobotSpec:
     cycle: list[tuple[str, ...]] = field(default_factory=list)
     liftoff: str = "force"
     gravity: float = 9.81
+    fixed_base: bool = False
+    strict_inertia: bool = False
     bezier_degree: int = 6
     holonomic_outputs: dict[str, int] = field(default_factory=dict)
     velocity_output: dict[str, bool] = field(default_factory=dict)
@@ -77,6 +83,8 @@ class RobotSpec:
         h.update(self.name.encode())
         h.update(repr((self.gravity, self.bezier_degree, sorted(self.holonomic_outputs.items()),
                        sorted(self.velocity_output.items()))).encode())
+        if self.fixed_base or self.strict_inertia or self.extra_sets:  # (keeps the hash of older specs)
+            h.update(repr((self.fixed_base, self.strict_inertia, self.extra_sets)).encode())
         return h.hexdigest()
 
 
@@ -114,6 +122,11 @@ def load_spec(path: str | Path) -> RobotSpec:
         raise ModelError(path, "missing key 'urdf'")
     spec = RobotSpec(name=str(data.get("name", path.stem)), urdf=(path.parent / data["urdf"]).resolve(), source=path,
                      gravity=float(data.get("gravity", 9.81)))
+    for key in ("fixed_base", "strict_inertia"):
+        if key in data:
+            if not isinstance(data[key], bool):
+                raise ModelError(path, f"'{key}' must be true or false, got {data[key]!r}")
+            setattr(spec, key, data[key])
     if "frames" in data:
         spec.frames = []
         for fname, f in data["frames"].items():
@@ -167,3 +180,6 @@ def validate_spec(spec: RobotSpec) -> None:
         raise ModelError(where, f"[gait] liftoff must be 'force' or 'phase', got '{spec.liftoff}'")
     if len(spec.cycle) == 1:
         raise ModelError(where, "[gait] cycle needs at least two domains")
+    if spec.fixed_base and (spec.feet or spec.cycle):
+        raise ModelError(where, "a fixed-base model has no feet or gait: remove [contacts] / [gait] or set "
+                                "fixed_base = false")

@@ -1,11 +1,21 @@
-"""URDF -> kinematic tree with the floating base of DESIGN section 3.
+"""URDF -> kinematic tree with the floating base of DESIGN section 3 (or a fixed base).
 
 The tree is numeric data only (numpy); the symbolic recursions live in `dynamics.py`.
 Fixed joints are lumped into their moving parent (inertia added, the link kept as a frame),
-as Pinocchio does, so every body of the tree carries exactly one degree of freedom.  The
-floating base is the chain of six 1-DOF joints PX, PY, PZ, RZ, RY, RX (coordinates
-``x, y, z, yaw, pitch, roll``, rotation ``R = Rz(yaw) Ry(pitch) Rx(roll)``); the first five
-are massless virtual bodies, the sixth carries the URDF root link.
+as Pinocchio does, so every body of the tree carries exactly one joint.  The floating base is
+the chain of six 1-DOF joints PX, PY, PZ, RZ, RY, RX (coordinates ``x, y, z, yaw, pitch,
+roll``, rotation ``R = Rz(yaw) Ry(pitch) Rx(roll)``); the first five are massless virtual
+bodies, the sixth carries the URDF root link.  With ``fixed_base=True`` the root link is welded
+to the world instead (no base coordinates; its lumped links are "body -1", the world).
+
+Bodies and coordinates: every non-fixed joint is a body, but a ``<mimic>`` joint is not a
+coordinate -- its angle is ``multiplier * q[master] + offset`` (`Body.coord`, `Body.multiplier`,
+`Body.offset`), so D, H, frames and Jacobians come out in the independent coordinates only.
+`KinematicTree.parents` is the elimination tree of D's sparsity in coordinates (for mimic-free
+trees: the kinematic parents), which is what the LTDL factorisation in `dynamics.py` needs.
+
+Links without ``<inertial>`` are massless (as in Pinocchio); inertias are checked by
+`inertia.py` on each lumped moving body, and the mass matrix must be regular.
 """
 from __future__ import annotations
 
@@ -15,7 +25,9 @@ from xml.etree import ElementTree
 
 import numpy as np
 
+from . import inertia as inertia_checks
 from .errors import ModelError
+from .urdf_check import check_urdf_xml
 
 BASE_COORDINATES = ("x", "y", "z", "yaw", "pitch", "roll")
 _BASE_JOINTS = (
@@ -31,10 +43,11 @@ SUPPORTED_JOINTS = ("revolute", "continuous", "prismatic", "fixed")
 
 @dataclass
 class Body:
-    """One moving body with its 1-DOF joint (index in the tree = index of its coordinate)."""
+    """One moving body with its 1-DOF joint.  Its joint position is
+    ``multiplier * q[coord] + offset`` (1, own coordinate, 0 unless the joint is a mimic)."""
 
     name: str  # URDF link name ("" for the virtual floating-base bodies)
-    joint: str  # coordinate name
+    joint: str  # joint (coordinate) name
     parent: int  # index of the parent body, -1 for the world
     jtype: str  # "revolute" | "prismatic"
     axis: np.ndarray  # unit joint axis in the body frame
@@ -47,6 +60,11 @@ class Body:
     effort: float = np.inf
     velocity: float = np.inf
     actuated: bool = True
+    coord: int = -1  # index of the coordinate that drives this joint
+    multiplier: float = 1.0
+    offset: float = 0.0
+    mimic_of: str | None = None  # the (resolved) master joint of a mimic joint
+    links: list[str] = field(default_factory=list)  # URDF links lumped into this body
 
 
 @dataclass
@@ -55,27 +73,44 @@ class KinematicTree:
     source: str
     root_link: str
     bodies: list[Body]
-    link_frames: dict[str, tuple[int, np.ndarray]]  # link name -> (body, 4x4 placement)
+    link_frames: dict[str, tuple[int, np.ndarray]]  # link name -> (body, 4x4 placement); body -1: the world
+    floating_base: bool = True
+    coordinate_bodies: list[int] = field(default_factory=list)  # body whose joint is coordinate k
+    parents: list[int] = field(default_factory=list)  # elimination tree of D in coordinates
+    fixed_mass: float = 0.0  # mass welded to the world (fixed base only)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def n(self) -> int:
-        return len(self.bodies)
+        """Number of coordinates (independent joints)."""
+        return len(self.coordinate_bodies)
 
     @property
     def coordinates(self) -> list[str]:
-        return [b.joint for b in self.bodies]
+        return [self.bodies[i].joint for i in self.coordinate_bodies]
 
     @property
     def actuated(self) -> list[int]:
-        return [i for i, b in enumerate(self.bodies) if b.actuated]
+        return [k for k, i in enumerate(self.coordinate_bodies) if self.bodies[i].actuated]
 
     @property
-    def parents(self) -> list[int]:
+    def body_parents(self) -> list[int]:
         return [b.parent for b in self.bodies]
 
     @property
+    def mimic(self) -> dict[str, dict]:
+        """Mimic joints: name -> {joint (master coordinate), multiplier, offset}."""
+        return {b.joint: {"joint": b.mimic_of, "multiplier": b.multiplier, "offset": b.offset}
+                for b in self.bodies if b.mimic_of is not None}
+
+    @property
     def total_mass(self) -> float:
+        """Mass of the moving bodies (for a fixed base, without what is welded to the world)."""
         return float(sum(b.mass for b in self.bodies))
+
+    def limits(self, key: str) -> list[float]:
+        """Joint limit `key` (lower, upper, effort, velocity) per coordinate."""
+        return [float(getattr(self.bodies[i], key)) for i in self.coordinate_bodies]
 
 
 def _rpy_matrix(rpy: np.ndarray) -> np.ndarray:
@@ -100,23 +135,6 @@ def combine_inertias(parts: list[tuple[float, np.ndarray, np.ndarray]]) -> tuple
     return m, c, inertia
 
 
-def check_inertia(path: object, link: str, mass: float, inertia: np.ndarray) -> None:
-    """Physical validity: mass >= 0, symmetric, positive semi-definite, triangle inequality."""
-    if not np.isfinite(mass) or mass < 0:
-        raise ModelError(path, f"link '{link}': mass {mass} is not a finite non-negative number")
-    if not np.all(np.isfinite(inertia)) or not np.allclose(inertia, inertia.T, atol=1e-12):
-        raise ModelError(path, f"link '{link}': inertia tensor is not finite and symmetric")
-    ev = np.linalg.eigvalsh(inertia)
-    tol = 1e-12 * max(1.0, float(np.max(np.abs(ev))))
-    if ev[0] < -tol:
-        raise ModelError(path, f"link '{link}': inertia tensor has a negative principal moment {ev[0]:.3g}")
-    a, b, c = ev
-    if a + b < c - tol:
-        raise ModelError(
-            path, f"link '{link}': principal moments {a:.4g}, {b:.4g}, {c:.4g} violate the triangle inequality"
-        )
-
-
 def load_urdf(path: str | Path):
     """Parse a URDF with yourdfpy, turning every parser failure into a ModelError."""
     import yourdfpy
@@ -128,8 +146,7 @@ def load_urdf(path: str | Path):
         root = ElementTree.parse(path).getroot()
     except ElementTree.ParseError as exc:
         raise ModelError(path, f"not a valid URDF: malformed XML: {exc}") from None
-    if root.tag != "robot":
-        raise ModelError(path, f"not a valid URDF: the root element is <{root.tag}>, not <robot>")
+    check_urdf_xml(path, root)
     try:
         urdf = yourdfpy.URDF.load(
             str(path), build_scene_graph=False, build_collision_scene_graph=False, load_meshes=False,
@@ -142,8 +159,54 @@ def load_urdf(path: str | Path):
     return urdf.robot
 
 
-def build_tree(path: str | Path, name: str | None = None) -> KinematicTree:
-    """Read a tree-structured URDF and return its floating-base kinematic tree."""
+def elimination_parents(n: int, coupled: list[set[int]]) -> list[int]:
+    """Parent array for D = L^T diag(d) L (eliminating from the last coordinate) without
+    fill-in outside the ancestor chains: parent(k) is the largest lower neighbour of k in the
+    filled pattern (`coupled[k]` = coordinates whose D entry with k is structurally nonzero)."""
+    adj = [set(s) for s in coupled]
+    parents = [-1] * n
+    for k in range(n - 1, -1, -1):
+        low = {j for j in adj[k] if j < k}
+        if low:
+            p = max(low)
+            parents[k] = p
+            adj[p] |= low - {p}
+    return parents
+
+
+def _resolve_mimics(path: object, joints: dict) -> dict[str, tuple[str, float, float]]:
+    """Mimic joint -> (independent master joint, multiplier, offset), chains composed."""
+    out: dict[str, tuple[str, float, float]] = {}
+    for name, joint in joints.items():
+        if joint.mimic is None:
+            continue
+        if joint.type == "fixed":
+            raise ModelError(path, f"joint '{name}' is fixed but has a <mimic>; remove the <mimic> or the fixed type")
+        mult, off, seen, cur = 1.0, 0.0, [name], joint
+        while cur.mimic is not None:
+            m = float(cur.mimic.multiplier if cur.mimic.multiplier is not None else 1.0)
+            o = float(cur.mimic.offset if cur.mimic.offset is not None else 0.0)
+            master = cur.mimic.joint
+            if master in seen:
+                raise ModelError(path, f"<mimic> joints {' -> '.join(seen + [master])} form a loop; one of them "
+                                       "must be an independent joint")
+            if master not in joints:
+                raise ModelError(path, f"joint '{cur.name}' <mimic joint=\"{master}\">: there is no joint '{master}'")
+            if joints[master].type == "fixed":
+                raise ModelError(path, f"joint '{cur.name}' mimics the fixed joint '{master}'; a mimic needs a "
+                                       "moving master joint")
+            mult, off = mult * m, mult * o + off
+            seen.append(master)
+            cur = joints[master]
+        out[name] = (cur.name, mult, off)
+    return out
+
+
+def build_tree(path: str | Path, name: str | None = None, fixed_base: bool = False,
+               strict_inertia: bool = False, check_regular: bool = True) -> KinematicTree:
+    """Read a tree-structured URDF and return its kinematic tree (floating base unless
+    `fixed_base`); `strict_inertia` turns inertia warnings into errors; `check_regular`
+    evaluates the mass matrix at random states and rejects a singular one."""
     robot = load_urdf(path)
     links = {}
     for link in robot.links:
@@ -152,19 +215,17 @@ def build_tree(path: str | Path, name: str | None = None) -> KinematicTree:
         links[link.name] = link
     children: dict[str, list] = {k: [] for k in links}
     parent_joint: dict[str, object] = {}
-    joint_names = set()
+    joints: dict[str, object] = {}
     for joint in robot.joints:
-        if joint.name in joint_names:
+        if joint.name in joints:
             raise ModelError(path, f"joint '{joint.name}' is defined twice")
-        joint_names.add(joint.name)
+        joints[joint.name] = joint
         if joint.type not in SUPPORTED_JOINTS:
             raise ModelError(
                 path,
                 f"joint '{joint.name}' has unsupported type '{joint.type}' "
-                f"(supported: {', '.join(SUPPORTED_JOINTS)})",
+                f"(supported: {', '.join(SUPPORTED_JOINTS)}); model it as a chain of 1-DOF joints",
             )
-        if joint.mimic is not None:
-            raise ModelError(path, f"joint '{joint.name}': <mimic> joints are not supported")
         for end in (joint.parent, joint.child):
             if end not in links:
                 raise ModelError(path, f"joint '{joint.name}' refers to unknown link '{end}'")
@@ -196,9 +257,12 @@ def build_tree(path: str | Path, name: str | None = None) -> KinematicTree:
                 f"links {', '.join(repr(r) for r in roots[1:])} are not connected to the tree rooted at '{root}'",
             )
         raise ModelError(path, f"links {cut} form a loop not connected to the root '{root}'")
-    for c in BASE_COORDINATES:
-        if c in joint_names:
-            raise ModelError(path, f"joint name '{c}' clashes with a floating-base coordinate name")
+    if not fixed_base:
+        for c in BASE_COORDINATES:
+            if c in joints:
+                raise ModelError(path, f"joint name '{c}' clashes with a floating-base coordinate name; rename it "
+                                       "(or build with --fixed-base)")
+    mimics = _resolve_mimics(path, joints)
 
     def inertial_of(link, placement: np.ndarray):
         """(mass, com, inertia about com) of a link, expressed in the frame `placement` maps from."""
@@ -208,34 +272,32 @@ def build_tree(path: str | Path, name: str | None = None) -> KinematicTree:
         origin = ine.origin if ine.origin is not None else np.eye(4)
         mass = float(ine.mass if ine.mass is not None else 0.0)
         inertia = np.array(ine.inertia if ine.inertia is not None else np.zeros((3, 3)), dtype=float)
-        check_inertia(path, link.name, mass, inertia)
+        inertia_checks.check_values(path, link.name, mass, inertia)
         T = placement @ origin
-        return mass, T[:3, 3].copy(), T[:3, :3] @ inertia @ T[:3, :3].T
+        return mass, T[:3, 3].copy(), T[:3, :3] @ inertia @ T[:3, :3].T, inertia
 
     bodies: list[Body] = []
-    for coord, (jtype, axis) in zip(BASE_COORDINATES, _BASE_JOINTS):
-        bodies.append(Body("", coord, len(bodies) - 1, jtype, np.array(axis), np.eye(4), actuated=False))
-    bodies[-1].name = root
+    if not fixed_base:
+        for coord, (jtype, axis) in zip(BASE_COORDINATES, _BASE_JOINTS):
+            bodies.append(Body("", coord, len(bodies) - 1, jtype, np.array(axis), np.eye(4), actuated=False))
+        bodies[-1].name = root
+    root_body = len(bodies) - 1  # -1: the world (fixed base)
     link_frames: dict[str, tuple[int, np.ndarray]] = {}
-    parts: dict[int, list] = {i: [] for i in range(len(bodies))}
+    parts: dict[int, list] = {i: [] for i in range(-1, len(bodies))}
+    body_links: dict[int, list[str]] = {i: [] for i in range(-1, len(bodies))}
 
     def visit(link_name: str, body: int, placement: np.ndarray) -> None:
         """Attach `link_name` (at `placement` in body `body`) and recurse into its children."""
         link_frames[link_name] = (body, placement)
+        body_links[body].append(link_name)
         part = inertial_of(links[link_name], placement)
         if part is not None:
-            parts[body].append(part)
+            parts[body].append((link_name, part))
         for joint in children[link_name]:
             origin = placement @ (joint.origin if joint.origin is not None else np.eye(4))
             if joint.type == "fixed":
                 visit(joint.child, body, origin)
                 continue
-            if links[joint.child].inertial is None:
-                raise ModelError(
-                    path,
-                    f"link '{joint.child}' (moved by {joint.type} joint '{joint.name}') has no <inertial>; "
-                    "give it one (mass 0 is allowed for a massless intermediate link)",
-                )
             axis = np.array(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
             norm = np.linalg.norm(axis)
             if not np.isfinite(norm) or norm < 1e-12:
@@ -251,19 +313,84 @@ def build_tree(path: str | Path, name: str | None = None) -> KinematicTree:
                 b.velocity = float(lim.velocity) if lim.velocity is not None else np.inf
             if b.lower > b.upper:
                 raise ModelError(path, f"joint '{joint.name}': lower limit {b.lower} > upper limit {b.upper}")
+            if joint.name in mimics:
+                b.mimic_of, b.multiplier, b.offset = mimics[joint.name]
+                b.actuated = False
             bodies.append(b)
             parts[len(bodies) - 1] = []
+            body_links[len(bodies) - 1] = []
             visit(joint.child, len(bodies) - 1, np.eye(4))
 
-    visit(root, len(BASE_COORDINATES) - 1, np.eye(4))
+    visit(root, root_body, np.eye(4))
+    # coordinates: the independent joints in body order; mimic joints follow their master
+    coordinate_bodies = [i for i, b in enumerate(bodies) if b.mimic_of is None]
+    index = {bodies[i].joint: k for k, i in enumerate(coordinate_bodies)}
+    for k, i in enumerate(coordinate_bodies):
+        bodies[i].coord = k
+    for b in bodies:
+        if b.mimic_of is not None:
+            b.coord = index[b.mimic_of]
+    # lumped inertias, checked per moving body (individual links only warn)
+    report = inertia_checks.InertiaReport()
+    fixed_mass = 0.0
+    for i in range(-1, len(bodies)):
+        named = parts[i]
+        m, c, inertia = combine_inertias([p[:3] for _, p in named]) if named else (0.0, np.zeros(3), np.zeros((3, 3)))
+        if i < 0:
+            fixed_mass = m  # welded to the world: never moves, not checked
+            continue
+        b = bodies[i]
+        b.mass, b.com, b.inertia = m, c, inertia
+        b.links = list(body_links[i])
+        what = f"joint '{b.joint}'" if fixed_base or i >= len(BASE_COORDINATES) else "the floating base"
+        if len(named) > 1:
+            for link_name, p in named:
+                inertia_checks.check_link(path, link_name, p[3], what, len(named) - 1, strict_inertia, report)
+        if named:
+            inertia_checks.check_body(path, what, [x for x, _ in named], m, inertia, strict_inertia, report)
+    # elimination tree of D in coordinates: D = G^T D_bodies G couples coord(a), coord(b) for every
+    # ancestor a of a body b
+    coupled: list[set[int]] = [set() for _ in coordinate_bodies]
     for i, b in enumerate(bodies):
-        b.mass, b.com, b.inertia = combine_inertias(parts[i]) if parts[i] else (0.0, np.zeros(3), np.zeros((3, 3)))
-    # every degree of freedom must move some mass, else the mass matrix is singular
-    sub_mass = [b.mass for b in bodies]
-    for i in range(len(bodies) - 1, 0, -1):
-        sub_mass[bodies[i].parent] += sub_mass[i]
-    for i, b in enumerate(bodies):
-        if sub_mass[i] <= 0.0:
-            what = f"joint '{b.joint}'" if i >= len(BASE_COORDINATES) else "the floating base"
-            raise ModelError(path, f"{what} moves no mass (every link below it is massless): singular mass matrix")
-    return KinematicTree(name or robot.name, str(path), root, bodies, link_frames)
+        a = b.parent
+        while a >= 0:
+            ca, cb = bodies[a].coord, b.coord
+            if ca != cb:
+                coupled[ca].add(cb)
+                coupled[cb].add(ca)
+            a = bodies[a].parent
+    tree = KinematicTree(name or robot.name, str(path), root, bodies, link_frames, floating_base=not fixed_base,
+                         coordinate_bodies=coordinate_bodies, parents=elimination_parents(len(coordinate_bodies), coupled),
+                         fixed_mass=fixed_mass, warnings=report.warnings)
+    if not coordinate_bodies:
+        raise ModelError(path, "the model has no moving joint (a fixed-base URDF with only fixed joints)")
+    if check_regular:
+        _check_regular(path, tree, links)
+    return tree
+
+
+def _check_regular(path: object, tree: KinematicTree, links: dict) -> None:
+    """Evaluate D(q) numerically and reject a singular one, naming the massless coordinates."""
+    import casadi as ca
+
+    from .dynamics import SymbolicModel
+
+    model = SymbolicModel(tree, gravity=0.0)
+    D = ca.Function("D", [model.q], [model.crba()])
+    lo = np.array([v if np.isfinite(v) else -np.pi for v in tree.limits("lower")])
+    hi = np.array([v if np.isfinite(v) else np.pi for v in tree.limits("upper")])
+    lo, hi = np.maximum(lo, -np.pi), np.minimum(hi, np.pi)
+    if tree.floating_base:
+        lo[:6], hi[:6] = -1.0, 1.0  # pitch away from the Euler singularity at +-pi/2
+
+    def sample(rng):
+        return rng.uniform(lo, hi)
+
+    massless: dict[str, list[str]] = {}
+    for b in tree.bodies:
+        if b.coord < 0:
+            continue
+        name = tree.coordinates[b.coord]
+        empty = [x for x in b.links if links[x].inertial is None or not (links[x].inertial.mass or 0.0) > 0.0]
+        massless.setdefault(name, []).extend(empty)
+    inertia_checks.check_mass_matrix(path, tree.coordinates, lambda q: np.asarray(D(q)), sample, massless)

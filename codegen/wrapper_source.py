@@ -69,9 +69,13 @@ def _ptr_array(arrays: Sequence[np.ndarray | None], size: int):
     return arr
 
 
-def _user_shape(shape: Sequence[int]) -> tuple[int, ...]:
-    r, c = shape
-    return (r,) if c == 1 else (r, c)
+def _user_shape(entry: Sequence) -> tuple[int, ...]:
+    """Array shape of a manifest input / output [name, [rows, cols], kind]: vectors are 1-D,
+    matrices stay 2-D even with one column (one frame, one coordinate); older manifests
+    without a kind squeeze every column."""
+    r, c = entry[1]
+    kind = entry[2] if len(entry) > 2 else ("vector" if c == 1 else "matrix")
+    return (r,) if kind == "vector" and c == 1 else (r, c)
 
 
 class CompiledFunction:
@@ -80,10 +84,10 @@ class CompiledFunction:
     def __init__(self, lib: ctypes.CDLL, name: str, info: dict) -> None:
         self.name = name
         self.doc = info.get("doc", "")
-        self.input_names = [n for n, _ in info["inputs"]]
-        self.output_names = [n for n, _ in info["outputs"]]
-        self.input_shapes = [_user_shape(s) for _, s in info["inputs"]]
-        self.output_shapes = [_user_shape(s) for _, s in info["outputs"]]
+        self.input_names = [e[0] for e in info["inputs"]]
+        self.output_names = [e[0] for e in info["outputs"]]
+        self.input_shapes = [_user_shape(e) for e in info["inputs"]]
+        self.output_shapes = [_user_shape(e) for e in info["outputs"]]
         try:
             fn = getattr(lib, name)
             work = getattr(lib, name + "_work")
@@ -167,6 +171,8 @@ class Model:
         self.info = info
         self._lib = lib
         self.coordinates: list[str] = list(info["coordinates"])
+        self.floating_base: bool = bool(info.get("floating_base", True))
+        self.mimic: dict = dict(info.get("mimic") or {})
         self.n: int = info["n"]
         self.m: int = info["m"]
         self.actuated: list[str] = list(info["actuated"])

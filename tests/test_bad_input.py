@@ -67,10 +67,13 @@ def test_unsupported_joint_type(tmp_path):
     assert "wobble" in msg and "unsupported type 'planar'" in msg
 
 
-def test_missing_inertial_on_moving_link(tmp_path):
+def test_missing_inertial_singular_mass_matrix(tmp_path):
+    """A moving link without <inertial> is massless (as in Pinocchio); when nothing below its
+    joint has inertia the mass matrix is singular, and the error names the coordinate and link."""
     p = urdf(tmp_path, LINK.format("a") + '<link name="ghost"/>' + joint("j1", "a", "ghost"))
     msg = error_of(p)
-    assert "'ghost'" in msg and "no <inertial>" in msg and "j1" in msg
+    assert "'ghost'" in msg and "without <inertial>" in msg and "coordinate 'j1' carries no inertia" in msg
+    assert "singular" in msg
 
 
 def test_unphysical_inertia(tmp_path):
