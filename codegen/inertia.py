@@ -46,7 +46,7 @@ def violation(inertia: np.ndarray) -> tuple[np.ndarray, float, float, str]:
     tri = max(float(ev[2] - ev[0] - ev[1]), 0.0)
     if neg == 0.0 and tri == 0.0:
         return ev, 0.0, 0.0, ""
-    if neg >= tri:
+    if neg > NOISE * scale or neg >= tri:  # a negative moment is the more basic fault: name it first
         return ev, neg, neg / scale, "a negative principal moment"
     return ev, tri, tri / scale, "a violated triangle inequality (a + b < c)"
 

@@ -35,7 +35,7 @@ def human():
 def oracle_for(model):
     from oracle import Oracle
 
-    return Oracle(REPO / model.info["urdf"], model.coordinates, model.info["frame_defs"])
+    return Oracle(REPO / model.info["urdf"], model.coordinates, model.info["frame_defs"], model.floating_base, model.mimic)
 
 
 @pytest.fixture(scope="session")
