@@ -158,3 +158,80 @@ def test_committed_wrapper_is_generator_output():
     from codegen.emit import wrapper_text
 
     assert (REPO / "generated" / "__init__.py").read_text() == wrapper_text()
+
+
+def test_xacro_file_says_expand_it_first(tmp_path):
+    """An unexpanded xacro file used to give `not a valid URDF: KeyError: 'name'`."""
+    p = tmp_path / "arm.urdf.xacro"
+    p.write_text('<?xml version="1.0"?><robot xmlns:xacro="http://www.ros.org/wiki/xacro">'
+                 '<xacro:macro name="leg" params="side"><link name="${side}_leg"/></xacro:macro>'
+                 '<xacro:leg side="left"/></robot>')
+    msg = error_of(p)
+    assert "xacro file" in msg and "expand it first" in msg and "xacro arm.urdf.xacro > robot.urdf" in msg
+    res = subprocess.run([sys.executable, "-m", "codegen", str(p), "--out", str(tmp_path / "out")],
+                         capture_output=True, text=True, cwd=REPO)
+    assert res.returncode == 2 and res.stderr.count("\n") == 1 and "expand it first" in res.stderr
+
+
+def test_expanded_file_with_xacro_namespace_is_fine(tmp_path):
+    """Published expanded URDFs keep xmlns:xacro on <robot>; only xacro elements or ${...} count."""
+    p = tmp_path / "ok.urdf"
+    p.write_text(f'<?xml version="1.0"?><robot name="r" xmlns:xacro="http://www.ros.org/wiki/xacro">'
+                 f'{LINK.format("a")}{LINK.format("b")}{joint("j1", "a", "b")}</robot>')
+    assert build_tree(p).coordinates[-1] == "j1"
+
+
+@pytest.mark.parametrize("body, expected", [
+    ('<robot>' + LINK.format("a") + '</robot>', "the <robot> element has no name attribute"),
+    ('<robot name="r"><link/></robot>', "<link> number 1 has no name attribute"),
+    ('<robot name="r">' + LINK.format("a") + LINK.format("b")
+     + '<joint name="j1" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0 zero 0"/></joint></robot>',
+     "joint 'j1' <origin>: xyz=\"0 zero 0\" is not a list of numbers"),
+    ('<robot name="r">' + LINK.format("a") + LINK.format("b")
+     + '<joint name="j1" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 1"/></joint></robot>',
+     "joint 'j1' <axis>: xyz=\"0 1\" needs 3 numbers, got 2"),
+    ('<robot name="r">' + LINK.format("a") + LINK.format("b")
+     + '<joint name="j1" type="revolute"><parent link="a"/></joint></robot>', "joint 'j1' has no <child link="),
+    ('<robot name="r">' + LINK.format("a") + LINK.format("b")
+     + '<joint name="j1" type="revolute"><parent link="a"/><child link="b"/><limit lower="low"/></joint></robot>',
+     "joint 'j1' <limit>: lower=\"low\" is not a number"),
+    ('<robot name="r"><link name="a"><inertial><mass value="heavy"/></inertial></link></robot>',
+     "link 'a' <inertial> <mass>: value=\"heavy\" is not a number"),
+    ('<robot name="r"><link name="a"><inertial><mass value="1"/><inertia ixx="nan" iyy="1" izz="1" ixy="0" '
+     'ixz="0" iyz="0"/></inertial></link></robot>', "link 'a' <inertial> <inertia>: ixx=\"nan\" is not finite"),
+    ('<robot name="r">' + LINK.format("a") + LINK.format("b") + joint("j1", "a", "b").replace(
+        "</joint>", '<mimic joint="nobody"/></joint>') + '</robot>',
+     "joint 'j1' <mimic joint=\"nobody\">: there is no joint 'nobody'"),
+    ('<robot name="r">' + LINK.format("a") + LINK.format("b") + LINK.format("c")
+     + joint("j1", "a", "b").replace("</joint>", '<mimic joint="j2"/></joint>')
+     + joint("j2", "b", "c").replace("</joint>", '<mimic joint="j1"/></joint>') + '</robot>', "form a loop"),
+])
+def test_malformed_urdf_names_the_element(tmp_path, body, expected):
+    p = tmp_path / "bad.urdf"
+    p.write_text('<?xml version="1.0"?>' + body)
+    msg = error_of(p)
+    assert expected in msg, msg
+    assert "\n" not in msg and "KeyError" not in msg and "Traceback" not in msg
+
+
+def test_unphysical_lumped_body_still_an_error_and_strict_inertia(tmp_path):
+    """A link with a tiny violation (1e-4 of its largest moment) warns; --strict-inertia: error."""
+    tiny = ('<link name="b"><inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.20002" '
+            'ixy="0" ixz="0" iyz="0"/></inertial></link>')
+    p = urdf(tmp_path, LINK.format("a") + tiny + joint("j1", "a", "b"))
+    tree = build_tree(p)
+    assert len(tree.warnings) == 1 and "link 'b', moved by joint 'j1'" in tree.warnings[0]
+    assert "triangle inequality" in tree.warnings[0] and "0.01%" in tree.warnings[0]
+    with pytest.raises(ModelError, match="triangle inequality.*fix the <inertial> of this link"):
+        build_tree(p, strict_inertia=True)
+
+
+def test_fixed_base_spec_refuses_feet(tmp_path):
+    s = tmp_path / "r.toml"
+    s.write_text(f'urdf = "{REPO / "urdf/human.urdf"}"\nfixed_base = true\n[frames.f]\nlink = "torso"\n'
+                 '[contacts]\nfeet = { F = "f" }\n')
+    with pytest.raises(ModelError, match="fixed-base model has no feet or gait"):
+        load_spec(s)
+    s.write_text(f'urdf = "{REPO / "urdf/human.urdf"}"\nfixed_base = "yes"\n')
+    with pytest.raises(ModelError, match="'fixed_base' must be true or false, got 'yes'"):
+        load_spec(s)
