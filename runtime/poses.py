@@ -19,6 +19,8 @@ def foot_hip_pairs(model) -> list[tuple[str, str]]:
 def standing_pose(model, height: float, q_guess: dict[str, float] | None = None) -> np.ndarray:
     """Level base at `height`, every foot on the ground right below its hip (lateral offset as at
     zero joint angles).  Solved by least squares from `q_guess` (which picks the knee branch)."""
+    if not getattr(model, "floating_base", True):
+        raise ValueError(f"{model.name}: a standing pose needs a floating base; this model has a fixed base")
     q = np.zeros(model.n)
     q[2] = height
     for name, v in (q_guess or {}).items():

@@ -1,22 +1,25 @@
 """Scenarios: TOML files with built-in defaults (`runtime/scenarios/<name>.toml`).
 
-Schema (every key optional unless marked; unknown keys are errors that list the valid ones):
+Schema (every key optional unless marked; unknown keys are errors that list the valid ones;
+every value is checked at load by the declarative `SCENARIO_SCHEMA` below (runtime/schema.py):
+type, finite, range, choices -- a bad one is a one-line error naming the file, the table and
+the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite number >= 0, got nan``):
 
     description = "..."
-    duration = 2.0                 # s
-    control_period = 0.001         # s, zero-order hold of the controller output
+    duration = 2.0                 # s, > 0
+    control_period = 0.001         # s, > 0, zero-order hold of the controller output
 
     [agents.<name>]                # one or two agents, e.g. [agents.dog], [agents.human]
-    model = "vision60"             # (required) a generated model
+    model = "vision60"             # (required) a generated floating-base model
     sequence = [[], ["FL", "FR", "HL", "HR"]]   # contact sets visited; default: the model's gait cycle
     cycle = false                  # close the sequence into a cycle (default: true for the gait cycle)
-    liftoff = "force"              # liftoff guard: "force" (normal force reaches 0) or "time"
-    durations = [0.1, 0.2]         # designed domain durations (liftoff = "time")
-    initial_domain = 0             # index into the sequence
-    pose = "stand"                 # "zero" (all coordinates 0) or "stand" (feet under the hips)
-    height = 0.45                  # base height of the "stand" pose (m); default: the model's natural one
+    liftoff = "force"              # liftoff guard: "force" (normal force reaches 0), "time" or "phase"
+    durations = [0.1, 0.2]         # designed domain durations, s > 0 (liftoff = "time")
+    initial_domain = 0             # index into the sequence (integer >= 0)
+    pose = "stand"                 # "zero" (all coordinates 0), "stand" (feet under the hips) or "gait"
+    height = 0.45                  # base height of the "stand" pose (m, > 0); default: the model's natural one
     lift = 0.0                     # raise the whole body by this much after posing (m)
-    q0 = { yaw = 0.1 }             # coordinate values set after the pose (by name)
+    q0 = { yaw = 0.1 }             # coordinate values set after the pose (by name; finite numbers)
     dq0 = { x = 0.5 }              # initial velocities by name (others 0)
     fall_height = 0.1              # stop when the base drops below this (m)
 
@@ -26,19 +29,19 @@ Schema (every key optional unless marked; unknown keys are errors that list the 
 
     [agents.<name>.controller]
     type = "joint_pd"              # "zero" | "joint_pd" (holds the initial joint angles) | "hzd" (needs a gait)
-    kp = 150.0                     # joint_pd gains
+    kp = 150.0                     # joint_pd gains (>= 0)
     kd = 3.0
     design = "auto"                # hzd outputs: "auto" (generated/controllers/<gait>.json if present, else the
                                    # default selection of runtime/outputs.py), "default", or a JSON path
     saturate = true                # hzd: clip to the URDF effort limits (counted in the summary)
 
-    [options]                      # simulator options (runtime/simulator.py: SimOptions)
-    drift_tol = 1e-9  ...
+    [options]                      # simulator options (runtime/simulator.py: SimOptions; OPTIONS_SCHEMA)
+    drift_tol = 1e-9  ...          # tolerances > 0, flags true / false (control_period is top-level)
 """
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +50,7 @@ from .controllers import JointPD, PerAgent
 from .hybrid import graph_from_sequence
 from .plant import Plant, load_model
 from .poses import standing_pose
+from .schema import Flag, ListOf, MapOf, Number, SchemaError, Table, Text, validate
 from .simulator import SimOptions, Simulator
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
@@ -96,18 +100,51 @@ class Scenario:
     source: str = ""
 
 
+POSITIVE = Number(min=0.0, min_open=True)
+NONNEGATIVE = Number(min=0.0)
+BY_COORDINATE = MapOf(Number(), key_doc="coordinate")
+CONTROLLER_SCHEMA = Table({
+    "type": Text(choices=("zero", "joint_pd", "hzd"), doc="controller type"),
+    "kp": Number(min=0.0, doc="joint_pd stiffness"),
+    "kd": Number(min=0.0, doc="joint_pd damping"),
+    "design": Text(doc="'auto', 'default' or a JSON path"),
+    "saturate": Flag(doc="clip to the URDF effort limits"),
+})
+AGENT_SCHEMA = Table({
+    "model": Text(required=True, doc="a generated model name"),
+    "sequence": ListOf(ListOf(Text(doc="foot")), min_len=1, doc="contact sets visited"),
+    "cycle": Flag(),
+    "liftoff": Text(choices=("force", "time", "phase")),
+    "durations": ListOf(POSITIVE, min_len=1, doc="designed domain durations, s"),
+    "initial_domain": Number(min=0, integer=True),
+    "pose": Text(choices=("zero", "stand", "gait")),
+    "height": Number(min=0.0, min_open=True, doc="m"),
+    "lift": Number(doc="m"),
+    "q0": BY_COORDINATE,
+    "dq0": BY_COORDINATE,
+    "fall_height": Number(doc="m"),
+    "gait": Text(doc="a stored gait"),
+    "perturb_q": BY_COORDINATE,
+    "perturb_dq": BY_COORDINATE,
+    "controller": CONTROLLER_SCHEMA,
+})
+OPTIONS_SCHEMA = Table({
+    "event_tol": POSITIVE, "simultaneity_tol": POSITIVE, "touchdown_tol": POSITIVE, "arm_height": NONNEGATIVE,
+    "drift_tol": POSITIVE, "project": Flag(), "penetration_tol": NONNEGATIVE, "negative_force_tol": NONNEGATIVE,
+    "friction_mu": NONNEGATIVE, "max_speed": POSITIVE, "overdue_tau": POSITIVE, "resample_at_events": Flag(),
+    "progress": Flag(),
+})
+SCENARIO_SCHEMA = Table({
+    "description": Text(),
+    "duration": Number(min=0.0, min_open=True, doc="s"),
+    "control_period": Number(min=0.0, min_open=True, doc="s"),
+    "agents": MapOf(AGENT_SCHEMA, min_len=1, max_len=2, key_doc="agent", doc="[agents.<name>] tables"),
+    "options": OPTIONS_SCHEMA,
+})
+
+
 def builtin_names() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
-
-
-def _keys(cls) -> set[str]:
-    return {f.name for f in fields(cls)}
-
-
-def _check(where: str, table: dict, allowed: set[str]) -> None:
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        raise ScenarioError(f"{where}: unknown key(s) {unknown}; valid keys: {sorted(allowed)}")
 
 
 def load_scenario(name_or_path: str) -> Scenario:
@@ -131,35 +168,23 @@ def load_scenario(name_or_path: str) -> Scenario:
 
 def parse_scenario(data: dict, name: str, source: str = "") -> Scenario:
     where = source or name
-    top = _keys(Scenario) - {"name", "source"}
-    _check(where, data, top)
+    try:  # every key: known, type, finite, range, choices (SCENARIO_SCHEMA)
+        data = validate(data, SCENARIO_SCHEMA, where)
+    except SchemaError as exc:
+        raise ScenarioError(str(exc)) from None
     sc = Scenario(name=name, source=source)
     for k in ("description", "duration", "control_period", "options"):
         if k in data:
             setattr(sc, k, data[k])
-    _check(f"{where} [options]", sc.options, _keys(SimOptions) - {"fall_height"})
-    if not isinstance(data.get("agents"), dict) or not data["agents"]:
+    if "agents" not in data:
         raise ScenarioError(f"{where}: needs at least one [agents.<name>] table")
-    if len(data["agents"]) > 2:
-        raise ScenarioError(f"{where}: at most two agents (a dog and a human)")
     for an, ad in data["agents"].items():
-        _check(f"{where} [agents.{an}]", ad, _keys(AgentSpec))
         spec = AgentSpec(**{k: v for k, v in ad.items() if k != "controller"})
         if "controller" in ad:
-            _check(f"{where} [agents.{an}.controller]", ad["controller"], _keys(ControllerSpec))
             spec.controller = ControllerSpec(**ad["controller"])
-        if not spec.model:
-            raise ScenarioError(f"{where} [agents.{an}]: 'model' is required")
-        if spec.pose not in ("zero", "stand", "gait"):
-            raise ScenarioError(f"{where} [agents.{an}]: pose must be 'zero', 'stand' or 'gait', got '{spec.pose}'")
-        if spec.controller.type not in ("zero", "joint_pd", "hzd"):
-            raise ScenarioError(f"{where} [agents.{an}.controller]: type must be 'zero', 'joint_pd' or 'hzd', "
-                                f"got '{spec.controller.type}'")
         if (spec.controller.type == "hzd" or spec.pose == "gait") and not spec.gait:
             raise ScenarioError(f"{where} [agents.{an}]: an hzd controller / pose = 'gait' needs 'gait = <stored gait>'")
         sc.agents[an] = spec
-    if float(sc.duration) <= 0 or float(sc.control_period) <= 0:
-        raise ScenarioError(f"{where}: duration and control_period must be positive")
     return sc
 
 
@@ -173,9 +198,23 @@ class Built:
 
 
 def build(sc: Scenario) -> Built:
+    """Load the models, poses, graphs and controllers of a scenario; errors name the scenario file."""
+    where = sc.source or sc.name
+    try:
+        return _build(sc)
+    except ScenarioError as exc:
+        msg = str(exc)
+        raise ScenarioError(msg if msg.startswith(where) else f"{where} {msg}") from None
+
+
+def _build(sc: Scenario) -> Built:
     plants, initial, laws, falls, controllers = {}, {}, {}, {}, {}
     for an, spec in sc.agents.items():
         model = load_model(spec.model)
+        if not getattr(model, "floating_base", True):
+            raise ScenarioError(f"[agents.{an}]: model '{spec.model}' has a fixed base; "
+                                "scenarios simulate floating-base legged robots (call its generated functions "
+                                "directly, see README 'Import API')")
         feet = list(model.feet)
         gait = _gait(an, spec, model) if spec.gait else None
         try:
@@ -205,13 +244,13 @@ def build(sc: Scenario) -> Built:
             dq = np.zeros(model.n)
         q[2] += spec.lift
         for cname, v in spec.q0.items():
-            q[_coord(model, an, cname)] = v
+            q[_coord(model, an, cname, "q0")] = v
         for cname, v in spec.dq0.items():
-            dq[_coord(model, an, cname)] = v
+            dq[_coord(model, an, cname, "dq0")] = v
         for cname, v in spec.perturb_q.items():
-            q[_coord(model, an, cname)] += v
+            q[_coord(model, an, cname, "perturb_q")] += v
         for cname, v in spec.perturb_dq.items():
-            dq[_coord(model, an, cname)] += v
+            dq[_coord(model, an, cname, "perturb_dq")] += v
         x0 = np.concatenate([q, dq])
         if spec.perturb_q and graph.domains[domain].contacts:
             fp, _ = plant.feet_kinematics(x0)
@@ -275,9 +314,10 @@ def _hzd(agent: str, spec: AgentSpec, model, gait):
     return ctl
 
 
-def _coord(model, agent: str, name: str) -> int:
+def _coord(model, agent: str, name: str, key: str) -> int:
     if name not in model.coordinates:
-        raise ScenarioError(f"[agents.{agent}]: unknown coordinate '{name}'; coordinates: {model.coordinates}")
+        raise ScenarioError(f"[agents.{agent}]: key '{key}.{name}': unknown coordinate '{name}'; "
+                            f"coordinates: {model.coordinates}")
     return model.coordinates.index(name)
 
 

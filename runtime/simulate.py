@@ -15,7 +15,8 @@ import time
 from pathlib import Path
 
 from .plant import MissingModel
-from .scenario import ScenarioError, build, builtin_names, load_scenario
+from .scenario import SCENARIO_SCHEMA, ScenarioError, build, builtin_names, load_scenario
+from .schema import SchemaError, check_value
 
 DEFAULT_SCENARIO = "dog"  # the leashed obstacle scenario replaces it once it exists
 
@@ -36,9 +37,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         sc = load_scenario(args.scenario)
         if args.duration is not None:
-            sc.duration = args.duration
+            sc.duration = check_value(args.duration, SCENARIO_SCHEMA.fields["duration"], "command line", "",
+                                      "--duration")
         built = build(sc)
-    except (ScenarioError, MissingModel, ValueError) as exc:
+    except (ScenarioError, SchemaError, MissingModel, ValueError) as exc:
         print(f"simulate: error: {exc}", file=sys.stderr)
         return 2
     built.simulator.opt.progress = not args.quiet

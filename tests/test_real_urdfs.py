@@ -197,3 +197,19 @@ def test_data_files_keep_their_source_line():
         assert "Source: github.com/" in head, f.name
     assert sum(p.stat().st_size for p in DATA.iterdir()) < 1_000_000
     assert Path(DATA / "README.md").exists()
+
+
+def test_runtime_refuses_a_fixed_base_model_clearly(real, monkeypatch):
+    """Scenarios, poses and the simulator assume a floating base: a fixed-base model is refused
+    with one line saying so, instead of indexing base coordinates it does not have."""
+    from runtime import scenario as scen
+    from runtime.poses import standing_pose
+
+    model, _ = real["ur5"]
+    monkeypatch.setattr(scen, "load_model", lambda name: model)
+    sc = scen.parse_scenario({"agents": {"arm": {"model": "ur5", "sequence": [[]]}}}, "arm_test", "arm.toml")
+    with pytest.raises(scen.ScenarioError, match=r"^arm.toml \[agents.arm\]: model 'ur5' has a fixed base; "
+                                                 r"scenarios simulate floating-base"):
+        scen.build(sc)
+    with pytest.raises(ValueError, match="a standing pose needs a floating base"):
+        standing_pose(model, 0.5)
