@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
                 raise ModelError(src, "expected a robot spec (.toml) or a URDF (.urdf)")
             if generate_model(spec, args.out, force=args.force, cflags=cflags, jobs=args.jobs):
                 built.append(spec.name)
-    except (ModelError, RuntimeError) as exc:
+    except (ModelError, RuntimeError, OSError) as exc:
         print(f"codegen: error: {exc}", file=sys.stderr)
         return 2
     if built:

@@ -82,11 +82,10 @@ class GaitModel:
         self.B = np.zeros((self.n, self.m))
         for k, i in enumerate(self.actuated):
             self.B[i, k] = 1.0
-        b = tree.bodies
-        self.lower = np.array([x.lower for x in b])
-        self.upper = np.array([x.upper for x in b])
-        self.effort = np.array([b[i].effort for i in self.actuated])
-        self.velocity = np.array([x.velocity for x in b])
+        self.lower = np.array(tree.limits("lower"))
+        self.upper = np.array(tree.limits("upper"))
+        self.effort = np.array(tree.limits("effort"))[self.actuated]
+        self.velocity = np.array(tree.limits("velocity"))
 
         sm = SymbolicModel(tree)
         q, dq = sm.q, sm.dq
@@ -119,10 +118,10 @@ class GaitModel:
             if partner not in idx:
                 return None
             j = idx[partner]
-            a, bb = self.tree.bodies[i].axis, self.tree.bodies[j].axis
-            Ra = self.tree.bodies[i].origin[:3, :3] @ a
-            Rb = self.tree.bodies[j].origin[:3, :3] @ bb
-            rev = self.tree.bodies[i].jtype == "revolute"
+            bi, bj = (self.tree.bodies[self.tree.coordinate_bodies[k]] for k in (i, j))
+            Ra = bi.origin[:3, :3] @ bi.axis
+            Rb = bj.origin[:3, :3] @ bj.axis
+            rev = bi.jtype == "revolute"
             if np.allclose(S @ Ra, Rb):
                 s = -1.0 if rev else 1.0
             elif np.allclose(S @ Ra, -Rb):

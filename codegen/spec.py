@@ -30,6 +30,7 @@ A spec is a small TOML file (`codegen/robots/<name>.toml`).  Schema (all keys op
 from __future__ import annotations
 
 import hashlib
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -109,6 +110,25 @@ def _vec3(path: Path, where: str, value) -> tuple[float, float, float]:
     return v  # type: ignore[return-value]
 
 
+def _typed(path: Path, where: str, value, kind: str):
+    """`value` of spec key `where` checked as kind: number (finite), int, bool, str, table,
+    list (of sets of foot names); a ModelError naming the key otherwise."""
+    ok = {
+        "number": isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value),
+        "int": isinstance(value, int) and not isinstance(value, bool),
+        "bool": isinstance(value, bool),
+        "str": isinstance(value, str),
+        "table": isinstance(value, dict),
+        "sets": isinstance(value, list) and all(isinstance(x, list) and all(isinstance(f, str) for f in x)
+                                                for x in value),
+    }[kind]
+    if not ok:
+        what = {"number": "a finite number", "int": "an integer", "bool": "true or false", "str": "a string",
+                "table": "a table", "sets": "a list of lists of foot names"}[kind]
+        raise ModelError(path, f"'{where}' must be {what}, got {value!r}")
+    return value
+
+
 def load_spec(path: str | Path) -> RobotSpec:
     path = Path(path)
     try:
@@ -120,16 +140,17 @@ def load_spec(path: str | Path) -> RobotSpec:
     _check_keys(path, "the spec", data, _TOP_KEYS)
     if "urdf" not in data:
         raise ModelError(path, "missing key 'urdf'")
-    spec = RobotSpec(name=str(data.get("name", path.stem)), urdf=(path.parent / data["urdf"]).resolve(), source=path,
-                     gravity=float(data.get("gravity", 9.81)))
+    urdf = (path.parent / _typed(path, "urdf", data["urdf"], "str")).resolve()
+    if not urdf.is_file():
+        raise ModelError(path, f"'urdf' = {data['urdf']!r}: {urdf} not found (the path is relative to the spec file)")
+    spec = RobotSpec(name=_typed(path, "name", data.get("name", path.stem), "str"), urdf=urdf, source=path,
+                     gravity=float(_typed(path, "gravity", data.get("gravity", 9.81), "number")))
     for key in ("fixed_base", "strict_inertia"):
         if key in data:
-            if not isinstance(data[key], bool):
-                raise ModelError(path, f"'{key}' must be true or false, got {data[key]!r}")
-            setattr(spec, key, data[key])
+            setattr(spec, key, _typed(path, key, data[key], "bool"))
     if "frames" in data:
         spec.frames = []
-        for fname, f in data["frames"].items():
+        for fname, f in _typed(path, "frames", data["frames"], "table").items():
             if not isinstance(f, dict):
                 raise ModelError(path, f"[frames.{fname}] must be a table")
             _check_keys(path, f"[frames.{fname}]", f, _FRAME_KEYS)
@@ -138,28 +159,36 @@ def load_spec(path: str | Path) -> RobotSpec:
             spec.frames.append(
                 PointFrame(
                     fname,
-                    str(f["link"]),
+                    _typed(path, f"frames.{fname}.link", f["link"], "str"),
                     _vec3(path, f"frames.{fname}.offset", f.get("offset", (0, 0, 0))),
                     _vec3(path, f"frames.{fname}.world_offset", f.get("world_offset", (0, 0, 0))),
                 )
             )
-    contacts = data.get("contacts", {})
+    tables = {k: _typed(path, k, data.get(k, {}), "table") for k in ("contacts", "leash", "gait", "control")}
+    contacts = tables["contacts"]
     _check_keys(path, "[contacts]", contacts, _CONTACT_KEYS)
-    spec.feet = {str(k): str(v) for k, v in contacts.get("feet", {}).items()}
-    spec.extra_sets = [tuple(s) for s in contacts.get("extra_sets", [])]
-    leash = data.get("leash", {})
+    spec.feet = {str(k): _typed(path, f"contacts.feet.{k}", v, "str")
+                 for k, v in _typed(path, "contacts.feet", contacts.get("feet", {}), "table").items()}
+    spec.extra_sets = [tuple(s) for s in _typed(path, "contacts.extra_sets", contacts.get("extra_sets", []), "sets")]
+    leash = tables["leash"]
     _check_keys(path, "[leash]", leash, _LEASH_KEYS)
-    spec.leash_frame = leash.get("frame")
-    spec.leash_sign = float(leash.get("sign", 1.0))
-    gait = data.get("gait", {})
+    spec.leash_frame = _typed(path, "leash.frame", leash["frame"], "str") if "frame" in leash else None
+    spec.leash_sign = float(_typed(path, "leash.sign", leash.get("sign", 1.0), "number"))
+    gait = tables["gait"]
     _check_keys(path, "[gait]", gait, _GAIT_KEYS)
-    spec.cycle = [tuple(s) for s in gait.get("cycle", [])]
-    spec.liftoff = str(gait.get("liftoff", "force"))
-    control = data.get("control", {})
+    spec.cycle = [tuple(s) for s in _typed(path, "gait.cycle", gait.get("cycle", []), "sets")]
+    spec.liftoff = _typed(path, "gait.liftoff", gait.get("liftoff", "force"), "str")
+    control = tables["control"]
     _check_keys(path, "[control]", control, _CONTROL_KEYS)
-    spec.bezier_degree = int(control.get("bezier_degree", 6))
-    spec.holonomic_outputs = {str(k): int(v) for k, v in control.get("holonomic_outputs", {}).items()}
-    spec.velocity_output = {str(k): bool(v) for k, v in control.get("velocity_output", {}).items()}
+    spec.bezier_degree = _typed(path, "control.bezier_degree", control.get("bezier_degree", 6), "int")
+    if spec.bezier_degree < 1:
+        raise ModelError(path, f"'control.bezier_degree' must be at least 1, got {spec.bezier_degree}")
+    spec.holonomic_outputs = {str(k): _typed(path, f"control.holonomic_outputs.{k}", v, "int") for k, v in
+                              _typed(path, "control.holonomic_outputs", control.get("holonomic_outputs", {}),
+                                     "table").items()}
+    spec.velocity_output = {str(k): _typed(path, f"control.velocity_output.{k}", v, "bool") for k, v in
+                            _typed(path, "control.velocity_output", control.get("velocity_output", {}),
+                                   "table").items()}
     validate_spec(spec)
     return spec
 

@@ -129,7 +129,8 @@ class CompiledFunction:
                                 f"got {type(value).__name__}") from None
             want = self.input_shapes[k]
             if a.shape != want:
-                flat_ok = len(want) == 1 and a.size == want[0] and (a.ndim == 1 or max(a.shape) == a.size)
+                flat_ok = (len(want) == 1 and a.size == want[0] and (a.ndim == 1 or max(a.shape) == a.size)) or (
+                    len(want) == 2 and want[1] == 1 and a.shape == (want[0],))  # a one-column matrix given flat
                 if not flat_ok:
                     raise ValueError(
                         f"{self.name}: input '{self.input_names[k]}' must have shape {want}, got {a.shape}"

@@ -235,3 +235,19 @@ def test_fixed_base_spec_refuses_feet(tmp_path):
     s.write_text(f'urdf = "{REPO / "urdf/human.urdf"}"\nfixed_base = "yes"\n')
     with pytest.raises(ModelError, match="'fixed_base' must be true or false, got 'yes'"):
         load_spec(s)
+
+
+@pytest.mark.parametrize("text, expected", [
+    ('urdf = "nowhere.urdf"\n', "'urdf' = 'nowhere.urdf':"),
+    ('urdf = "{h}"\ngravity = "down"\n', "'gravity' must be a finite number, got 'down'"),
+    ('urdf = "{h}"\n[control]\nbezier_degree = "six"\n', "'control.bezier_degree' must be an integer, got 'six'"),
+    ('urdf = "{h}"\n[contacts]\nfeet = 3\n', "'contacts.feet' must be a table, got 3"),
+    ('urdf = "{h}"\n[gait]\ncycle = ["R", "L"]\n', "'gait.cycle' must be a list of lists of foot names"),
+    ('urdf = "{h}"\ncontacts = "none"\n', "'contacts' must be a table, got 'none'"),
+])
+def test_spec_values_are_checked(tmp_path, text, expected):
+    s = tmp_path / "r.toml"
+    s.write_text(text.replace("{h}", str(REPO / "urdf/human.urdf")))
+    with pytest.raises(ModelError) as e:
+        load_spec(s)
+    assert expected in str(e.value) and str(s) in str(e.value)
