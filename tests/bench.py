@@ -3,8 +3,9 @@
     python tests/bench.py [--quick] [--only codegen,dynamics,...] [--json out.json]
 
 Sections: `dynamics` (generated vs Pinocchio from Python), `codegen` (clean build and no-change
-rerun, in a temporary folder); later issues add simulation sections.  Nothing here asserts a
-time: the numbers are printed (and optionally saved) for people to read.
+rerun, in a temporary folder), `codegen_real` (the cost per published robot of tests/data/urdf
+and the growth of the build time with the number of joints), `simulation`, `closed_loop`.
+Nothing here asserts a time: the numbers are printed (and optionally saved) for people to read.
 """
 from __future__ import annotations
 
@@ -121,6 +122,80 @@ def bench_codegen(quick: bool) -> None:
               f"{sum(f['instructions'] for f in info['functions'].values())} SX instructions")
 
 
+REAL_URDFS = (("ur5", "ur5.urdf", True), ("ur5_robotiq85", "ur5_robotiq85.urdf", True), ("allegro", "allegro.urdf", True),
+              ("go1", "go1.urdf", False), ("anymal_c", "anymal_c.urdf", False), ("hyq", "hyq.urdf", False),
+              ("g1", "g1.urdf", False))
+
+
+def limbs_urdf(joints: int, limbs: int = 4) -> str:
+    """A synthetic floating-base robot: `limbs` serial limbs of joints / limbs revolute joints
+    (alternating axes), every link with a mass: the growth study's family."""
+    inertial = ('<inertial><origin xyz="0 0 -0.1"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.002" '
+                'ixy="0" ixz="0" iyz="0"/></inertial>')
+    parts = [f'<robot name="limbs{joints}"><link name="base">{inertial}</link>']
+    per = joints // limbs
+    for leg in range(limbs):
+        parent = "base"
+        for k in range(per):
+            name = f"l{leg}_{k}"
+            axis = ("1 0 0", "0 1 0", "0 0 1")[k % 3]
+            xyz = f"{0.2 * (leg - 1.5)} 0 0" if k == 0 else "0 0 -0.2"
+            parts.append(f'<link name="{name}">{inertial}</link><joint name="{name}_j" type="revolute">'
+                         f'<parent link="{parent}"/><child link="{name}"/><origin xyz="{xyz}"/><axis xyz="{axis}"/>'
+                         f'<limit lower="-1" upper="1" effort="10" velocity="10"/></joint>')
+            parent = name
+    return "".join(parts) + "</robot>"
+
+
+def _build_cost(spec, out: Path) -> dict:
+    from codegen.emit import generate_model
+
+    import contextlib
+    import io
+
+    t0 = time.perf_counter()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        generate_model(spec, out, force=True)
+    wall = time.perf_counter() - t0
+    info = json.loads((out / "manifest.json").read_text())["models"][spec.name]
+    return {"n": info["n"], "frames": len(info["frames"]), "mimic": len(info.get("mimic") or {}),
+            "instructions": info["cost"]["sx_instructions"], "c_mb": info["cost"]["c_bytes"] / 1e6,
+            **info["timings_s"], "wall": wall}
+
+
+def bench_codegen_real(quick: bool) -> None:
+    """Codegen cost of the published URDFs (every link a frame, unconstrained dynamics) and its
+    growth with the number of joints on a synthetic four-limb family."""
+    from codegen.spec import RobotSpec
+
+    data = REPO / "tests" / "data" / "urdf"
+    print("\n[codegen_real] clean build per robot, in-process, 2 gcc jobs (wall time; every link a named frame)")
+    print(f"  {'model':<16s} {'n':>3s} {'mimic':>5s} {'frames':>6s} {'SX instr.':>9s} {'C MB':>6s} "
+          f"{'symbolic':>8s} {'C emit':>7s} {'gcc':>6s} {'total':>6s}")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        for name, file, fixed in REAL_URDFS[:3] if quick else REAL_URDFS:
+            c = _build_cost(RobotSpec(name=name, urdf=data / file, extra_sets=[()], fixed_base=fixed), out)
+            print(f"  {name:<16s} {c['n']:3d} {c['mimic']:5d} {c['frames']:6d} {c['instructions']:9d} {c['c_mb']:6.2f} "
+                  f"{c['symbolic']:7.1f}s {c['c_emission']:6.1f}s {c['gcc']:5.1f}s {c['wall']:5.1f}s")
+            RESULTS.setdefault("codegen_real", {})[name] = c
+        print("  growth: four serial limbs, n = 6 + joints")
+        ns, ts, sx = [], [], []
+        for joints in (8, 16, 32) if quick else (8, 16, 32, 48):
+            (out / f"limbs{joints}.urdf").write_text(limbs_urdf(joints))
+            c = _build_cost(RobotSpec(name=f"limbs{joints}", urdf=out / f"limbs{joints}.urdf", extra_sets=[()]), out)
+            ns.append(c["n"])
+            ts.append(c["wall"])
+            sx.append(c["instructions"])
+            RESULTS.setdefault("codegen_real", {})[f"limbs{joints}"] = c
+            print(f"  limbs{joints:<11d} {c['n']:3d} {0:5d} {c['frames']:6d} {c['instructions']:9d} {c['c_mb']:6.2f} "
+                  f"{c['symbolic']:7.1f}s {c['c_emission']:6.1f}s {c['gcc']:5.1f}s {c['wall']:5.1f}s")
+        k = float(np.polyfit(np.log(ns), np.log(ts), 1)[0])
+        ks = float(np.polyfit(np.log(ns), np.log(sx), 1)[0])
+        row("codegen_real", "growth exponent of the build time, t ~ n^k", k, "", note=f"four limbs, n = {ns[0]}..{ns[-1]}")
+        row("codegen_real", "growth exponent of the SX instructions", ks, "", note="gcc time grows faster than the code")
+
+
 def static_inputs(model, q, feet):
     """Torques holding a standing pose in equilibrium: B u + J^T lam = G(q), min-norm."""
     J = np.vstack([model.frame_jacobian(model.feet[f], q) for f in feet])
@@ -186,7 +261,7 @@ def bench_closed_loop(quick: bool) -> None:
 
 
 SECTIONS = {"dynamics": bench_dynamics, "simulation": bench_simulation, "closed_loop": bench_closed_loop,
-            "codegen": bench_codegen}
+            "codegen": bench_codegen, "codegen_real": bench_codegen_real}
 
 
 def main() -> int:
