@@ -1,6 +1,6 @@
 """`python -m codegen`: URDF -> CasADi -> C -> generated/lib<name>.so (+ manifest, wrapper).
 
-    python -m codegen                          # every spec in codegen/robots/ (= make codegen)
+    python -m codegen                          # every spec in codegen/robots/ and the leash library (= make codegen)
     python -m codegen codegen/robots/human.toml
     python -m codegen any.urdf --name NAME     # any tree-structured URDF: all links as frames
     python -m codegen arm.urdf --fixed-base    # an arm or a hand: the root link welded to the world
@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from .emit import DEFAULT_CFLAGS, DEFAULT_OUT, generate_model, load_manifest
+from .emit import DEFAULT_CFLAGS, DEFAULT_OUT, generate_leash, generate_model, load_manifest
 from .errors import ModelError
 from .spec import RobotSpec, load_spec
 
@@ -58,6 +58,8 @@ def main(argv: list[str] | None = None) -> int:
                 raise ModelError(src, "expected a robot spec (.toml) or a URDF (.urdf)")
             if generate_model(spec, args.out, force=args.force, cflags=cflags, jobs=args.jobs):
                 built.append(spec.name)
+        if not args.source:
+            generate_leash(args.out, force=args.force, cflags=cflags, jobs=args.jobs)
     except (ModelError, RuntimeError, OSError) as exc:
         print(f"codegen: error: {exc}", file=sys.stderr)
         return 2

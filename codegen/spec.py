@@ -22,6 +22,8 @@ A spec is a small TOML file (`codegen/robots/<name>.toml`).  Schema (all keys op
     [gait]
     cycle = [["FL", "FR", "HL", "HR"], ["FL", "HL", "HR"], ...]   # the directed cycle of contact sets
     liftoff = "force"                  # liftoff guard: "force" (normal force reaches 0) or "phase"
+    [safety]                           # control barrier functions (codegen/cbf.py)
+    critical_points = ["FL_hip", ...]  # named frames kept away from obstacles (their xy position)
     [control]                          # virtual-constraint controllers (codegen/virtual_constraints.py)
     bezier_degree = 6                  # degree M of the Bezier polynomials
     holonomic_outputs = { FL_HR = 10 } # rows of H0 per contact set (default: functions.output_counts)
@@ -39,12 +41,13 @@ from .dynamics import PointFrame
 from .errors import ModelError
 
 _TOP_KEYS = {"name", "urdf", "gravity", "fixed_base", "strict_inertia", "frames", "contacts", "leash", "gait",
-             "control"}
+             "control", "safety"}
 _FRAME_KEYS = {"link", "offset", "world_offset"}
 _CONTACT_KEYS = {"feet", "extra_sets"}
 _LEASH_KEYS = {"frame", "sign"}
 _GAIT_KEYS = {"cycle", "liftoff"}
 _CONTROL_KEYS = {"bezier_degree", "holonomic_outputs", "velocity_output"}
+_SAFETY_KEYS = {"critical_points"}
 
 
 @dataclass
@@ -64,6 +67,7 @@ class RobotSpec:
     bezier_degree: int = 6
     holonomic_outputs: dict[str, int] = field(default_factory=dict)
     velocity_output: dict[str, bool] = field(default_factory=dict)
+    critical_points: list[str] = field(default_factory=list)
     source: Path | None = None
 
     def contact_sets(self) -> list[tuple[str, ...]]:
@@ -164,7 +168,8 @@ def load_spec(path: str | Path) -> RobotSpec:
                     _vec3(path, f"frames.{fname}.world_offset", f.get("world_offset", (0, 0, 0))),
                 )
             )
-    tables = {k: _typed(path, k, data.get(k, {}), "table") for k in ("contacts", "leash", "gait", "control")}
+    tables = {k: _typed(path, k, data.get(k, {}), "table") for k in ("contacts", "leash", "gait", "control",
+                                                                              "safety")}
     contacts = tables["contacts"]
     _check_keys(path, "[contacts]", contacts, _CONTACT_KEYS)
     spec.feet = {str(k): _typed(path, f"contacts.feet.{k}", v, "str")
@@ -189,6 +194,10 @@ def load_spec(path: str | Path) -> RobotSpec:
     spec.velocity_output = {str(k): _typed(path, f"control.velocity_output.{k}", v, "bool") for k, v in
                             _typed(path, "control.velocity_output", control.get("velocity_output", {}),
                                    "table").items()}
+    safety = tables["safety"]
+    _check_keys(path, "[safety]", safety, _SAFETY_KEYS)
+    spec.critical_points = [_typed(path, f"safety.critical_points[{i}]", c, "str")
+                            for i, c in enumerate(safety.get("critical_points", []))]
     validate_spec(spec)
     return spec
 
@@ -205,6 +214,9 @@ def validate_spec(spec: RobotSpec) -> None:
                 raise ModelError(where, f"contact set {list(s)} names unknown foot '{foot}'; feet: {list(spec.feet)}")
     if spec.leash_frame is not None and names is not None and spec.leash_frame not in names:
         raise ModelError(where, f"leash frame '{spec.leash_frame}' is not a named frame; frames: {names}")
+    for c in spec.critical_points:
+        if names is not None and c not in names:
+            raise ModelError(where, f"[safety] critical point '{c}' is not a named frame; frames: {names}")
     if spec.liftoff not in ("force", "phase"):
         raise ModelError(where, f"[gait] liftoff must be 'force' or 'phase', got '{spec.liftoff}'")
     if len(spec.cycle) == 1:

@@ -15,8 +15,11 @@ import pytest
 from conftest import REPO
 
 from runtime import simulate
-from runtime.scenario import (AGENT_SCHEMA, CONTROLLER_SCHEMA, OPTIONS_SCHEMA, SCENARIO_SCHEMA, AgentSpec,
-                              ControllerSpec, Scenario, ScenarioError, builtin_names, load_scenario, parse_scenario)
+from runtime.leash import LeashParams
+from runtime.safety import DEFAULT_WEIGHTS, SafetyParams
+from runtime.scenario import (AGENT_SCHEMA, CONTROLLER_SCHEMA, LEASH_SCHEMA, OPTIONS_SCHEMA, SAFETY_SCHEMA,
+                              SCENARIO_SCHEMA, AgentSpec, ControllerSpec, Scenario, ScenarioError, builtin_names,
+                              load_scenario, parse_scenario)
 from runtime.schema import ListOf, MapOf, Number, SchemaError, Table, Text, validate
 from runtime.simulator import SimOptions
 
@@ -171,6 +174,9 @@ def test_schema_covers_every_dataclass_field():
     assert set(AGENT_SCHEMA.fields) == {f.name for f in fields(AgentSpec)}
     assert set(CONTROLLER_SCHEMA.fields) == {f.name for f in fields(ControllerSpec)}
     assert set(OPTIONS_SCHEMA.fields) == {f.name for f in fields(SimOptions)} - {"control_period", "fall_height"}
+    assert set(LEASH_SCHEMA.fields) == {f.name for f in fields(LeashParams)} | {"enabled"}
+    assert set(SAFETY_SCHEMA.fields) == ({f.name for f in fields(SafetyParams)} - {"lam"}) | {"lambda"}
+    assert set(SAFETY_SCHEMA.fields["weights"].fields) == set(DEFAULT_WEIGHTS)
 
 
 def test_schema_building_blocks():
