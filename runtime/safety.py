@@ -37,6 +37,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import piqp
 
+from .heading import HeadingCBF, HeadingParams
+
 STATUS = ("shortcut", "solved", "slack", "baseline")  # logged per tick as qp/status = index
 DEFAULT_WEIGHTS = {"velocity": 1.0, "z": 100.0, "pitch": 100.0, "roll": 10.0, "yaw": 1.0, "x": 1.0, "y": 1.0,
                    "swing": 1e4, "stance": 1.0}
@@ -50,21 +52,24 @@ class SafetyParams:
     formulation: str = "output"  # "output" | "paper" (module docstring)
     obstacles: list = field(default_factory=list)  # [[x, y], [x, y, radius], [x, y, radius, vx, vy]] (m, m/s)
     h_min: float = 0.25  # m, safety distance from a critical point to an obstacle's edge
-    lam: float = 5.0  # 1/s, ECBF lambda (TOML key "lambda")
-    omega: float = 5.0  # 1/s, ECBF omega
+    lam: float = 10.0  # 1/s, ECBF lambda of the controlled agent's rows (TOML key "lambda")
+    omega: float = 10.0  # 1/s, ECBF omega
+    human_lambda: float | None = None  # 1/s, ECBF lambda, omega of the leashed agent's rows (None: lam, omega):
+    human_omega: float | None = None  # it is steered through the leash force alone, which needs a longer horizon
     dog_rows: bool = True  # ECBF rows of the controlled agent's critical points
     human_rows: bool = True  # ECBF rows of the leashed agent's critical points (in F)
     dog_contact: bool = True  # contact feasibility of the controlled agent's stance feet
     human_contact: bool = True  # ... of the leashed agent's stance feet (in F)
-    mu: float = 0.5  # friction coefficient of the contact rows (pyramid mu / sqrt 2): 0.1 below the monitored 0.6
-    #                 so that the drift within a held 1 ms tick stays inside the friction cone
-    f_min: float = 2.0  # N, smallest stance normal force at a sample (margin for the drift within a tick)
+    mu: float = 0.58  # friction coefficient of the contact rows (pyramid mu / sqrt 2 inside the cone): the trot is
+    #                  designed at 0.6, so 0.02 below it absorbs the drift of the forces within a held 1 ms tick
+    f_min: float = 1.0  # N, smallest stance normal force at a sample (margin for the drift within a held tick)
     weights: dict = field(default_factory=lambda: dict(DEFAULT_WEIGHTS))  # W per output kind ("output")
     epsilon: float = 1e-3  # regulariser eps of M ("output"): resolves the null space of A_v
     leash_weight: float = 1.0  # w_F
     slack_weight: float = 1e6  # w_s of the slack fallback
     eps_abs: float = 1e-8  # PIQP tolerances
     eps_rel: float = 1e-9
+    heading: HeadingParams = field(default_factory=HeadingParams)  # the heading layer (runtime/heading.py)
 
     def as_dict(self) -> dict:
         d = asdict(self)
@@ -111,16 +116,23 @@ class SafetyQP:
         self.m = self.dog.m
         self.nz = self.m + self.nF
         self.obstacles = params.obstacle_array()
-        self.ecbf_par = np.array([params.h_min, params.lam, params.omega])
         if self.dog.ecbf is not None:
-            self.dog.ecbf.inputs[5][...] = self.ecbf_par
+            self.dog.ecbf.inputs[5][...] = (params.h_min, params.lam, params.omega)
         if self.human is not None and self.human.ecbf is not None:
-            self.human.ecbf.inputs[5][...] = self.ecbf_par
+            self.human.ecbf.inputs[5][...] = (params.h_min,
+                                              params.lam if params.human_lambda is None else params.human_lambda,
+                                              params.omega if params.human_omega is None else params.human_omega)
         self.mu_p = params.mu / np.sqrt(2.0)
         lim = self.dog.limit
         F_max = leash.params.F_max if leash is not None else 0.0
-        self.x_l = np.concatenate([-lim, -F_max * np.ones(self.nF)])
-        self.x_u = np.concatenate([lim, F_max * np.ones(self.nF)])
+        # |F| <= F_max: a regular octagon inside the circle (box rows in the bounds, diagonals as rows)
+        c8 = F_max * np.cos(np.pi / 8)
+        self.x_l = np.concatenate([-lim, -c8 * np.ones(self.nF)])
+        self.x_u = np.concatenate([lim, c8 * np.ones(self.nF)])
+        if self.nF:
+            D = np.zeros((4, self.nz))
+            D[:, self.m:] = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]]) / np.sqrt(2)
+            self._F_rows, self._F_lo = -D, -c8 * np.ones(4)  # -D z >= -c8
         self.W = {dom: np.array([self._weight(dom, nm) for nm in self.dog.hzd.output_names(dom)])
                   for dom in self.dog.hzd.params}
         self.solver = piqp.DenseSolver()
@@ -141,6 +153,13 @@ class SafetyQP:
         self.values = {"qp/status": self._status, "qp/active_rows": self._active, "qp/torque_change": self._u_change,
                        "safety/min_distance": self._min_dist}
         self.closest = {"distance": np.inf}
+        self.heading = None
+        if params.qp and params.heading.enabled and len(self.obstacles):
+            self.heading = HeadingCBF(params.heading, self.obstacles, params.h_min, self._rho(self.dog),
+                                      self._rho(self.human) if self.human is not None else 0.0)
+            self.channels["safety/psi_ref"] = 1
+            self._psi = np.zeros(1)
+            self.values["safety/psi_ref"] = self._psi
         if leash is not None:
             from .leash import COORDINATES
 
@@ -150,12 +169,28 @@ class SafetyQP:
             self.channels["leash/F_b"] = 3
             self.values["leash/F_b"] = leash.F_b
 
+    @staticmethod
+    def _rho(agent: "_Agent") -> float:
+        """Largest lateral offset of the agent's critical points from its base, in its heading
+        frame (at the designed start of its gait): passing an obstacle, that is what the
+        clearance needs on top of h_min."""
+        if not agent.points:
+            return 0.0
+        gait = agent.hzd.gait if hasattr(agent.hzd, "gait") else None
+        q = gait.state(0)[:agent.model.n] if gait is not None else np.zeros(agent.model.n)
+        P = agent.model.function("frame_positions")(q)
+        pts = np.array([P[:2, agent.model.frame_index(c)] for c in agent.points]) - q[:2]
+        ep = np.array([-np.sin(q[3]), np.cos(q[3])])
+        return float(np.max(np.abs(pts @ ep)))
+
     def _weight(self, dom: str, name: str) -> float:
         w = self.p.weights
         if name in ("velocity", "x", "y", "z", "yaw", "pitch", "roll"):
             return float(w.get(name, 1.0))
         if name == "combination":
             return float(w["stance"])
+        if name.endswith("_z") and name[:-2] in self.dog.model.feet:  # a landing foot's height (task space)
+            return float(w["swing"])
         contacts = self.dog.plant.graph.domains[dom].contacts
         from .outputs import leg_joints
 
@@ -170,6 +205,14 @@ class SafetyQP:
         m, nF, nz = self.m, self.nF, self.nz
         dd = domains[d.name]
         xd = x[d.name]
+        if self.heading is not None:
+            nd = d.model.n
+            xh = x[hu.name] if hu is not None else None
+            psi = self.heading(t, xd[:2], xd[nd:nd + 2], xh[:2] if xh is not None else None)
+            self._psi[0] = psi
+            d.hzd.set_heading(psi)
+            if self.leash is not None:
+                self.leash.set_heading(psi, self.heading.omega)
         A, g0, g1 = d.hzd.terms(dd, xd)
         if self.leash is not None:
             L = self.leash
@@ -224,8 +267,13 @@ class SafetyQP:
             hl0, hLam, hr, hdr, hddr0, hDdr = a.outputs
             mh = hu.m
             if p.human_contact and hl0.size:
-                self._contact_rows(hl0, np.hstack([np.zeros((hl0.size, m)), hLam[:, mh:] @ E]), rows, lo, kinds,
-                                   "human_contact")
+                # the leash must not make the person's stance feet worse than the baseline F_b
+                # leaves them: a row the person's own controller already violates (a heel-strike
+                # transient) is relaxed to its value at F_b instead of making the QP infeasible
+                Gh = np.hstack([np.zeros((hl0.size, m)), hLam[:, mh:] @ E])
+                n0 = len(rows)
+                self._contact_rows(hl0, Gh, rows, lo, kinds, "human_contact")
+                lo[n0] = np.minimum(lo[n0], rows[n0] @ zb)
             if len(self.obstacles) and hu.ecbf is not None:
                 e = hu.ecbf
                 e.inputs[0][...] = hr
@@ -242,6 +290,10 @@ class SafetyQP:
                         lo.append(-be)
                         kinds.append("ecbf")
         self._min_dist[0] = mind
+        if nF:
+            rows.append(self._F_rows)
+            lo.append(self._F_lo)
+            kinds.append("bound")
         z, status = self._solve(t, dd, A, g0, G1E, Fb, zb, rows, lo, kinds) if p.qp else (zb, 0)
         if not p.qp:
             z = np.clip(zb, self.x_l, self.x_u)
@@ -312,7 +364,7 @@ class SafetyQP:
         # every row gets a slack s >= 0 with the penalty of its kind (safety first, then the dog's
         # contacts, then the person's, which the leash force alone often cannot fix)
         wk = {"ecbf": self.p.slack_weight, "dog_contact": 1e-2 * self.p.slack_weight,
-              "human_contact": 1e-3 * self.p.slack_weight}
+              "human_contact": 1e-3 * self.p.slack_weight, "bound": 1e2 * self.p.slack_weight}
         ws = np.concatenate([np.full(len(r), wk[kd]) for r, kd in zip(rows, kinds)])
         k = ws.size
         Ps = np.zeros((nz + k, nz + k))
@@ -365,4 +417,5 @@ class SafetyQP:
                 "first_fallbacks": st["first_fallbacks"],
                 "iterations_median": float(np.median(it)), "iterations_max": int(it.max()),
                 "solve_time_median_us": float(1e6 * np.median(tt)), "solve_time_p99_us": float(1e6 * np.percentile(tt, 99)),
-                "shortcut_share": st["shortcut"] / n, "rows_max": st["rows_max"]}
+                "shortcut_share": st["shortcut"] / n, "rows_max": st["rows_max"],
+                "heading": None if self.heading is None else {"conflicts": self.heading.conflicts}}

@@ -57,14 +57,20 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     h_min = 0.25                   # m, distance kept from each critical point to an obstacle's edge
     lambda = 5.0                   # 1/s, ECBF parameters (ddh + (lambda + omega) dh + lambda omega h >= 0)
     omega = 5.0
+    human_lambda = 1.5             # 1/s, ECBF parameters of the leashed agent's rows (steered through F only, a
+    human_omega = 1.5              #   slow channel: a longer horizon); default: lambda, omega
     dog_rows = true                # ECBF rows of the controlled agent's critical points
     human_rows = true              # ECBF rows of the leashed agent's critical points (act through F; needs [leash])
     dog_contact = true             # contact feasibility rows of the controlled agent's stance feet
     human_contact = true           # ... of the leashed agent's stance feet (in F)
-    mu = 0.6                       # friction coefficient of the contact rows
-    f_min = 0.0                    # N, smallest stance normal force
+    mu = 0.58                      # friction coefficient of the contact rows (the trot is designed at 0.6)
+    f_min = 1.0                    # N, smallest stance normal force
     weights = { swing = 1e4, ... } # output weights W of the "output" formulation (runtime/safety.py)
     epsilon = 1e-3                 # null-space regulariser; leash_weight = 1.0; slack_weight = 1e6
+    [safety.heading]               # the heading layer (runtime/heading.py): psi_ref(t) of the dog's yaw output and
+    enabled = true                 #   of the leash angle by a CBF on the pair's planar kinematics
+    margin = 0.15                  # m beyond h_min; k = 1.0 (urgency), lookahead = 5.0 m, a_min = 0.5 m, omega_max = 0.2 rad/s
+    k_psi = 1.0                    # 1/s and k_y = 0.5 (1/m): steer back to the line y = y_ref (0.0)
 
     extends = "obstacles"          # (top level) start from a built-in scenario and override only some keys
 
@@ -82,6 +88,7 @@ import numpy as np
 from .controllers import JointPD, PerAgent
 from .hybrid import graph_from_sequence
 from .leash import Leash, LeashParams
+from .heading import HeadingParams
 from .safety import DEFAULT_WEIGHTS, SafetyParams, SafetyQP
 from .plant import Plant, load_model
 from .poses import standing_pose
@@ -188,12 +195,17 @@ OPTIONS_SCHEMA = Table({
     "event_tol": POSITIVE, "simultaneity_tol": POSITIVE, "touchdown_tol": POSITIVE, "arm_height": NONNEGATIVE,
     "drift_tol": POSITIVE, "project": Flag(), "penetration_tol": NONNEGATIVE, "negative_force_tol": NONNEGATIVE,
     "friction_mu": NONNEGATIVE, "max_speed": POSITIVE, "overdue_time": POSITIVE, "resample_at_events": Flag(),
-    "progress": Flag(),
+    "progress": Flag(), "slip_tol": NONNEGATIVE, "ground_stop": NONNEGATIVE,
 })
 LEASH_SCHEMA = Table({  # LeashParams + enabled; agent names, r_min < r_max: _leash
     "enabled": Flag(), "head": Text(doc="agent"), "hand": Text(doc="agent"), "r_min": POSITIVE, "r_max": POSITIVE,
     "delta": POSITIVE, "k_r": NONNEGATIVE, "c_r": NONNEGATIVE, "k_theta": NONNEGATIVE, "c_theta": NONNEGATIVE,
     "F_max": POSITIVE, "kappa_scale": NONNEGATIVE, "psi_ref": Number(doc="rad"),
+})
+HEADING_SCHEMA = Table({  # HeadingParams ([safety.heading])
+    "enabled": Flag(), "margin": NONNEGATIVE, "k": POSITIVE, "lookahead": POSITIVE, "a_min": POSITIVE,
+    "omega_max": POSITIVE, "psi_max": POSITIVE, "k_psi": POSITIVE, "k_y": POSITIVE, "y_ref": Number(doc="m"),
+    "person_rows": Flag(),
 })
 SAFETY_SCHEMA = Table({  # SafetyParams (lam as "lambda"); obstacle shapes [x, y (, r (, vx, vy))]: _safety
     "qp": Flag(), "formulation": Text(choices=("output", "paper")),
@@ -202,6 +214,7 @@ SAFETY_SCHEMA = Table({  # SafetyParams (lam as "lambda"); obstacle shapes [x, y
     "dog_contact": Flag(), "human_contact": Flag(), "mu": NONNEGATIVE, "f_min": NONNEGATIVE,
     "weights": Table({k: NONNEGATIVE for k in DEFAULT_WEIGHTS}), "epsilon": POSITIVE, "leash_weight": NONNEGATIVE,
     "slack_weight": NONNEGATIVE, "eps_abs": POSITIVE, "eps_rel": POSITIVE,
+    "human_lambda": NONNEGATIVE, "human_omega": NONNEGATIVE, "heading": HEADING_SCHEMA,
 })
 SCENARIO_SCHEMA = Table({
     "description": Text(),
@@ -242,12 +255,18 @@ def load_scenario(name_or_path: str) -> Scenario:
     if not path.exists():
         raise ScenarioError(f"scenario file {path} not found")
     data = _read(path)
-    base = data.get("extends")
-    if base is not None:
+    chain = [path.stem]
+    while "extends" in data:
+        base = data.pop("extends")
         if not isinstance(base, str) or not (SCENARIO_DIR / f"{base}.toml").exists():
             raise ScenarioError(f"{path}: key 'extends': must name a built-in scenario, got {base!r}; "
                                 f"built-in: {builtin_names()}")
+        if base in chain:
+            raise ScenarioError(f"{path}: key 'extends': loops through {chain + [base]}")
+        chain.append(base)
         data = _merge(_read(SCENARIO_DIR / f"{base}.toml"), data)
+    if len(chain) > 1:
+        data["extends"] = chain[1]
     return parse_scenario(data, path.stem, str(path))
 
 
@@ -368,13 +387,26 @@ def _safety(where: str, table) -> SafetyParams:
                     raise ScenarioError(f"{w} obstacles[{i}]: radius must be >= 0, got {o[2]:g}")
                 obs.append([float(c) for c in o])
             v = obs
+        elif k == "heading":
+            if not isinstance(v, dict):
+                raise ScenarioError(f"{w} heading: must be a table [safety.heading]")
+            _check(f"{w}.heading", v, _keys(HeadingParams))
+            hp = HeadingParams()
+            for kk, vv in v.items():
+                if isinstance(getattr(hp, kk), bool):
+                    if not isinstance(vv, bool):
+                        raise ScenarioError(f"{w}.heading {kk}: must be true or false, got {vv!r}")
+                else:
+                    vv = _number(f"{w}.heading", kk, vv, None if kk == "y_ref" else 0.0, kk != "y_ref" and kk != "margin")
+                setattr(hp, kk, vv)
+            v = hp
         elif k == "weights":
             if not isinstance(v, dict):
                 raise ScenarioError(f"{w} weights: must be a table, e.g. {{ swing = 1e4 }}")
             _check(f"{w} weights", v, set(DEFAULT_WEIGHTS))
             v = {**DEFAULT_WEIGHTS, **{kk: _number(f"{w} weights", kk, vv, 0.0) for kk, vv in v.items()}}
         else:
-            strict = k in ("h_min", "lambda", "omega", "epsilon", "eps_abs", "eps_rel")
+            strict = k in ("h_min", "lambda", "omega", "human_lambda", "human_omega", "epsilon", "eps_abs", "eps_rel")
             v = _number(w, k, v, 0.0, strict)
         setattr(p, attr, v)
     return p

@@ -21,7 +21,7 @@ from .plant import MissingModel
 from .scenario import SCENARIO_SCHEMA, ScenarioError, build, builtin_names, load_scenario
 from .schema import SchemaError, check_value
 
-DEFAULT_SCENARIO = "dog"  # the leashed obstacle scenario replaces it once it exists
+DEFAULT_SCENARIO = "obstacles"  # the leashed pair through obstacles with the safety layer (paper Fig. 3c)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -15,6 +15,7 @@ import pytest
 from conftest import REPO
 
 from runtime import simulate
+from runtime.heading import HeadingParams
 from runtime.leash import LeashParams
 from runtime.safety import DEFAULT_WEIGHTS, SafetyParams
 from runtime.scenario import (AGENT_SCHEMA, CONTROLLER_SCHEMA, LEASH_SCHEMA, OPTIONS_SCHEMA, SAFETY_SCHEMA,
@@ -177,6 +178,7 @@ def test_schema_covers_every_dataclass_field():
     assert set(LEASH_SCHEMA.fields) == {f.name for f in fields(LeashParams)} | {"enabled"}
     assert set(SAFETY_SCHEMA.fields) == ({f.name for f in fields(SafetyParams)} - {"lam"}) | {"lambda"}
     assert set(SAFETY_SCHEMA.fields["weights"].fields) == set(DEFAULT_WEIGHTS)
+    assert set(SAFETY_SCHEMA.fields["heading"].fields) == {f.name for f in fields(HeadingParams)}
 
 
 def test_schema_building_blocks():
