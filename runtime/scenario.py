@@ -209,7 +209,7 @@ HEADING_SCHEMA = Table({  # HeadingParams ([safety.heading])
 })
 SAFETY_SCHEMA = Table({  # SafetyParams (lam as "lambda"); obstacle shapes [x, y (, r (, vx, vy))]: _safety
     "qp": Flag(), "formulation": Text(choices=("output", "paper")),
-    "obstacles": ListOf(ListOf(Number(), min_len=2, max_len=5), doc="[x, y], [x, y, radius] or [x, y, radius, vx, vy]"),
+    "obstacles": ListOf(ListOf(Number()), doc="[x, y], [x, y, radius] or [x, y, radius, vx, vy]"),  # shape: _safety
     "h_min": POSITIVE, "lambda": POSITIVE, "omega": POSITIVE, "dog_rows": Flag(), "human_rows": Flag(),
     "dog_contact": Flag(), "human_contact": Flag(), "mu": NONNEGATIVE, "f_min": NONNEGATIVE,
     "weights": Table({k: NONNEGATIVE for k in DEFAULT_WEIGHTS}), "epsilon": POSITIVE, "leash_weight": NONNEGATIVE,
