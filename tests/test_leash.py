@@ -196,11 +196,11 @@ def test_leash_force_enters_both_controllers_consistently():
 
 @pytest.mark.parametrize("table, message", [
     ("r_min = 1.8", "r_min < r_max"),
-    ("k_r = -1.0", "k_r: must be >= 0"),
-    ("F_max = 0.0", "F_max must be > 0"),
+    ("k_r = -1.0", "key 'k_r': must be a finite number >= 0, got -1"),  # runtime/schema.py messages
+    ("F_max = 0.0", "key 'F_max': must be a finite number > 0, got 0"),
     ("stiffness = 3.0", "unknown key(s) ['stiffness']"),
     ("head = \"cat\"", "must name one of the agents"),
-    ("k_theta = \"high\"", "k_theta: must be a finite number"),
+    ("k_theta = \"high\"", "key 'k_theta': must be a finite number >= 0, got 'high'"),
 ])
 def test_bad_leash_tables(tmp_path, table, message):
     from runtime.scenario import ScenarioError, build, load_scenario
