@@ -426,7 +426,8 @@ def setup(agent: str, gait_name: str | None = None, liftoff: str = "phase", desi
     return rm, gait
 
 
-def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: float = 20.0, log=print):
+def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: float = 20.0, log=print,
+                  qp: bool = True):
     """(ComplexReturnMap, x_guess, quasi-periodicity report) of the leashed pair: the scenario
     (without obstacle rows; its contact-feasibility QP and stride synchronisation as configured)
     with the leash gains scaled by kappa_scale, run for `warmup` s; the state at the last
@@ -441,6 +442,8 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
         sc.leash.kappa_scale = float(kappa_scale)
         if sc.safety is not None:
             sc.safety.obstacles = []
+            if not qp:
+                sc.safety = None
         b = build(sc)
         b.simulator.opt.progress = False
         return sc, b
@@ -492,10 +495,10 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
 
 
 def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup: float = 20.0, newton: int = 4,
-                    eps: float = 1e-6, log=print) -> dict:
+                    eps: float = 1e-6, log=print, qp: bool = True) -> dict:
     """Theorem 1 for the leashed pair at one kappa scale: the quasi-periodicity report and, when the
     relative phase does not drift, the fixed point of P^c with its multipliers."""
-    rm, x0, rep = complex_setup(scenario, kappa_scale, warmup, log)
+    rm, x0, rep = complex_setup(scenario, kappa_scale, warmup, log, qp)
     out = {"kappa_scale": float(kappa_scale), **rep, "section_dimension": rm.chart(x0).dim, "invariant_directions": [
         {"name": "common x", "multiplier": [1.0, 0.0]}, {"name": "common y", "multiplier": [1.0, 0.0]}]}
     d = rep["relative_phase_drift_per_human_stride"]
@@ -543,6 +546,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenario", default="leashed", help="--complex: the leashed scenario (default: leashed)")
     ap.add_argument("--warmup", type=float, default=20.0, help="--complex: seconds simulated before the section")
     ap.add_argument("--plot", type=str, default=None, help="--complex --sweep: write the sweep plot here (PNG)")
+    ap.add_argument("--no-qp", action="store_true", help="--complex: without the scenario's contact-feasibility QP")
     ap.add_argument("--gait", help="stored gait (default: the agent's)")
     ap.add_argument("--design", default="auto", help="'auto' (stored output design if any), 'default', or a file")
     ap.add_argument("--liftoff", default="phase", choices=["force", "phase"],
@@ -591,14 +595,15 @@ def _main_complex(args, log) -> int:
     scales = args.sweep if args.sweep is not None else None
     try:
         if scales is None:
-            out = analyse_complex(args.kappa, args.scenario, args.warmup, args.newton, args.eps, log)
+            out = analyse_complex(args.kappa, args.scenario, args.warmup, args.newton, args.eps, log, not args.no_qp)
         else:
             scales = scales or [0.0, 0.25, 0.5, 0.75, 1.0]
             sweep = []
             for sc in scales:
                 log(f"kappa scale {sc:g}:")
                 try:
-                    sweep.append(analyse_complex(sc, args.scenario, args.warmup, args.newton, args.eps, log))
+                    sweep.append(analyse_complex(sc, args.scenario, args.warmup, args.newton, args.eps, log,
+                                                 not args.no_qp))
                 except RuntimeError as exc:
                     sweep.append({"kappa_scale": sc, "period_one": False, "reason": str(exc), "spectral_radius": None,
                                   "multipliers": []})
