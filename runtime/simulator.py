@@ -24,6 +24,8 @@ from typing import Callable, Protocol
 import numpy as np
 from scipy.optimize import brentq
 
+from codegen.progress import Progress
+
 from .hybrid import Edge, ProductGraph, product_of
 from .log import SimulationLog
 from .plant import Plant
@@ -168,7 +170,7 @@ class Simulator:
 
     # ------------------------------------------------------------------ main loop
     def run(self, initial: dict[str, AgentState], duration: float, meta: dict | None = None,
-            log_every: float = 2.0, stop_on: Callable[[dict], bool] | None = None,
+            log_every: float = 10.0, stop_on: Callable[[dict], bool] | None = None,
             grid_offset: float = 0.0) -> SimulationLog:
         """Simulate `duration` seconds (or until `stop_on(event)` is true for an event).
 
@@ -192,7 +194,7 @@ class Simulator:
         agents = log.agents
         dindex = {n: p.domain_index for n, p in self.plants.items()}
         t0 = time.perf_counter()
-        last_print = t0
+        bar = Progress(duration, "simulate", unit="s", enabled=opt.progress, min_interval=log_every, fmt=".2f")
         k = 0
         try:
             xs = {n: states[n].x for n in names}  # the states are updated in place
@@ -215,11 +217,9 @@ class Simulator:
                 if k == n_ticks:
                     break
                 self._tick(t, dt - grid_offset if k == 0 else dt, states, us, F, log, k)
-                if opt.progress and time.perf_counter() - last_print > log_every:
-                    last_print = time.perf_counter()
-                    rtf = (t + dt) / (last_print - t0)
-                    print(f"  t = {t + dt:7.3f} / {duration:.3f} s ({100 * (t + dt) / duration:3.0f} %), "
-                          f"{len(log.events)} events, {rtf:.2f}x real time", flush=True)
+                if (k % 20 == 0 or k == n_ticks - 1) and bar.mode != "off":
+                    bar.update_to(t + dt, lambda: f"{len(log.events)} events, "
+                                  f"{(t + dt) / (time.perf_counter() - t0):.2f}x real time")
         except Stop as exc:
             log.status, log.reason = "stopped", str(exc)
             log.truncate(k + 1)
@@ -229,6 +229,7 @@ class Simulator:
         except KeyboardInterrupt:
             log.status, log.reason = "stopped", f"interrupted by the user at t = {k * dt:.4f} s"
             log.truncate(k + 1)
+        bar.close()
         log.wall_time = time.perf_counter() - t0
         self._finish_forces(log)
         return log
