@@ -115,8 +115,9 @@ class Obstacle:
 
 
 def obstacles(summary: dict) -> list[Obstacle]:
-    """Obstacles of a run: summary["scenario"]["safety"]["obstacles"] = [[x, y, radius], ...] with the
-    margin ["safety"]["h_min"] (safety radius = radius + h_min); none when "scenario" is just a name."""
+    """Obstacles of a run: summary["scenario"]["safety"]["obstacles"] = [[x, y], [x, y, radius] or
+    [x, y, radius, vx, vy, ...], ...] (radius 0 when absent; drawn where listed) with the margin
+    ["safety"]["h_min"] (safety radius = radius + h_min); none when "scenario" is just a name."""
     sc = summary.get("scenario")
     safety = sc.get("safety") if isinstance(sc, dict) else None
     if not isinstance(safety, dict):
@@ -124,7 +125,8 @@ def obstacles(summary: dict) -> list[Obstacle]:
     h_min = float(safety.get("h_min", 0.0))
     out = []
     for ob in safety.get("obstacles", []):
-        x, y, r = (float(v) for v in ob)
+        x, y = float(ob[0]), float(ob[1])
+        r = float(ob[2]) if len(ob) > 2 else 0.0
         out.append(Obstacle(x, y, r, r + h_min))
     return out
 

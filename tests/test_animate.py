@@ -116,6 +116,8 @@ def test_obstacles_from_summary():
     assert obstacles({}) == []
     obs = obstacles({"scenario": {"safety": {"obstacles": OBSTACLES, "h_min": H_MIN}}})
     assert [(o.x, o.y, o.radius, o.safety_radius) for o in obs] == [(2.5, 1.2, 0.1, 0.35), (3.0, -1.0, 0.0, 0.25)]
+    obs = obstacles({"scenario": {"safety": {"obstacles": [[6.0, 0.38], [1.0, 2.0, 0.1, 0.5, 0.0]], "h_min": H_MIN}}})
+    assert [(o.x, o.y, o.radius, o.safety_radius) for o in obs] == [(6.0, 0.38, 0.0, 0.25), (1.0, 2.0, 0.1, 0.35)]
 
 
 def test_frame_indices_subsample_to_the_rate_and_keep_the_last_tick():
