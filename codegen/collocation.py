@@ -547,6 +547,8 @@ class Collocation:
             "ipopt.nlp_scaling_method": "gradient-based",
             "print_time": False,
         }
+        if s.print_level == 0:
+            opts["ipopt.sb"] = "yes"  # no IPOPT banner either
         if warm:
             opts.update(self.warm_options)
         self._tracker = _BestIterate(self)
@@ -554,7 +556,9 @@ class Collocation:
         nlp = {"x": self.w, "f": self.J, "g": self.g}
         return ca.nlpsol("gait", "ipopt", nlp, opts)
 
-    def solve(self, w0: np.ndarray, warm: bool = False) -> SolveResult:
+    def solve(self, w0: np.ndarray, warm: bool = False, on_iteration=None) -> SolveResult:
+        """IPOPT from w0; `on_iteration(violation, objective)` is called after every iteration."""
+        self.on_iteration = on_iteration
         self._gfun = ca.Function("g", [self.w], [self.g])
         solver = self.solver(warm)
         w0 = np.clip(w0, self.lbw, self.ubw)
@@ -613,4 +617,6 @@ class _BestIterate(ca.Callback):
                 np.max(np.maximum(np.maximum(c.lbw - w, w - c.ubw), 0.0), initial=0.0))
         if v < self.best_v * 0.999 or (v <= self.best_v * 1.001 and v < 1e-6):
             self.best_v, self.best_w = v, w.copy()
+        if getattr(c, "on_iteration", None) is not None:
+            c.on_iteration(float(v), float(np.asarray(d["f"]).ravel()[0]))
         return [0]

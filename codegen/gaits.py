@@ -3,7 +3,7 @@
     python -m codegen.gaits                      # both gaits from the documented cold-start guess
     python -m codegen.gaits --agent human        # dog | human | both
     python -m codegen.gaits --warm-start         # start from the stored gait instead
-    options: --out DIR  --max-iter N  --quiet (no IPOPT log)
+    options: --out DIR  --max-iter N  --quiet (no progress output)  --ipopt-log (IPOPT's iteration table instead)
 
 Writes generated/gaits/<name>.json (format: docs/gait_format.md) and <name>.png.  A failed or
 non-converged optimisation prints the violated constraint groups, writes the best iterate to
@@ -37,6 +37,7 @@ from .gait_io import FORMAT, GAITS_DIR, REPO, read_gait, source_info, warm_start
 from .gait_model import GaitModel, load_gait_model  # noqa: E402
 from .virtual_constraints import PHASE_DEFINITION  # noqa: E402
 from .gait_result import expand_cycle, fit_domain  # noqa: E402
+from .progress import Progress  # noqa: E402
 
 MAX_VIOLATION = 1e-6  # largest accepted constraint violation of a stored gait (physical units)
 
@@ -125,8 +126,23 @@ def settings_of(cfg: GaitConfig, args) -> CollocationSettings:
     s = CollocationSettings(speed=cfg.speed, period=cfg.period, intervals=list(cfg.intervals), **cfg.settings)
     if args.max_iter is not None:
         s.max_iter = args.max_iter
-    s.print_level = 0 if args.quiet else 5
+    s.print_level = 5 if args.ipopt_log else 0
     return s
+
+
+def solve_with_progress(col: Collocation, w0: np.ndarray, warm: bool, desc: str, args):
+    """col.solve with a progress display of the IPOPT iterations (none with --quiet or --ipopt-log)."""
+    bar = Progress(None, desc, unit="IPOPT iterations", enabled=not (args.quiet or args.ipopt_log))
+    state = {"k": -1}  # IPOPT reports its starting point as iteration 0
+
+    def step(violation: float, objective: float) -> None:
+        state.update(k=state["k"] + 1, v=violation, f=objective)
+        bar.update_to(state["k"], lambda: f"constraint violation {state['v']:.1e}, cost {state['f']:.5g}")
+
+    try:
+        return col.solve(w0, warm=warm, on_iteration=step)
+    finally:
+        bar.close()
 
 
 def seed_vector(model: GaitModel, cfg: GaitConfig) -> np.ndarray:
@@ -259,7 +275,7 @@ def run_gait(cfg: GaitConfig, args, common: dict) -> bool:
             cs = settings_of(cfg, args)
             for key, v in over.items():
                 setattr(cs, key, v)
-            pre = Collocation(model, cyc, cs).solve(w0, warm=k > 0)
+            pre = solve_with_progress(Collocation(model, cyc, cs), w0, k > 0, f"gaits: {cfg.name} stage {k + 1}", args)
             stages.append({"settings": over, "status": pre.status, "iterations": pre.iterations,
                            "wall_time_s": pre.wall_time})
             print(f"gaits: {cfg.name}: continuation stage {k + 1} {over}: {pre.status} after {pre.iterations} "
@@ -267,7 +283,7 @@ def run_gait(cfg: GaitConfig, args, common: dict) -> bool:
             if not pre.success:
                 print(f"gaits: {cfg.name}: continuation stage {k + 1} did not converge; going on from its best iterate")
             w0 = pre.w if pre.success else pre.best_w
-    res = col.solve(w0, warm=warm or bool(stages))
+    res = solve_with_progress(col, w0, warm or bool(stages), f"gaits: {cfg.name}", args)
     if stages:
         stages.append({"settings": "final", "status": res.status, "iterations": res.iterations,
                        "wall_time_s": res.wall_time})
@@ -314,7 +330,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warm-start", action="store_true", help="start from the stored gait (default: cold start)")
     ap.add_argument("--out", type=Path, default=GAITS_DIR, help="output folder (default: generated/gaits)")
     ap.add_argument("--max-iter", type=int, default=None, help="IPOPT iteration limit (default 3000)")
-    ap.add_argument("--quiet", action="store_true", help="no IPOPT iteration log")
+    ap.add_argument("--quiet", action="store_true", help="no progress output")
+    ap.add_argument("--ipopt-log", action="store_true", help="IPOPT's own iteration table instead of the progress bar")
     args = ap.parse_args(argv)
     common = common_period(GAITS["dog"], GAITS["human"])
     agents = ["human", "dog"] if args.agent == "both" else [args.agent]

@@ -33,6 +33,8 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
+from codegen.progress import Progress
+
 from .gait import DEFAULT_GAITS, Gait, load_gait
 from .outputs import DEFAULT_GAINS, gait_controller
 from .plant import load_model
@@ -123,6 +125,7 @@ class Design:
         self.x_last: np.ndarray | None = None  # fixed point of the last candidate (continuation)
         self.warmup = 20  # map iterations before Newton
         self.residual_ok = 1e-6  # a located fixed point: |P(x) - x| below this
+        self.progress: Progress | None = None  # counts objective evaluations
 
     def controller(self, xi: np.ndarray):
         H0 = self.family.H0s(self.model, self.gait, self.base, xi, self.perm, self.sign)
@@ -158,6 +161,13 @@ class Design:
         return best.spectral_radius, best.jacobian, best.fixed_point_residual, best.fixed_point
 
     def objective(self, xi: np.ndarray) -> float:
+        rho = self._objective(xi)
+        if self.progress is not None:
+            best = min((h["rho"] for h in self.history), default=float("nan"))
+            self.progress.update(1, lambda: f"best rho {best:.4f}")
+        return rho
+
+    def _objective(self, xi: np.ndarray) -> float:
         try:
             rho, _, res, x = self.jacobian(xi)
         except RuntimeError as exc:  # fell or never returned to the section
@@ -218,10 +228,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--iterations", type=int, default=150, help="objective evaluations of Nelder-Mead")
     ap.add_argument("--liftoff", default="phase", choices=["force", "phase"], help="liftoff guard (as python -m runtime.poincare)")
     ap.add_argument("--out", type=Path, help="default: generated/controllers/<gait>.json")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     d = Design(args.agent, args.gait, args.liftoff)
     print(f"output design for {args.agent} on gait {d.gait.name}: {len(d.family.pairs)} coupling parameters")
-    out = d.run(args.iterations)
+    # the initial candidate + at most `iterations` Nelder-Mead evaluations; per-candidate lines above the bar
+    with Progress(args.iterations + 1, "output design", unit="candidates", enabled=not args.quiet) as bar:
+        d.progress = bar
+        d.log = print if bar.mode == "lines" else bar.write
+        out = d.run(args.iterations)
     path = args.out or CONTROLLER_DIR / f"{d.gait.name}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=1) + "\n")

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import null_space
 
+from codegen.progress import Progress
+
 from .gait import DEFAULT_GAITS, load_gait
 from .hybrid import Edge
 from .plant import Plant
@@ -82,6 +84,7 @@ class ReturnMap:
         self.domain = section_edge.target
         self.stance = [plant.foot_index[f] for f in plant.graph.domains[self.domain].contacts]
         self.evaluations = 0
+        self.progress = None  # a codegen.progress.Progress counting return maps, or None
 
     def __call__(self, x0: np.ndarray) -> tuple[np.ndarray, float]:
         name = self.plant.name
@@ -90,6 +93,8 @@ class ReturnMap:
         log = self.sim.run({name: st}, self.max_time, stop_on=lambda ev: ev["edge"] == edge,
                            grid_offset=self.grid_offset)
         self.evaluations += 1
+        if self.progress is not None:
+            self.progress.update()
         if log.status != "ok" or not log.events or log.events[-1]["edge"] != edge:
             raise RuntimeError(f"return map: no return to the section {edge} within {self.max_time} s "
                                f"({log.status}: {log.reason})")
@@ -281,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
                          "or the normal force reaches 0")
     ap.add_argument("--newton", type=int, default=6, help="Newton steps for the fixed point")
     ap.add_argument("--eps", type=float, default=1e-6, help="finite-difference step on the section")
-    ap.add_argument("--json", action="store_true", help="print one JSON object (no progress output)")
+    ap.add_argument("--json", action="store_true", help="print one JSON object on stdout (progress on stderr)")
     args = ap.parse_args(argv)
     log = (lambda *a: None) if args.json else print
     try:
@@ -291,7 +296,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     log(f"Poincare analysis of {gait.name} ({rm.plant.model.name}), section: after {rm.edge.name} "
         f"({rm.edge.kind} of {list(rm.edge.feet)}), outputs: {rm.controller.design}")
-    res = analyse(rm, gait.state(0), newton_steps=args.newton, eps=args.eps, log=log)
+    with Progress(None, "poincare", unit="return maps") as bar:  # on stderr: stdout keeps the JSON clean
+        rm.progress = bar
+        if bar.mode == "bar" and not args.json:
+            log = bar.write  # the text lines above the bar
+        res = analyse(rm, gait.state(0), newton_steps=args.newton, eps=args.eps, log=log)
     out = res.as_json()
     sig = sigma_min_along_orbit(rm.controller, gait)
     out.update({"agent": args.agent, "gait": gait.name, "section": rm.edge.name, "design": rm.controller.design,
