@@ -76,11 +76,11 @@ class Progress:
             self._maybe_line()
 
     def write(self, text: str) -> None:
-        """A message line that does not break the bar (printed in every mode but 'off')."""
-        if self.mode == "bar":
+        """print(text) to stdout, above the bar when there is one (a result line, shown in every mode)."""
+        if self._bar is not None:
             self._bar.write(text, file=self.stream)
-        elif self.mode == "lines":
-            print(text, file=self.stream, flush=True)
+        else:
+            print(text, flush=True)
 
     def close(self, final: str | None = None) -> None:
         """Finish the display; `final`: a last line (plain mode) / bar text (terminal)."""

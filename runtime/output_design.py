@@ -235,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     # the initial candidate + at most `iterations` Nelder-Mead evaluations; per-candidate lines above the bar
     with Progress(args.iterations + 1, "output design", unit="candidates", enabled=not args.quiet) as bar:
         d.progress = bar
-        d.log = print if bar.mode == "lines" else bar.write
+        d.log = bar.write
         out = d.run(args.iterations)
     path = args.out or CONTROLLER_DIR / f"{d.gait.name}.json"
     path.parent.mkdir(parents=True, exist_ok=True)

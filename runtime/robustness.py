@@ -16,6 +16,8 @@ import sys
 
 import numpy as np
 
+from codegen.progress import Progress
+
 
 def trial(norm: float, seed: int, duration: float = 4.0, width: float = 0.01,
           window: tuple[float, float] = (1.0, 2.0), swing_height: bool | None = None) -> dict:
@@ -72,14 +74,19 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     kw = dict(duration=args.duration, width=args.width, swing_height=False if args.joint_space else None)
     rows = []
+    bar = Progress(len(args.norms) * args.seeds, "robustness", unit="runs")  # stderr: --json output stays clean
     for n in args.norms:
-        res = [trial(n, s, **kw) for s in range(args.seeds)]
+        res = []
+        for s in range(args.seeds):
+            res.append(trial(n, s, **kw))
+            bar.update(1, lambda: f"norm {n:g} N m")
         ok = sum(r["status"] == "ok" for r in res)
         rows.append({"norm": n, "survived": ok, "trials": args.seeds,
                      "failures": [{"seed": r["seed"], "t0": round(r["t0"], 3), "reason": r["reason"]}
                                   for r in res if r["status"] != "ok"]})
         if not args.json:
-            print(f"  {n:6g} N m for {1e3 * args.width:g} ms: {ok}/{args.seeds} survive", flush=True)
+            bar.write(f"  {n:6g} N m for {1e3 * args.width:g} ms: {ok}/{args.seeds} survive")
+    bar.close()
     if args.json:
         print(json.dumps(rows, indent=1))
     return 0

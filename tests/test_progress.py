@@ -64,8 +64,17 @@ def test_terminal_bar_and_disabled():
     off = Terminal()
     with Progress(10, "gaits", stream=off, enabled=False) as bar:
         bar.update_to(10)
-        bar.write("message")
     assert off.getvalue() == ""
+
+
+def test_write_is_a_print_above_the_bar(capsys):
+    tty = Terminal()
+    with Progress(10, "design", stream=tty) as bar:
+        bar.write("rho = 0.4")
+    assert "rho = 0.4\n" in tty.getvalue()
+    with Progress(10, "design", stream=io.StringIO()) as bar:
+        bar.write("rho = 0.5")
+    assert capsys.readouterr().out == "rho = 0.5\n"
 
 
 # ------------------------------------------------------------------ the simulate CLI
