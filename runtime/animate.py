@@ -238,28 +238,57 @@ def _rot_x(angle: float) -> np.ndarray:
     return _pose(np.array([[1, 0, 0], [0, c, -s], [0, s, c]]), np.zeros(3))
 
 
-def _visual_shape(visual, materials: dict):
-    """(meshcat geometry, material, 4 x 4 origin in the link frame) of one URDF visual, or None for a mesh."""
+@dataclass
+class VisualSpec:
+    """One URDF visual primitive: kind 'box' (dims = size x, y, z), 'cylinder' (radius, length,
+    along z) or 'sphere' (radius); RGBA colour; 4 x 4 origin in the link frame."""
+    kind: str
+    dims: tuple[float, ...]
+    rgba: tuple[float, float, float, float]
+    origin: np.ndarray
+
+
+def visual_specs(urdf) -> dict[str, list[VisualSpec]]:
+    """Per URDF link with primitive visuals: its VisualSpec list (meshes are skipped)."""
+    materials = {m.name: tuple(m.color.rgba) for m in urdf.robot.materials if m.color is not None}
+    out = {}
+    for link in urdf.robot.links:
+        items = []
+        for v in link.visuals:
+            g = v.geometry
+            if g.box is not None:
+                kind, dims = "box", tuple(float(x) for x in g.box.size)
+            elif g.cylinder is not None:
+                kind, dims = "cylinder", (float(g.cylinder.radius), float(g.cylinder.length))
+            elif g.sphere is not None:
+                kind, dims = "sphere", (float(g.sphere.radius),)
+            else:
+                continue
+            rgba = (0.6, 0.6, 0.6, 1.0)
+            m = v.material
+            if m is not None and m.color is not None:
+                rgba = tuple(float(c) for c in m.color.rgba)
+            elif m is not None and m.name in materials:
+                rgba = materials[m.name]
+            items.append(VisualSpec(kind, dims, rgba, v.origin if v.origin is not None else np.eye(4)))
+        if items:
+            out[link.name] = items
+    return out
+
+
+def _visual_shape(spec: VisualSpec):
+    """(meshcat geometry, material, 4 x 4 origin in the link frame) of one visual primitive."""
     import meshcat.geometry as mg
 
-    g = visual.geometry
-    origin = visual.origin if visual.origin is not None else np.eye(4)
-    if g.box is not None:
-        geom = mg.Box([float(v) for v in g.box.size])
-    elif g.cylinder is not None:  # three.js cylinders lie along y, URDF ones along z
-        geom = mg.Cylinder(float(g.cylinder.length), float(g.cylinder.radius))
+    origin = spec.origin
+    if spec.kind == "box":
+        geom = mg.Box(list(spec.dims))
+    elif spec.kind == "cylinder":  # three.js cylinders lie along y, URDF ones along z
+        geom = mg.Cylinder(spec.dims[1], spec.dims[0])
         origin = origin @ _rot_x(np.pi / 2)
-    elif g.sphere is not None:
-        geom = mg.Sphere(float(g.sphere.radius))
     else:
-        return None
-    rgba = (0.6, 0.6, 0.6, 1.0)
-    m = visual.material
-    if m is not None and m.color is not None:
-        rgba = tuple(m.color.rgba)
-    elif m is not None and m.name in materials:
-        rgba = materials[m.name]
-    mat = mg.MeshPhongMaterial(color=_hex(rgba), opacity=float(rgba[3]))
+        geom = mg.Sphere(spec.dims[0])
+    mat = mg.MeshPhongMaterial(color=_hex(spec.rgba), opacity=float(spec.rgba[3]))
     return geom, mat, origin
 
 
@@ -286,13 +315,7 @@ def _shown_ticks(log: SimulationLog, fps: float) -> tuple[np.ndarray, np.ndarray
 
 def _link_shapes(poses: LinkPoses) -> dict[str, list]:
     """Per URDF link with visuals: its (geometry, material, origin) list."""
-    materials = {m.name: tuple(m.color.rgba) for m in poses.urdf.robot.materials if m.color is not None}
-    shapes = {}
-    for link in poses.urdf.robot.links:
-        items = [v for v in (_visual_shape(v, materials) for v in link.visuals) if v is not None]
-        if items:
-            shapes[link.name] = items
-    return shapes
+    return {link: [_visual_shape(v) for v in specs] for link, specs in visual_specs(poses.urdf).items()}
 
 
 def _set_camera(vis, com: dict[str, np.ndarray]) -> None:
