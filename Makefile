@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup codegen gaits run test test-slow bench clean
+.PHONY: setup codegen gaits run figures test test-slow bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -23,6 +23,9 @@ gaits: $(STAMP)
 run: codegen
 	$(BIN)/python -m runtime.summary
 	$(BIN)/python -m runtime.simulate
+
+figures: codegen
+	$(BIN)/python -m runtime.figures $(FIGURES_ARGS)
 
 test: codegen
 	$(BIN)/python -m pytest -q

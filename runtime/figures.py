@@ -269,6 +269,13 @@ def window_speed(t: np.ndarray, com: np.ndarray, window: float) -> tuple[np.ndar
     return t[n:], np.linalg.norm(com[n:, :2] - com[:-n, :2], axis=1) / (t[n:] - t[:-n])
 
 
+def get(d: dict, *path: str) -> float:
+    """A number from a nested summary entry; NaN when the run was too short to have it."""
+    for k in path:
+        d = d.get(k) if isinstance(d, dict) else None
+    return float(d) if isinstance(d, (int, float)) else float("nan")
+
+
 def stride_time(summary: dict, agent: str) -> float:
     return float(summary["diagnostics"]["controller"][agent]["walk"].get("stride_time", 1.2))
 
@@ -286,8 +293,11 @@ def status_note(summary: dict) -> str:
 
 
 def title(fig, key: str, what: str, paper: str, measured: str) -> None:
-    fig.suptitle(f"Fig. {key}: {what}\n" + textwrap.fill(f"Paper: {paper}", 150) + "\n"
-                 + textwrap.fill(f"Measured: {measured}", 150), fontsize=10, x=0.01, ha="left")
+    """Three parts: what the figure is, what the paper claims, what we measure (wrapped to the width)."""
+    width = int(fig.get_figwidth() * 11.5)
+    head = f"Fig. {key}: {what}" if key[0].isdigit() else f"Theorem 1 ({key}, not a figure of the paper): {what}"
+    fig.suptitle("\n".join([textwrap.fill(head, width), textwrap.fill(f"Paper: {paper}", width),
+                            textwrap.fill(f"Measured: {measured}", width)]), fontsize=10, x=0.01, ha="left")
 
 
 def subplots(*args, **kw):
@@ -340,9 +350,10 @@ def fig_3a(spec: FigureSpec, runs: Runs, out: Path, _) -> tuple[str, dict]:
         ax[1].plot(log.t, yaw, color=COLOURS.get(n), lw=0.6, alpha=0.45)
         ax[1].plot(log.t, moving_average(log.t, yaw, T), color=COLOURS.get(n), lw=1.8,
                    label=f"{n} yaw, stride average ({T:g} s)")
-        w = s["diagnostics"]["controller"][n]["walk"]
-        num[n] = {"yaw_start_deg": w["yaw_start_deg"], "yaw_last_stride_deg": w["yaw_last_stride_deg"],
-                  "speed_last_5s": s["walk_last_5s"][n]["speed"], "direction_last_5s_deg": s["walk_last_5s"][n]["direction_deg"]}
+        w = ("diagnostics", "controller", n, "walk")
+        num[n] = {"yaw_start_deg": get(s, *w, "yaw_start_deg"), "yaw_last_stride_deg": get(s, *w, "yaw_last_stride_deg"),
+                  "speed_last_5s": get(s, "walk_last_5s", n, "speed"),
+                  "direction_last_5s_deg": get(s, "walk_last_5s", n, "direction_deg")}
     ax[0].set(xlabel="x (m)", ylabel="y (m)", title="COM paths in the xy plane (y stretched)")
     ax[1].axhline(0, color="k", lw=0.6)
     ax[1].set(xlabel="t (s)", ylabel="yaw (deg)", title="yaw (thin: raw, thick: stride average)")
@@ -361,6 +372,8 @@ def fig_3a(spec: FigureSpec, runs: Runs, out: Path, _) -> tuple[str, dict]:
 
 def fig_3b(spec: FigureSpec, runs: Runs, out: Path, _) -> tuple[str, dict]:
     log, s = runs.get("leashed")
+    if "leash" not in s or "leash/r" not in log.channels:
+        raise FigureSkipped("the leashed run has no leash")
     fig, ax = subplots(3, 2, figsize=(14, 11))
     T = 1.2  # the common period N^d T^d = N^h T^h
     for n in log.agents:
@@ -392,16 +405,20 @@ def fig_3b(spec: FigureSpec, runs: Runs, out: Path, _) -> tuple[str, dict]:
         a.set(xlabel=xl, ylabel=yl, title=tl)
         a.grid(alpha=0.3)
         a.legend(fontsize=8, loc="best")
-    L, w = s["leash"]["last_5s"], s["walk_last_5s"]
-    num = {"speed_last_5s": {n: w[n]["speed"] for n in w}, "direction_last_5s_deg": {n: w[n]["direction_deg"] for n in w},
-           "human_heading_last_5s_deg": w["human"]["heading_deg"], "r_last_5s": [L["r_min"], L["r_max"]],
-           "band": band, "F_mean_last_5s": L["F_mean"], "theta_mean_last_5s_deg": L["theta_mean_deg"],
-           "human_yaw_first_stride_deg": s["diagnostics"]["controller"]["human"]["walk"]["yaw_first_stride_deg"]}
-    measured = (f"last 5 s: speeds dog {w['dog']['speed']:.3f}, human {w['human']['speed']:.3f} m/s (common speed; "
-                f"unleashed gaits 1.2 / 1.1 m/s); the human's stride-averaged yaw {num['human_yaw_first_stride_deg']:.2f} deg "
-                f"in the first stride -> {w['human']['heading_deg']:.2f} deg; r in [{L['r_min']:.3f}, {L['r_max']:.3f}] m, i.e. up to "
-                f"{100 * L['distance_outside_band_max']:.1f} cm beyond the band (the radial spring only pulls outside it); "
-                f"mean |F| {L['F_mean']:.1f} N{status_note(s)}")
+    L = ("leash", "last_5s")
+    num = {"speed_last_5s": {n: get(s, "walk_last_5s", n, "speed") for n in log.agents},
+           "direction_last_5s_deg": {n: get(s, "walk_last_5s", n, "direction_deg") for n in log.agents},
+           "human_heading_last_5s_deg": get(s, "walk_last_5s", "human", "heading_deg"),
+           "r_last_5s": [get(s, *L, "r_min"), get(s, *L, "r_max")], "band": band,
+           "beyond_band_last_5s": get(s, *L, "distance_outside_band_max"),
+           "F_mean_last_5s": get(s, *L, "F_mean"), "theta_mean_last_5s_deg": get(s, *L, "theta_mean_deg"),
+           "human_yaw_first_stride_deg": get(s, "diagnostics", "controller", "human", "walk", "yaw_first_stride_deg")}
+    v = num["speed_last_5s"]
+    measured = (f"last 5 s: speeds dog {v['dog']:.3f}, human {v['human']:.3f} m/s (common speed; unleashed gaits "
+                f"1.2 / 1.1 m/s); the human's stride-averaged yaw {num['human_yaw_first_stride_deg']:.2f} deg in the "
+                f"first stride -> {num['human_heading_last_5s_deg']:.2f} deg; r in [{num['r_last_5s'][0]:.3f}, "
+                f"{num['r_last_5s'][1]:.3f}] m, up to {100 * num['beyond_band_last_5s']:.1f} cm beyond the band (the "
+                f"radial spring pulls only outside it); mean |F| {num['F_mean_last_5s']:.1f} N{status_note(s)}")
     title(fig, "3b", spec.what, spec.paper, measured)
     save(fig, out)
     return measured, num
@@ -580,7 +597,7 @@ def plot_multipliers(path: Path, out: Path, spec: FigureSpec) -> tuple[str, dict
     data = read_poincare(path)
     z = np.array(data["multipliers"], dtype=float).reshape(-1, 2)
     rho = float(data["spectral_radius"])
-    fig, ax = subplots(figsize=(7, 7))
+    fig, ax = subplots(figsize=(8, 8.6))
     _unit_circle(ax)
     a = np.linspace(0, 2 * np.pi, 400)
     ax.plot(rho * np.cos(a), rho * np.sin(a), "b--", lw=0.8, label=f"spectral radius {rho:.3f}")
