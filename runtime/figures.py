@@ -68,6 +68,8 @@ class RunSpec:
 
 
 RUNS = {r.name: r for r in [
+    RunSpec("dog", "dog"),
+    RunSpec("human", "human"),
     RunSpec("unleashed", "unleashed"),
     RunSpec("leashed", "leashed"),
     RunSpec("obstacles", "obstacles", animate=True),
@@ -176,7 +178,8 @@ def finish(job: Job) -> None:
         else:
             err = job.stderr.read_text(errors="replace").strip().splitlines() if job.stderr else []
             lines = [ln for ln in err if "error" in ln.lower()] or err[-1:] or [f"exit status {job.returncode}"]
-            job.error = f"`python {' '.join(POINCARE_CMD)}` failed: {lines[-1].strip()}"
+            job.error = (f"`python {' '.join(POINCARE_CMD)}` failed (exit {job.returncode}: {lines[-1].strip()}); "
+                         "--poincare-json FILE uses an existing output")
             return
     elif job.returncode not in (0, 1) or not (job.out / "summary.json").is_file():  # 1: the run stopped early
         tail = job.stdout.read_text(errors="replace").strip().splitlines()[-1:] or ["no output"]
@@ -569,6 +572,23 @@ def fig_5(spec: FigureSpec, runs: Runs, out: Path, _) -> tuple[str, dict]:
     return measured, info
 
 
+def fig_walk(run: str) -> Callable:
+    """The walk plot of a single-agent scenario (runtime/plots.py: plot_walk), as the simulate CLI draws it."""
+    def draw(spec: FigureSpec, runs: Runs, out: Path, _) -> tuple[str, dict]:
+        from .plots import plot_walk
+
+        log, s = runs.get(run)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        plot_walk(log, out, f"{run}: {s.get('description', '')}")
+        w = {k: get(s, "diagnostics", "controller", run if run in log.agents else next(iter(log.agents)), "walk", k)
+             for k in ("yaw_start_deg", "yaw_last_stride_deg", "speed_last_strides", "heading_last_strides_deg")}
+        measured = (f"yaw {w['yaw_start_deg']:.2f} deg at the start -> {w['yaw_last_stride_deg']:.2f} deg (last-stride "
+                    f"average); {w['speed_last_strides']:.3f} m/s along {w['heading_last_strides_deg']:.2f} deg over the "
+                    f"last strides{status_note(s)}")
+        return measured, w
+    return draw
+
+
 # ---------------------------------------------------------------------------------- Poincare
 def read_poincare(path: Path) -> dict:
     """The JSON of `python -m runtime.poincare --complex --json`, checked."""
@@ -676,6 +696,12 @@ FIGURES = {f.key: f for f in [
     FigureSpec("5", "fig5_snapshots.png", "snapshots of the close encounter (scenario obstacles)",
                "snapshots (a)-(e) of Vision 60 and the human having a close encounter with the obstacles; the leash's "
                "effect shows in the human's path", ["obstacles"], draw=fig_5),
+    FigureSpec("dog_walk", "dog_walk.png", "the unleashed dog alone (scenario dog; README 'Controllers and stability')",
+               "(supporting, not a paper panel) the dog's trot recovers from a 5 deg yaw and 0.2 m/s lateral push",
+               ["dog"], draw=fig_walk("dog")),
+    FigureSpec("human_walk", "human_walk.png", "the unleashed human alone (scenario human)",
+               "(supporting, not a paper panel) the human is stable modulo yaw: its heading settles at a new value",
+               ["human"], draw=fig_walk("human")),
     FigureSpec("multipliers", "poincare_multipliers.png", "multipliers of the leashed complex return map",
                "Theorem 1: for small leash gains kappa the complex gait is exponentially stable (multipliers inside "
                "the unit circle)", poincare=True, draw=fig_poincare(plot_multipliers)),
@@ -697,7 +723,8 @@ def write_tables(out: Path, results: dict) -> None:
     for key, r in results.items():
         f = f"[{r['file']}]({r['file']})" if r["status"] == "ok" else f"{r['file']} (not written)"
         measured = r["measured"] if r["status"] == "ok" else f"skipped: {r['reason']}"
-        rows.append(f"| {key} | `{r['command']}` | {f} | {r['paper']} | {measured.replace('|', '/')} |")
+        cell = measured.replace("|", "\\|")  # a literal | inside a markdown table cell
+        rows.append(f"| {key} | `{r['command']}` | {f} | {r['paper']} | {cell} |")
     (out / "README.md").write_text("\n".join(rows) + "\n")
 
 

@@ -258,7 +258,7 @@ def plot_snapshots(run_dir: str | Path, out: str | Path, times: list[float] | No
         moments, k_ob = [Moment(float(x), "") for x in times], None
     else:
         moments, k_ob = choose_times(log, summary)
-    fig = plt.figure(figsize=(20, 8.0))
+    fig = plt.figure(figsize=(20, 8.6))
     gs = fig.add_gridspec(2, len(moments), height_ratios=[3.0, 1.5], hspace=0.12, wspace=0.0)
     letters = "abcdefghij"
     for i, mo in enumerate(moments):
@@ -277,7 +277,7 @@ def plot_snapshots(run_dir: str | Path, out: str | Path, times: list[float] | No
     fig.text(0.5, 0.008, "URDF visuals posed as in the animation; leash coloured by |F| (green 0 N -> yellow -> "
              f"magenta {scene.F_max:.1f} N); obstacle posts with their safety circle (radius + h_min) on the ground; "
              "dashed: ground projection of the COM paths so far", ha="center", fontsize=8.5)
-    fig.subplots_adjust(left=0.04, right=0.99, top=0.88, bottom=0.09)
+    fig.subplots_adjust(left=0.04, right=0.99, top=0.85 if claim else 0.88, bottom=0.09)
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
