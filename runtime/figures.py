@@ -119,6 +119,7 @@ class Job:
 
     def start(self) -> None:
         self.out.mkdir(parents=True, exist_ok=True)
+        (self.out / "stamp.json").unlink(missing_ok=True)  # valid again only once this job has succeeded
         out = open(self.stdout, "w")
         err = open(self.stderr, "w") if self.stderr else subprocess.STDOUT
         env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -667,8 +668,10 @@ def plot_kappa_sweep(path: Path, out: Path, spec: FigureSpec) -> tuple[str, dict
 
 def fig_poincare(plot: Callable) -> Callable:
     def draw(spec: FigureSpec, runs: Runs, out: Path, poincare_json: Path | None) -> tuple[str, dict]:
+        if "poincare" in runs.missing:  # the analysis failed just now: an older output is stale
+            raise FigureSkipped(runs.missing["poincare"])
         if poincare_json is None or not Path(poincare_json).is_file():
-            raise FigureSkipped(runs.missing.get("poincare", "no Poincare JSON (python -m runtime.poincare --complex --json)"))
+            raise FigureSkipped(f"no Poincare JSON at {poincare_json} (python {' '.join(POINCARE_CMD)})")
         return plot(Path(poincare_json), out, spec)
     return draw
 
