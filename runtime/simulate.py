@@ -23,6 +23,34 @@ from .scenario import ScenarioError, build, builtin_names, load_scenario
 DEFAULT_SCENARIO = "obstacles"  # the leashed pair through obstacles with the safety layer (paper Fig. 3c)
 
 
+def add_results(built, log) -> None:
+    """The run's results in `log.diagnostics` / `log.results` (summary.json): per-agent controller
+    statistics and walk metrics, the leash statistics, the QP statistics and the safety distances.
+    Shared by `python -m runtime.simulate` and `python -m runtime.campaign`."""
+    from .gait import walk_metrics, window_metrics
+
+    for n, c in built.controllers.items():
+        a = log.agents[n]
+        coords = built.plants[n].model.coordinates
+        log.diagnostics.setdefault("controller", {})[n] = {
+            "type": "hzd", "design": getattr(c, "design", "default"), "saturated_ticks": c.stats.saturated_ticks,
+            "saturated_joints": c.stats.saturated_joints,
+            "walk": walk_metrics(log.t, a.q, coords, c.gait.period)}
+        log.results.setdefault("walk_last_5s", {})[n] = window_metrics(log.t, a.q, coords, c.gait.period, 5.0)
+    if built.leash is not None:
+        from .leash import summarize
+
+        log.results["leash"] = summarize(log, built.leash.params)
+    if built.safety is not None:
+        q = built.safety
+        log.results["qp"] = q.summary()
+        d = log.channels["safety/min_distance"]
+        log.results["safety"] = {"min_distance": float(np.min(d)) if len(d) else None, "h_min": q.p.h_min,
+                                 "violations": int(np.count_nonzero(d < q.p.h_min)),
+                                 "first_violation": float(log.t[np.argmax(d < q.p.h_min)]) if np.any(d < q.p.h_min)
+                                 else None, "closest": q.closest}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m runtime.simulate", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -53,28 +81,7 @@ def main(argv: list[str] | None = None) -> int:
           + ", ".join(f"{n} ({p.model.name}, {len(p.graph.domains)} domains)" for n, p in built.plants.items()))
     t0 = time.perf_counter()
     log = built.simulator.run(built.initial, sc.duration, meta={"scenario": sc.resolved(), "description": sc.description})
-    from .gait import walk_metrics, window_metrics
-
-    for n, c in built.controllers.items():
-        a = log.agents[n]
-        coords = built.plants[n].model.coordinates
-        log.diagnostics.setdefault("controller", {})[n] = {
-            "type": "hzd", "design": getattr(c, "design", "default"), "saturated_ticks": c.stats.saturated_ticks,
-            "saturated_joints": c.stats.saturated_joints,
-            "walk": walk_metrics(log.t, a.q, coords, c.gait.period)}
-        log.results.setdefault("walk_last_5s", {})[n] = window_metrics(log.t, a.q, coords, c.gait.period, 5.0)
-    if built.leash is not None:
-        from .leash import summarize
-
-        log.results["leash"] = summarize(log, built.leash.params)
-    if built.safety is not None:
-        q = built.safety
-        log.results["qp"] = q.summary()
-        d = log.channels["safety/min_distance"]
-        log.results["safety"] = {"min_distance": float(np.min(d)) if len(d) else None, "h_min": q.p.h_min,
-                                 "violations": int(np.count_nonzero(d < q.p.h_min)),
-                                 "first_violation": float(log.t[np.argmax(d < q.p.h_min)]) if np.any(d < q.p.h_min)
-                                 else None, "closest": q.closest}
+    add_results(built, log)
     log.save(out)
     from .plots import plot_overview, plot_walk
 
