@@ -1,0 +1,353 @@
+"""The robustness campaign (issue 13, part 1): the variations' physics against independent
+checks, the outcome categories, the CLI's errors, and a 20-run campaign on a Dask LocalCluster
+that is interrupted with SIGINT and resumed."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import REPO, oracle_for
+from oracle import random_state
+
+from runtime import campaign as C
+from runtime import variations as V
+from runtime.hybrid import graph_from_sequence
+from runtime.plant import Plant
+from runtime.simulator import SimOptions, Simulator, zero_controller
+
+
+# ---------------------------------------------------------------------- mass / inertia scale
+def scaled_oracle(model, s: float):
+    """Pinocchio's model of the same URDF with every link's mass and inertia times s."""
+    ora = oracle_for(model)
+    for i, I in enumerate(ora.model.inertias):
+        ora.model.inertias[i] = pin.Inertia(s * I.mass, I.lever, s * I.inertia)
+    ora.data = ora.model.createData()
+    return ora
+
+
+@pytest.mark.parametrize("which", ["vision60", "human"])
+def test_scaled_plant_is_the_scaled_model(which, dog, human, rng):
+    """ScaledPlant(s) moves like Pinocchio's model with all masses and inertias times s under the
+    same torques and leash force (contact forces included), in every contact set."""
+    model = {"vision60": dog, "human": human}[which]
+    s = 1.1
+    ora = scaled_oracle(model, s)
+    assert ora.total_mass() == pytest.approx(s * model.info["mass"], rel=1e-12)
+    for cset, feet in model.contact_sets.items():
+        g = graph_from_sequence("a", [list(feet)], list(model.feet), cycle=False)
+        plant = V.ScaledPlant(Plant("a", model, g), s)
+        dom = g.vertices[0]
+        for _ in range(3):
+            q, dq = random_state(model, rng)
+            u, F = rng.uniform(-20, 20, model.m), rng.uniform(-30, 30, 3)
+            x = np.concatenate([q, dq])
+            anchors = np.zeros((3, len(model.feet)))
+            h = 1e-7
+            res = plant.step(dom, x, u, F, h, anchors)
+            ddq, lam = (res.x[model.n:] - dq) / h, res.lam_start.copy()
+            tau = model.input_matrix() @ u
+            _, _, Jl, _ = ora.point(model.leash["frame"], q, dq)
+            ddq_o, lam_o = ora.kkt_dynamics([model.feet[f] for f in feet], q, dq, tau + model.leash["sign"] * Jl.T @ F)
+            assert np.max(np.abs(ddq - ddq_o) / (1 + np.abs(ddq_o))) < 1e-4
+            assert np.max(np.abs(lam - lam_o) / (1 + np.abs(lam_o)), initial=0.0) < 1e-8
+            nominal = Plant("a", model, g).step(dom, x, u, F, 0.0, anchors).lam_start.copy()
+            if len(feet):  # and it is a different plant from the nominal one
+                assert np.max(np.abs(lam - nominal)) > 1e-3
+
+
+def flight_sim(model, plant_scale=1.0, push=None):
+    g = graph_from_sequence("a", [[]], list(model.feet), cycle=False)
+    plant = V.ScaledPlant(Plant("a", model, g), plant_scale)
+    ctrl = zero_controller({"a": plant})
+    if push is not None:
+        ctrl = V.Disturbed(ctrl, plant, push)
+    sim = Simulator({"a": plant}, ctrl, SimOptions(progress=False))
+    q = np.zeros(model.n)
+    q[2] = 5.0
+    return sim, {"a": sim.initial_state("a", g.vertices[0], np.concatenate([q, np.zeros(model.n)]))}
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.92])
+def test_push_delivers_its_impulse(human, scale):
+    """A push of P N for w s changes the pushed agent's horizontal momentum by exactly P w (in
+    flight, nothing else acts horizontally), also when its mass is scaled; it is logged in
+    push/force and not in the leash force F."""
+    push = {"agent": "a", "time": 0.2, "angle_deg": 30.0, "force": 50.0, "duration": 0.1}
+    sim, init = flight_sim(human, scale, push)
+    log = sim.run(init, 0.5)
+    a = log.agents["a"]
+    p = np.array([scale * human.momentum(q, dq)[0] for q, dq in zip(a.q, a.dq)])  # true momentum: s x nominal
+    impulse = 50.0 * 0.1 * np.array([np.cos(np.radians(30)), np.sin(np.radians(30))])
+    assert np.allclose(p[-1, :2] - p[0, :2], impulse, rtol=1e-9, atol=1e-9)
+    assert np.count_nonzero(np.linalg.norm(log.channels["push/force"], axis=1)) == 100
+    assert np.all(log.F == 0.0)
+    before = log.t < 0.2
+    assert np.allclose(p[before, :2], 0.0, atol=1e-12)
+
+
+def test_leash_noise_reaches_only_the_baseline(dog, human):
+    """F_b is evaluated at (r + b_r + n_r, theta + b_theta + n_theta) with the true directions
+    e_r, e_theta; the measured coordinates (logged) stay the true ones; the noise sequence is the
+    seed's."""
+    from runtime.leash import Leash, LeashParams
+    from runtime.scenario import build, load_scenario
+
+    b = build(load_scenario("leashed"))
+    xd, xh = b.initial["dog"].x, b.initial["human"].x
+    states = []
+    for k in range(6):
+        x = xd.copy()
+        x[0] += 0.1 * k  # stretch the leash through and beyond the band
+        x[1] += 0.05 * k
+        states.append(x)
+
+    def run(noise, shift=(0.0, 0.0)):
+        L = Leash(dog, human, LeashParams())
+        if noise is not None:
+            V.noisy_baseline(L, noise)
+        out = []
+        for x in states:
+            c = L.measure(x, xh).copy()
+            L.c[0] += shift[0]
+            L.c[1] += shift[1]
+            F = L.baseline().copy()
+            out.append((c, F, L.c.copy()))
+        return out
+
+    true = run(None)
+    assert max(c[0] for c, _, _ in true) > 1.9  # some states are beyond r_max: F_r acts
+    bias = {"sigma_r": 0.0, "sigma_theta": 0.0, "bias_r": 0.05, "bias_theta": 0.03, "seed": 1}
+    biased = run(bias)
+    by_hand = run(None, (0.05, 0.03))  # F_b at the shifted coordinates, computed directly
+    for (c, F, _), (cb, Fb, cb_after), (_, Fh, _) in zip(true, biased, by_hand):
+        assert np.array_equal(c, cb) and np.array_equal(cb, cb_after)  # the measurement is untouched
+        assert np.array_equal(Fb, Fh)
+    assert max(np.linalg.norm(Fb - F) for (_, F, _), (_, Fb, _) in zip(true, biased)) > 0.1
+    noise = {"sigma_r": 0.02, "sigma_theta": 0.05, "bias_r": 0.0, "bias_theta": 0.0, "seed": 7}
+    a, a2 = run(noise), run(noise)
+    assert all(np.array_equal(x[1], y[1]) for x, y in zip(a, a2))
+    assert sum(not np.array_equal(x[1], y[1]) for x, y in zip(a, true)) >= 5
+
+
+# ---------------------------------------------------------------------- draws
+def start(duration=10.0):
+    return V.Start(duration, 0.0, [[0.3, 0.1], [0.3, -0.1], [-1.5, 0.05]], 0.25, ["dog", "human"])
+
+
+def test_draws_are_seeded_ranged_and_independent():
+    v = V.Variations()
+    st = start()
+    a = V.draw(v, V.run_seed(3, 5), st)
+    assert a == V.draw(v, V.run_seed(3, 5), st)
+    assert a != V.draw(v, V.run_seed(3, 6), st)
+    assert V.run_seed(3, 5) != V.run_seed(4, 5)
+    for i in range(200):
+        d = V.draw(v, V.run_seed(0, i), st)
+        ob = d["obstacles"]
+        L = ob["path"][1] - ob["path"][0]
+        assert ob["path"] == [2.0, 12.0] and ob["count"] == len(ob["list"])
+        assert ob["count"] <= round(0.3 * L) and ob["density"] == ob["count"] / L
+        for k, (x, y, r) in enumerate(ob["list"]):
+            assert 2.0 <= x <= 12.0 and abs(y) <= 0.7 and 0.0 <= r <= 0.15
+            assert all(np.hypot(x - x2, y - y2) >= 1.5 for x2, y2, _ in ob["list"][k + 1:])
+        p = d["push"]
+        assert p["agent"] in ("dog", "human") and 1.0 <= p["time"] <= 8.9 and 0 <= p["angle_deg"] < 360
+        assert 0 <= p["force"] <= (150 if p["agent"] == "dog" else 60)
+        assert all(0.9 <= s <= 1.1 for s in d["mass"].values())
+        assert abs(d["noise"]["bias_r"]) <= 0.01 and abs(d["noise"]["bias_theta"]) <= 0.02
+    # switching one kind off leaves the others' draws unchanged
+    off = V.Variations(push=V.Pushes(enabled=False), mass=V.MassScale(enabled=False))
+    b = V.draw(off, V.run_seed(3, 5), st)
+    assert b["push"] is None and b["mass"] is None
+    assert b["obstacles"] == a["obstacles"] and b["noise"] == a["noise"]
+    # obstacles keep clear of the critical points at the start
+    near = V.Start(10.0, 0.0, [[2.5, 0.0]], 0.25, ["dog"])
+    for i in range(50):
+        for x, y, r in V.draw(V.Variations(), V.run_seed(1, i), near)["obstacles"]["list"]:
+            assert np.hypot(x - 2.5, y) - r >= 0.55
+
+
+def test_categories_from_the_simulator_reasons():
+    cases = {
+        "t = 2.7440 s: human fell: base height 0.500 m is below 0.500 m (domain 1:L)": ("fall", "human"),
+        "t = 2.3500 s: human: swing foot ['L'] went {'L': -0.0054} m into the ground in domain 0:R, which waits "
+        "for the touchdown of ['L']: the touchdown order left the designed cycle": ("trip", "human"),
+        "t = 2.489 s: dog: touchdown of ['FL', 'HR'] (x) was designed to be simultaneous, but ...": ("trip", "dog"),
+        "t = 2.4890 s: human: touchdown of ['R'] is overdue (40 ms after its designed phase, ...": ("overdue", "human"),
+        "t = 2.1830 s: dog: runaway velocity dHR_knee = 219 (limit 200)": ("diverged", "dog"),
+        "t = 1.0000 s: dog: the state became NaN/Inf in domain 1:FL_FR_HL_HR": ("diverged", "dog"),
+        "t = 0.5000 s: controller raised ValueError: boom": ("error", ""),
+        "something new": ("other", ""),
+    }
+    for reason, want in cases.items():
+        assert C.categorize("stopped", reason) == want, reason
+    assert C.categorize("ok", "") == ("ok", "")
+
+
+# ---------------------------------------------------------------------- one run, crashes, CLI errors
+def test_a_run_that_raises_is_a_crash_row_with_its_traceback():
+    """An obstacle on the dog's start cannot be built: the row says crash and why, and keeps the traceback."""
+    cfg = C._config(C.parser().parse_args(["--duration", "1"]), None)
+    task = {"run": 3, "seed": 11, "keep_all": False, "config": cfg,
+            "params": {"obstacles": {"list": [[0.3, 0.1, 0.0]], "count": 1, "density": 1.0}, "push": None,
+                       "mass": None, "noise": None, "variant": None}}
+    res = C.execute(task)
+    row = res["row"]
+    assert row["status"] == "crash" and row["category"] == "crash" and not row["fall"]
+    assert "ScenarioError" in row["reason"] and "inside h_min" in row["reason"]
+    assert "Traceback" in res["files"]["crash.txt"].decode()
+    assert row["run"] == 3 and row["n_obstacles"] == 1
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--runs", "0"], "--runs: must be >= 1"),
+    (["--obstacle-density", "2,1"], "--obstacle-density: needs LO,HI"),
+    (["--obstacle-density", "x"], "argument --obstacle-density"),
+    (["--scenario", "nope"], "unknown scenario 'nope'"),
+    (["--scenario", "dog"], "has no [safety] table"),
+    (["--scenario", "dog", "--no-obstacles"], "has no leash"),
+    (["--push-agents", "cat"], "--push-agents: ['cat']"),
+    (["--mass-range", "1.5"], "--mass-range: must be in [0, 1)"),
+    (["--duration", "-1"], "--duration: must be > 0"),
+    (["--push-window", "1,9", "--duration", "5"], "--push-window: ends at"),
+    (["--resume"], "holds no campaign"),
+    (["--workers", "0"], "--workers: must be >= 1"),
+])
+def test_bad_input_is_one_line_exit_2(tmp_path, args, message):
+    out = tmp_path / "c"
+    p = subprocess.run([sys.executable, "-m", "runtime.campaign", "--out", str(out), "--runs", "2", "--duration", "1",
+                        *args], capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("campaign: error: ") and message in lines[0], p.stderr
+
+
+def test_other_options_in_the_same_folder_are_refused(tmp_path):
+    out = tmp_path / "c"
+    out.mkdir()
+    cfg = C._config(C.parser().parse_args(["--duration", "1"]), None)
+    (out / "campaign.json").write_text(json.dumps(cfg))
+    p = subprocess.run([sys.executable, "-m", "runtime.campaign", "--out", str(out), "--duration", "2"],
+                       capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert p.returncode == 2 and "other options (duration differ)" in p.stderr and "--resume" in p.stderr
+
+
+# ---------------------------------------------------------------------- the 20-run campaign
+CI_ARGS = ["--runs", "20", "--seed", "1", "--duration", "3", "--obstacle-gap", "1.0", "--obstacle-density", "0.5,1.5",
+           "--workers", "2"]
+
+
+def _rows(path):
+    return C.read_rows(path / "runs.csv") if (path / "runs.csv").exists() else []
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory):
+    """20 runs of 3 s on the LocalCluster, interrupted by SIGINT after a few rows, then resumed."""
+    out = tmp_path_factory.mktemp("campaign") / "c"
+    cmd = [sys.executable, "-m", "runtime.campaign", *CI_ARGS, "--out", str(out)]
+    p = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 600
+    while len(_rows(out)) < 4 and p.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert p.poll() is None, p.communicate()
+    p.send_signal(signal.SIGINT)
+    so, se = p.communicate(timeout=300)
+    first = {r["run"]: C.format_row(r) for r in _rows(out)}
+    interrupted = {"returncode": p.returncode, "stderr": se, "rows": first,
+                   "summary": json.loads((out / "summary.json").read_text())}
+    r2 = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=900)
+    r3 = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+    return out, interrupted, r2, r3
+
+
+def test_interrupt_keeps_the_finished_rows(campaign):
+    out, first, _, _ = campaign
+    assert first["returncode"] == 130, first["stderr"]
+    assert "interrupted" in first["stderr"] and "--resume" in first["stderr"]
+    k = len(first["rows"])
+    assert 4 <= k < 20
+    assert first["summary"]["runs"] == k and first["summary"]["complete"] is False
+
+
+def test_resume_runs_only_the_missing_runs(campaign):
+    out, first, r2, r3 = campaign
+    k = len(first["rows"])
+    assert r2.returncode == 0, r2.stderr
+    assert f"{k} of 20 runs done, {20 - k} to run" in r2.stdout
+    rows = _rows(out)
+    assert [r["run"] for r in rows] == list(range(20))
+    now = {r["run"]: C.format_row(r) for r in rows}
+    assert all(now[i] == row for i, row in first["rows"].items())  # the kept rows are untouched
+    assert r3.returncode == 0 and "20 of 20 runs done, 0 to run" in r3.stdout
+    assert {r["run"]: C.format_row(r) for r in _rows(out)} == now
+
+
+def test_summary_matches_the_rows(campaign):
+    out = campaign[0]
+    rows = _rows(out)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["runs"] == 20 and s["complete"]
+    assert s["collisions"] == sum(r["collision"] for r in rows) == sum((r["violations"] or 0) > 0 for r in rows)
+    assert s["falls"] == sum(r["category"] in C.FALLS for r in rows)
+    assert s["crashes"] == sum(r["category"] == "crash" for r in rows) == 0
+    assert s["qp_infeasible"] == sum((r["qp_infeasible"] or 0) > 0 for r in rows)
+    assert sum(s["categories"].values()) == 20
+    for r in rows:
+        assert r["category"] in C.CATEGORIES
+        assert (r["status"] == "ok") == (r["category"] == "ok")
+        assert r["fall"] == (r["category"] in C.FALLS) and (r["fall_agent"] in ("dog", "human")) == r["fall"]
+        assert r["sim_time"] == pytest.approx(3.0) if r["status"] == "ok" else r["sim_time"] < 3.0
+        assert 1 <= r["n_obstacles"] <= 3 and r["n_obstacles"] == len(r["obstacles"])
+        assert r["push_agent"] in ("dog", "human") and 0.9 <= r["mass_scale_dog"] <= 1.1
+        assert r["qp_infeasible"] is not None and r["wall_time"] > 0
+        if r["category"] == "ok":
+            assert r["speed_dog"] is not None and r["speed_human"] is not None
+    assert (out / "distributions.png").stat().st_size > 1000 and (out / "rates.png").stat().st_size > 1000
+    assert sum(b["runs"] for b in s["by_density"]) == 20
+
+
+def test_failing_runs_keep_their_run_folder(campaign):
+    from runtime.log import SimulationLog
+
+    out = campaign[0]
+    rows = _rows(out)
+    failing = [r for r in rows if r["category"] != "ok" or r["collision"]]
+    assert failing, "this seed's 20 runs include falls; the kept-folder path must be exercised"
+    assert json.loads((out / "summary.json").read_text())["failing_runs"] == [r["run"] for r in failing]
+    kept = sorted(p.name for p in (out / "runs").iterdir())
+    assert kept == [f"run_{r['run']:05d}" for r in failing]
+    for r in failing:
+        assert r["kept"] == f"runs/run_{r['run']:05d}"
+        log = SimulationLog.load(out / r["kept"])
+        assert log.status == r["status"] and log.reason == (r["reason"] or "")
+        assert log.meta["campaign"]["seed"] == r["seed"]
+        assert log.results["safety"]["violations"] == r["violations"]
+    assert all(r["kept"] is None for r in rows if r not in failing)
+
+
+def test_same_seed_same_row(campaign):
+    """Re-running a run in this process (not on the cluster) gives its row again, to the last digit."""
+    out = campaign[0]
+    rows = _rows(out)
+    cfg = json.loads((out / "campaign.json").read_text())
+    st, _ = C._start(cfg)
+    v = V.Variations.from_dict(cfg["variations"])
+    picks = [next(r for r in rows if r["category"] != "ok"), next(r for r in rows if r["category"] == "ok")]
+    for r in picks:
+        task = {"run": r["run"], "seed": V.run_seed(cfg["seed"], r["run"]), "config": cfg, "keep_all": False}
+        task["params"] = V.draw(v, task["seed"], st)
+        again = C.execute(task)["row"]
+        again["kept"] = r["kept"]
+        a, b = C.format_row(again), C.format_row(r)
+        for col in C.VOLATILE:
+            a.pop(col), b.pop(col)
+        assert a == b
