@@ -162,9 +162,10 @@ def build_run(task: dict):
     built.simulator.opt.progress = False
     models = None
     if task["params"].get("variant"):
-        from .model_variants import load_variants
+        from .model_variants import load_variants, variant_name
 
-        models = load_variants(cfg["variants_dir"], task["params"]["variant"])
+        models = load_variants(cfg["variants_dir"], {a: variant_name(sc.agents[a].model, k)
+                                                     for a, k in task["params"]["variant"].items()})
     return built, V.install(built, task["params"], models)
 
 
@@ -491,8 +492,10 @@ def parser() -> argparse.ArgumentParser:
                    help="scale every link's mass and inertia of each simulated agent (not the controller's model)")
     g.add_argument("--mass-range", type=float, default=d.mass.range, help="s ~ U[1 - r, 1 + r] (default 0.1)")
     g.add_argument("--variants", type=int, default=0,
-                   help="K regenerated plant variants per agent (per-link masses / inertias, leash attachment "
-                        "offsets), built once into DIR/models (default 0: off)")
+                   help="K regenerated plant variants per agent (per-link masses / inertias within --mass-range, "
+                        "leash attachment offsets), built once into DIR/models (default 0: off)")
+    g.add_argument("--leash-offset", type=float, default=d.leash_offset,
+                   help="variants: leash attachment moved by U[-o, o] per axis, m (default 0.05)")
     g = ap.add_argument_group("leash measurement noise (LeashNoise)")
     g.add_argument("--noise", action=argparse.BooleanOptionalAction, default=True, help="noise on the measured (r, theta)")
     g.add_argument("--noise-r", type=float, default=d.noise.sigma_r, help="sigma of r per sample, m (default 0.01)")
@@ -528,7 +531,7 @@ def _variations(args) -> V.Variations:
                       pos("bias-r", args.bias_r), pos("bias-theta", args.bias_theta))
     if args.variants < 0:
         raise CampaignError(f"--variants: must be >= 0, got {args.variants}")
-    return V.Variations(ob, pu, ms, no, int(args.variants))
+    return V.Variations(ob, pu, ms, no, int(args.variants), pos("leash-offset", args.leash_offset))
 
 
 def _start(config: dict) -> tuple[V.Start, object]:
@@ -568,7 +571,8 @@ def _start(config: dict) -> tuple[V.Start, object]:
             P = model.function("frame_positions")(st.x[:model.n])
             cps += [P[:2, model.frame_index(c)].tolist() for c in pts]
     start = V.Start(float(sc.duration), float(built.initial[lead].x[0]), cps,
-                    sc.safety.h_min if sc.safety is not None else 0.25, agents)
+                    sc.safety.h_min if sc.safety is not None else 0.25, agents,
+                    {a: v.variants for a in agents} if v.variants else {})
     return start, sc
 
 
@@ -694,9 +698,13 @@ def run_campaign(args) -> int:
     if config["variations"].get("variants"):
         from .model_variants import build_variants
 
+        vv = config["variations"]
         config["variants_dir"] = str((out / "models").resolve())
-        start.n_variants = build_variants(sc, config["variations"]["variants"], config["seed"], Path(config["variants_dir"]),
-                                          quiet=args.quiet)
+        try:
+            build_variants(sc, vv["variants"], config["seed"], Path(config["variants_dir"]), vv["mass"]["range"],
+                           vv["leash_offset"], quiet=args.quiet)
+        except (RuntimeError, ValueError) as exc:
+            raise CampaignError(str(exc)) from None
     config["runs"] = max(requested, (stored or {}).get("runs", 0))
     config["code"] = version
     cfg_path.write_text(json.dumps(config, indent=1) + "\n")

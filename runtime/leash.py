@@ -101,6 +101,13 @@ class Leash:
         self._base.eval()
         return self.F_b
 
+    def attach(self, head_model, hand_model) -> None:
+        """Measure at these models' leash points from now on (plant variants whose attachment
+        moved, runtime/model_variants.py: the leash's sensors see the real geometry)."""
+        self._head = head_model.function("leash_point", private=True)
+        self._hand = hand_model.function("leash_point", private=True)
+        self._head_out, self._hand_out = self._head.outputs, self._hand.outputs
+
     def set_heading(self, psi: float, dpsi: float = 0.0) -> None:
         """Measure theta from the reference heading psi (rate dpsi)."""
         self._geo_in[4][...] = (psi, dpsi)

@@ -51,7 +51,7 @@ class ObstacleField:
     density: tuple[float, float] = (0.1, 0.3)  # obstacles per metre of path
     radius: tuple[float, float] = (0.0, 0.15)  # m
     lateral: float = 0.7  # m, |y| of the centres
-    gap: float = 2.0  # m, path before the first obstacle (ahead of the dog's start)
+    gap: float = 5.0  # m, path before the first obstacle (ahead of the dog's start): the heading layer's look-ahead
     spacing: float = 1.5  # m, smallest distance between two centres
     speed: float = 1.2  # m/s, the designed speed: the path window ends at x_dog(0) + speed * duration
     mode: str = "replace"  # "replace" the scenario's obstacles, or "add" to them
@@ -94,6 +94,7 @@ class Variations:
     mass: MassScale = field(default_factory=MassScale)
     noise: LeashNoise = field(default_factory=LeashNoise)
     variants: int = 0  # K regenerated plant variants per agent (runtime/model_variants.py); 0: off
+    leash_offset: float = 0.05  # m, variants: the leash attachment moves by U[-o, o] per axis (link frame)
 
     def as_dict(self) -> dict:
         return _plain(asdict(self))
@@ -101,7 +102,8 @@ class Variations:
     @classmethod
     def from_dict(cls, d: dict) -> "Variations":
         return cls(ObstacleField(**_tuples(d["obstacles"])), Pushes(**_tuples(d["push"])),
-                   MassScale(**d["mass"]), LeashNoise(**d["noise"]), int(d.get("variants", 0)))
+                   MassScale(**d["mass"]), LeashNoise(**d["noise"]), int(d.get("variants", 0)),
+                   float(d.get("leash_offset", 0.05)))
 
 
 def _plain(o):
@@ -300,6 +302,9 @@ def install(built, params: dict, variant_models: dict | None = None) -> Installe
 
             base = Plant(n, variant_models[n], base.graph)
         sim.plants[n] = ScaledPlant(base, mass.get(n, 1.0))
+    if variant_models and built.leash is not None:
+        lp = built.leash.params
+        built.leash.attach(sim.plants[lp.head].model, sim.plants[lp.hand].model)
     noise = params.get("noise")
     if noise is not None:
         if built.leash is None:

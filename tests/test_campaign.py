@@ -351,3 +351,65 @@ def test_same_seed_same_row(campaign):
         for col in C.VOLATILE:
             a.pop(col), b.pop(col)
         assert a == b
+
+
+# ---------------------------------------------------------------------- regenerated plant variants
+@pytest.fixture(scope="module")
+def human_variant(tmp_path_factory):
+    """One plant variant of the human (per-link masses / inertias, moved hand point), generated."""
+    from runtime.model_variants import build_variants, load_variants
+    from runtime.scenario import load_scenario
+
+    out = tmp_path_factory.mktemp("variants")
+    sc = load_scenario("human")
+    assert build_variants(sc, 1, 5, out, 0.1, 0.05, quiet=True) == {"human": 1}
+    record = json.loads((out / "variants.json").read_text())["human_v0"]
+    return load_variants(out, {"human": "human_v0"})["human"], record, out
+
+
+def test_variant_plant_is_the_perturbed_urdf(human_variant, human, rng):
+    """The variant's dynamics are Pinocchio's of the perturbed URDF (not the nominal model's), its
+    hand point moved by the recorded offset in the torso frame, its links scaled within +-10 %."""
+    from oracle import Oracle
+
+    model, record, out = human_variant
+    factors = np.array(list(record["link_factors"].values()))
+    assert np.all(np.abs(factors - 1) <= 0.1) and np.std(factors) > 0.01
+    assert abs(model.info["mass"] - human.info["mass"]) > 0.05
+    ora = Oracle(out / "human_v0.urdf", model.coordinates, model.info["frame_defs"])
+    d = np.array(record["leash_offset"])
+    assert np.all(np.abs(d) <= 0.05) and np.linalg.norm(d) > 1e-3
+    for cset, feet in model.contact_sets.items():
+        g = graph_from_sequence("a", [list(feet)], list(model.feet), cycle=False)
+        q, dq = random_state(model, rng)
+        u, F = rng.uniform(-20, 20, model.m), rng.uniform(-30, 30, 3)
+        res = Plant("a", model, g).step(g.vertices[0], np.concatenate([q, dq]), u, F, 0.0, np.zeros((3, 2)))
+        _, R, Jl, _ = ora.point("hand", q, dq)
+        ddq_o, lam_o = ora.kkt_dynamics([model.feet[f] for f in feet], q, dq, model.input_matrix() @ u + Jl.T @ F)
+        assert np.max(np.abs(res.lam_start - lam_o) / (1 + np.abs(lam_o)), initial=0.0) < 1e-8
+        ddq, lam = model.dynamics(cset, q, dq, u, F)
+        assert np.max(np.abs(ddq - ddq_o) / (1 + np.abs(ddq_o))) < 1e-8
+        assert np.max(np.abs(ddq - human.dynamics(cset, q, dq, u, F)[0])) > 1e-3
+        p_var, p_nom = model.frame_position("hand", q), human.frame_position("hand", q)
+        torso = human.function("frame_rotations")(q)[:, 3 * human.frame_index("torso"):3 * human.frame_index("torso") + 3]
+        assert np.allclose(p_var - p_nom, torso @ d, atol=1e-12)
+
+
+def test_install_uses_the_variant_for_the_plant_and_the_leash(human_variant, human):
+    """A leashed run with the human's variant: its plant steps with the variant, the leash is
+    measured at the variant's hand point, the controllers keep the nominal model."""
+    from runtime.scenario import build, load_scenario
+
+    model, record, _ = human_variant
+    b = build(load_scenario("leashed"))
+    V.install(b, {"mass": {"human": 1.05}}, {"human": model})
+    p = b.simulator.plants["human"]
+    assert p.base.model is model and p.scale == 1.05
+    assert b.controllers["human"].model.name == "human" and model.name == "human_v0"
+    xd, xh = b.initial["dog"].x, b.initial["human"].x
+    _, hand = b.leash.points(xd, xh)
+    assert np.allclose(hand, model.frame_position("hand", xh[:human.n]), atol=1e-12)
+    assert not np.allclose(hand, human.frame_position("hand", xh[:human.n]), atol=1e-4)
+    b.simulator.opt.progress = False
+    log = b.simulator.run(b.initial, 0.3)
+    assert log.status == "ok"
