@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup codegen gaits run test test-slow bench clean
+.PHONY: setup codegen gaits run test test-slow bench campaign campaign-noqp clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -32,6 +32,15 @@ test-slow: codegen
 
 bench: codegen
 	$(BIN)/python tests/bench.py
+
+# the slow robustness campaign (README "Robustness campaign"; hours, not CI): 1000 runs of the
+# obstacles scenario (50 s each), and the same seeds without the QP; interrupt and rerun to resume
+CAMPAIGN_RUNS ?= 1000
+campaign: codegen
+	$(BIN)/python -m runtime.campaign --runs $(CAMPAIGN_RUNS) --seed 0 --out out/campaign $(CAMPAIGN_ARGS)
+
+campaign-noqp: codegen
+	$(BIN)/python -m runtime.campaign --runs $(CAMPAIGN_RUNS) --seed 0 --no-qp --out out/campaign-noqp $(CAMPAIGN_ARGS)
 
 clean:
 	rm -f generated/*.c generated/*.o generated/*.so generated/*.so.tmp generated/manifest.json

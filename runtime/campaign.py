@@ -381,7 +381,7 @@ def plot(rows: list[dict], out: Path, title: str, h_min: float | None) -> list[P
     import matplotlib.pyplot as plt
 
     written = []
-    fig, ax = plt.subplots(2, 3, figsize=(14, 7.5))
+    fig, ax = plt.subplots(2, 4, figsize=(18, 7.5))
     md = [r["min_distance"] for r in rows if r["min_distance"] is not None]
     ax[0, 0].hist(md, bins=30, color="tab:blue")
     if h_min is not None:
@@ -395,23 +395,42 @@ def plot(rows: list[dict], out: Path, title: str, h_min: float | None) -> list[P
     ax[0, 1].legend()
     ax[0, 2].hist([r["wall_time"] for r in rows if r["wall_time"] is not None], bins=30, color="tab:gray")
     ax[0, 2].set(xlabel="wall time per run (s)", ylabel="runs")
+    inf = [r["qp_infeasible"] for r in rows if r["qp_infeasible"] is not None]
+    ax[0, 3].hist(inf, bins=30, color="tab:brown")
+    ax[0, 3].set(xlabel="QP infeasible ticks per run", ylabel="runs")
     cats = [c for c in CATEGORIES if any(r["category"] == c for r in rows)]
     ax[1, 0].bar(cats, [sum(r["category"] == c for r in rows) for c in cats], color="tab:purple")
     ax[1, 0].set(ylabel="runs", title="outcome")
     for a, mk in (("dog", "o"), ("human", "s")):
         sel = [r for r in rows if r["push_agent"] == a]
+        after = [r for r in sel if r["fall"] and r["fall_agent"] == a and 0 <= r["sim_time"] - r["push_time"] <= 1.5]
+        other = [r for r in sel if r["fall"] and r not in after]
         ok = [r for r in sel if not r["fall"]]
-        bad = [r for r in sel if r["fall"]]
-        ax[1, 1].scatter([r["push_angle_deg"] for r in ok], [r["push_force"] for r in ok], marker=mk, c="tab:green",
-                         s=12, label=f"push on {a}: walked on")
-        ax[1, 1].scatter([r["push_angle_deg"] for r in bad], [r["push_force"] for r in bad], marker=mk, c="tab:red",
-                         s=18, label=f"push on {a}: fell")
-    ax[1, 1].set(xlabel="push direction (deg, world)", ylabel="push force (N)")
+        for group, col, lab in ((ok, "tab:green", "walked on"), (after, "tab:red", "fell within 1.5 s"),
+                                (other, "tab:orange", "another fall")):
+            ax[1, 1].scatter([r["push_angle_deg"] for r in group], [r["push_force"] for r in group], marker=mk, c=col,
+                             s=14, label=f"push on {a}: {lab}")
+    ax[1, 1].set(xlabel="push direction (deg, world; 90 = left)", ylabel="push force (N)")
     if any(r["push_agent"] for r in rows):
-        ax[1, 1].legend(fontsize=7)
-    inf = [r["qp_infeasible"] for r in rows if r["qp_infeasible"] is not None]
-    ax[1, 2].hist(inf, bins=30, color="tab:brown")
-    ax[1, 2].set(xlabel="QP infeasible ticks per run", ylabel="runs")
+        ax[1, 1].legend(fontsize=6)
+    for key, col in (("mass_scale_dog", "tab:orange"), ("mass_scale_human", "tab:green")):
+        sel = [r for r in rows if r[key] is not None]
+        ax[1, 2].scatter([r[key] for r in sel], [1 if r["fall"] else 0 for r in sel], c=col, s=12, alpha=0.6,
+                         label=key.replace("mass_scale_", ""))
+    ax[1, 2].set(xlabel="plant mass / inertia scale", ylabel="fell (1) or not (0)", ylim=(-0.2, 1.2))
+    if any(r["mass_scale_dog"] is not None for r in rows):
+        ax[1, 2].legend(fontsize=7)
+    sel = [r for r in rows if r["obstacles"] and r["min_distance"] is not None]
+    for group, col, lab in (([r for r in sel if r["category"] == "ok" and not r["collision"]], "tab:green", "ok"),
+                            ([r for r in sel if r["collision"]], "tab:red", "collision"),
+                            ([r for r in sel if r["fall"] and not r["collision"]], "tab:blue", "fall")):
+        ax[1, 3].scatter([min(abs(o[1]) - o[2] for o in r["obstacles"]) for r in group],
+                         [r["min_distance"] for r in group], c=col, s=14, label=lab)
+    if h_min is not None:
+        ax[1, 3].axhline(h_min, color="r", ls="--", lw=0.8)
+    ax[1, 3].set(xlabel="nearest obstacle edge to the path line y = 0 (m)", ylabel="min distance (m)")
+    if sel:
+        ax[1, 3].legend(fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
     p = out / "distributions.png"
@@ -607,7 +626,7 @@ def _client(args):
 
     if args.scheduler:
         try:
-            client = Client(args.scheduler, timeout="15s")
+            client = Client(args.scheduler, timeout="10s")
         except (OSError, TimeoutError) as exc:
             raise CampaignError(f"--scheduler {args.scheduler}: cannot connect ({exc})") from None
         return client, None
@@ -679,13 +698,26 @@ def _same(a: dict, b: dict) -> list[str]:
 def run_campaign(args) -> int:
     out: Path = args.out
     cfg_path = out / "campaign.json"
-    stored = json.loads(cfg_path.read_text()) if cfg_path.exists() else None
+    if out.exists() and not out.is_dir():
+        raise CampaignError(f"--out {out}: not a folder")
+    try:
+        stored = json.loads(cfg_path.read_text()) if cfg_path.exists() else None
+        if stored is not None and (not isinstance(stored, dict) or stored.get("format") != 1):
+            raise ValueError("not a campaign of this version")
+    except ValueError as exc:
+        raise CampaignError(f"{cfg_path}: unreadable ({exc}); choose another --out") from None
     config = _config(args, stored)
     if stored is not None and not args.resume:
         diff = _same(config, stored)
         if diff:
             raise CampaignError(f"{out} holds a campaign with other options ({', '.join(diff)} differ): continue it "
                                 f"with --resume --out {out}, or choose another --out")
+    if stored is not None and args.resume:
+        now = _config(argparse.Namespace(**{**vars(args), "resume": False, "scenario": stored["scenario"],
+                                            "duration": stored["duration"]}), None)["scenario_resolved"]
+        if json.dumps(now, sort_keys=True) != json.dumps(stored.get("scenario_resolved"), sort_keys=True):
+            raise CampaignError(f"scenario '{stored['scenario']}' changed since {out} was started (its resolved "
+                                "keys differ): its rows would not be comparable; choose another --out")
     requested = args.runs if args.runs is not None else (stored or {}).get("runs", 20)
     if requested < 1:
         raise CampaignError(f"--runs: must be >= 1, got {requested}")
@@ -720,6 +752,8 @@ def run_campaign(args) -> int:
               f"({config['scenario']}, {config['duration']:g} s each, seed {config['seed']}"
               + ("" if config["qp"] else ", no QP") + ")", flush=True)
     interrupted = False
+    t_session = time.perf_counter()
+    computed = 0
     if todo:
         client, cluster = _client(args)
         writer = RowWriter(out / "runs.csv", rows)
@@ -763,6 +797,7 @@ def run_campaign(args) -> int:
                 row["kept"] = keep_files(out, row["run"], res["files"])
                 writer.add(row)
                 rows.append(row)
+                computed += 1
                 counts["collisions"] += row["collision"]
                 counts["falls"] += row["fall"]
                 counts["crashes"] += row["category"] == "crash"
@@ -790,7 +825,9 @@ def run_campaign(args) -> int:
               f"{s['qp_infeasible']} with an infeasible QP ({s['qp_infeasible_ticks']} ticks)")
         if s["min_distance"]:
             print(f"campaign: min distance {s['min_distance']['min']:.3f} m (median {s['min_distance']['median']:.3f} m; "
-                  f"h_min {h_min:g} m); wall time {s['wall_time']['total']:.0f} s of runs")
+                  f"h_min {h_min:g} m)")
+        print(f"campaign: {computed} runs computed in {time.perf_counter() - t_session:.0f} s elapsed; the wall times "
+              f"of all {s['runs']} rows add up to {s['wall_time']['total']:.0f} s")
         print(f"campaign: wrote {out / 'runs.csv'}, {out / 'summary.json'}"
               + "".join(f", {p}" for p in written))
     if interrupted:
@@ -804,7 +841,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         return run_campaign(args)
-    except CampaignError as exc:
+    except (CampaignError, OSError) as exc:
         print(f"campaign: error: {exc}", file=sys.stderr)
         return 2
 

@@ -153,10 +153,10 @@ def test_draws_are_seeded_ranged_and_independent():
         d = V.draw(v, V.run_seed(0, i), st)
         ob = d["obstacles"]
         L = ob["path"][1] - ob["path"][0]
-        assert ob["path"] == [2.0, 12.0] and ob["count"] == len(ob["list"])
+        assert ob["path"] == [5.0, 12.0] and ob["count"] == len(ob["list"])
         assert ob["count"] <= round(0.3 * L) and ob["density"] == ob["count"] / L
         for k, (x, y, r) in enumerate(ob["list"]):
-            assert 2.0 <= x <= 12.0 and abs(y) <= 0.7 and 0.0 <= r <= 0.15
+            assert 5.0 <= x <= 12.0 and abs(y) <= 0.7 and 0.0 <= r <= 0.15
             assert all(np.hypot(x - x2, y - y2) >= 1.5 for x2, y2, _ in ob["list"][k + 1:])
         p = d["push"]
         assert p["agent"] in ("dog", "human") and 1.0 <= p["time"] <= 8.9 and 0 <= p["angle_deg"] < 360
@@ -169,10 +169,10 @@ def test_draws_are_seeded_ranged_and_independent():
     assert b["push"] is None and b["mass"] is None
     assert b["obstacles"] == a["obstacles"] and b["noise"] == a["noise"]
     # obstacles keep clear of the critical points at the start
-    near = V.Start(10.0, 0.0, [[2.5, 0.0]], 0.25, ["dog"])
+    near = V.Start(10.0, 0.0, [[5.5, 0.0]], 0.25, ["dog"])
     for i in range(50):
         for x, y, r in V.draw(V.Variations(), V.run_seed(1, i), near)["obstacles"]["list"]:
-            assert np.hypot(x - 2.5, y) - r >= 0.55
+            assert np.hypot(x - 5.5, y) - r >= 0.55
 
 
 def test_categories_from_the_simulator_reasons():
@@ -220,11 +220,13 @@ def test_a_run_that_raises_is_a_crash_row_with_its_traceback():
     (["--push-window", "1,9", "--duration", "5"], "--push-window: ends at"),
     (["--resume"], "holds no campaign"),
     (["--workers", "0"], "--workers: must be >= 1"),
+    (["--out", "README.md"], "--out README.md: not a folder"),
 ])
 def test_bad_input_is_one_line_exit_2(tmp_path, args, message):
     out = tmp_path / "c"
     p = subprocess.run([sys.executable, "-m", "runtime.campaign", "--out", str(out), "--runs", "2", "--duration", "1",
                         *args], capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert not out.exists() or not (out / "runs.csv").exists()
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("campaign: error: ") and message in lines[0], p.stderr
@@ -413,3 +415,45 @@ def test_install_uses_the_variant_for_the_plant_and_the_leash(human_variant, hum
     b.simulator.opt.progress = False
     log = b.simulator.run(b.initial, 0.3)
     assert log.status == "ok"
+
+
+# ---------------------------------------------------------------------- an existing cluster
+def test_scheduler_address_uses_an_existing_cluster(tmp_path):
+    """--scheduler ADDRESS runs the campaign on a cluster that is already up (here a LocalCluster
+    of this test), checks the workers' code version, and leaves the cluster running."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=logging.ERROR) as cluster:
+        out = tmp_path / "c"
+        p = subprocess.run([sys.executable, "-m", "runtime.campaign", "--scheduler", cluster.scheduler_address,
+                            "--runs", "2", "--duration", "1", "--out", str(out)],
+                           cwd=REPO, capture_output=True, text=True, timeout=600)
+        assert p.returncode == 0, p.stderr
+        assert "warning" not in p.stderr
+        assert [r["run"] for r in C.read_rows(out / "runs.csv")] == [0, 1]
+        with Client(cluster.scheduler_address) as c:  # still up, with its worker
+            assert len(c.scheduler_info()["workers"]) == 1
+    p = subprocess.run([sys.executable, "-m", "runtime.campaign", "--scheduler", "tcp://127.0.0.1:9", "--runs", "1",
+                        "--duration", "1", "--out", str(tmp_path / "d")], cwd=REPO, capture_output=True, text=True,
+                       timeout=600)
+    assert p.returncode == 2 and p.stderr.startswith("campaign: error: --scheduler tcp://127.0.0.1:9: cannot connect")
+
+
+def test_a_partial_last_line_is_dropped(tmp_path):
+    """A row cut by a hard kill mid-write is not a row: reading drops it, the writer rewrites the file."""
+    row = {c: None for c in C.NAMES}
+    row.update(run=0, seed=1, status="ok", category="ok", fall=False, collision=False, obstacles=[[1.0, 2.0, 0.1]])
+    path = tmp_path / "runs.csv"
+    C.write_rows(path, [row, {**row, "run": 1}])
+    text = path.read_text()
+    path.write_text(text + text.splitlines()[-1][:25])  # a third row cut short
+    rows = C.read_rows(path)
+    assert [r["run"] for r in rows] == [0, 1] and rows[0]["obstacles"] == [[1.0, 2.0, 0.1]]
+    w = C.RowWriter(path, rows)
+    w.add({**row, "run": 2})
+    w.close()
+    assert [r["run"] for r in C.read_rows(path)] == [0, 1, 2]
+    assert path.read_text().count("\n") == 4
