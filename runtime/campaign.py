@@ -15,7 +15,8 @@ Writes, as the runs finish:
     DIR/summary.json    counts and rates (runs, collisions, falls, crashes, qp_infeasible, ...)
     DIR/distributions.png, DIR/rates.png
     DIR/runs/run_NNNNN/ log.npz + summary.json of every failing run (not ok, or a safety violation;
-                        crash.txt for a crash); --keep-all keeps every run
+                        crash.txt for a crash, always); --keep all keeps every run, --keep none none
+                        (a kept run takes about 0.8 MB per simulated second)
 
 An interrupted campaign (Ctrl-C) keeps the rows finished so far; running it again with the same
 options and DIR, or `--resume --out DIR`, computes only the missing runs.
@@ -80,7 +81,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--duration", type=float, help="seconds per run (default: the scenario's)")
     ap.add_argument("--no-qp", dest="qp", action="store_false", help="baseline controllers only (obstacles monitored)")
     ap.add_argument("--resume", action="store_true", help="continue the campaign in --out with its stored options")
-    ap.add_argument("--keep-all", action="store_true", help="keep the run folder of every run, not only failing ones")
+    ap.add_argument("--keep", choices=("failing", "all", "none"), default="failing",
+                    help="which runs keep DIR/runs/run_NNNNN (log.npz + summary.json; ~0.8 MB per simulated second): "
+                         "failing ones (default), all, none")
     ap.add_argument("--quiet", action="store_true", help="no progress output")
     g = ap.add_argument_group("obstacle field (runtime/variations.py: ObstacleField)")
     g.add_argument("--obstacles", action=argparse.BooleanOptionalAction, default=True,
@@ -89,9 +92,9 @@ def parser() -> argparse.ArgumentParser:
                    help=f"obstacles per metre of path (default {d.obstacles.density[0]:g},{d.obstacles.density[1]:g})")
     g.add_argument("--obstacle-radius", type=_pair, default=d.obstacles.radius, metavar="LO,HI",
                    help=f"radius range, m (default {d.obstacles.radius[0]:g},{d.obstacles.radius[1]:g})")
-    g.add_argument("--obstacle-lateral", type=float, default=d.obstacles.lateral, help="|y| of the centres (m)")
-    g.add_argument("--obstacle-gap", type=float, default=d.obstacles.gap, help="free path ahead of the dog's start (m)")
-    g.add_argument("--obstacle-spacing", type=float, default=d.obstacles.spacing, help="smallest centre distance (m)")
+    g.add_argument("--obstacle-lateral", type=float, default=d.obstacles.lateral, help=f"|y| of the centres, m (default {d.obstacles.lateral:g})")
+    g.add_argument("--obstacle-gap", type=float, default=d.obstacles.gap, help=f"free path ahead of the dog's start, m (default {d.obstacles.gap:g}: the heading look-ahead)")
+    g.add_argument("--obstacle-spacing", type=float, default=d.obstacles.spacing, help=f"smallest centre distance, m (default {d.obstacles.spacing:g})")
     g.add_argument("--obstacle-mode", choices=("replace", "add"), default=d.obstacles.mode,
                    help="replace the scenario's obstacles (default) or add to them")
     g = ap.add_argument_group("pushes (Pushes)")
@@ -271,7 +274,7 @@ def _config(args, stored: dict | None) -> dict:
             raise CampaignError(f"--resume: {args.out} holds no campaign (no campaign.json)")
         return stored
     cfg = {"format": 1, "scenario": args.scenario, "seed": int(args.seed), "qp": bool(args.qp),
-           "keep_all": bool(args.keep_all), "variations": _variations(args).as_dict()}
+           "keep": args.keep, "variations": _variations(args).as_dict()}
     from .scenario import ScenarioError, load_scenario
 
     try:
@@ -287,7 +290,7 @@ def _config(args, stored: dict | None) -> dict:
 
 
 def _same(a: dict, b: dict) -> list[str]:
-    keys = ("scenario", "seed", "qp", "keep_all", "duration", "variations", "scenario_resolved")
+    keys = ("scenario", "seed", "qp", "keep", "duration", "variations", "scenario_resolved")
     return [k for k in keys if json.dumps(a.get(k), sort_keys=True) != json.dumps(b.get(k), sort_keys=True)]
 
 
@@ -370,7 +373,7 @@ def run_campaign(args) -> int:
             for i in todo:
                 seed = V.run_seed(config["seed"], i)
                 task = {"run": i, "seed": seed, "params": V.draw(v, seed, start), "config": config,
-                        "keep_all": config["keep_all"]}
+                        "keep": config["keep"]}
                 futures[client.submit(execute, task, key=f"guidedog-run-{i}-{tag}", pure=False)] = task
             counts = {"collisions": sum(r["collision"] for r in rows), "falls": sum(r["fall"] for r in rows),
                       "crashes": sum(r["category"] == "crash" for r in rows)}

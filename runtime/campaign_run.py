@@ -106,7 +106,8 @@ def _execute(task: dict) -> tuple[dict, dict]:
             w = window_metrics(log.t, a.q, a.coordinates, c.gait.period, min(5.0, max(0.5 * sc.duration, c.gait.period)))
             row[f"speed_{n}"] = w.get("speed")
     files = {}
-    if task["keep_all"] or cat != "ok" or row["collision"]:
+    failing = cat != "ok" or row["collision"]
+    if task["keep"] == "all" or (task["keep"] == "failing" and failing):
         with tempfile.TemporaryDirectory() as tmp:
             log.save(tmp)
             files = {f: (Path(tmp) / f).read_bytes() for f in ("log.npz", "summary.json")}

@@ -196,7 +196,7 @@ def test_categories_from_the_simulator_reasons():
 def test_a_run_that_raises_is_a_crash_row_with_its_traceback():
     """An obstacle on the dog's start cannot be built: the row says crash and why, and keeps the traceback."""
     cfg = C._config(C.parser().parse_args(["--duration", "1"]), None)
-    task = {"run": 3, "seed": 11, "keep_all": False, "config": cfg,
+    task = {"run": 3, "seed": 11, "keep": "failing", "config": cfg,
             "params": {"obstacles": {"list": [[0.3, 0.1, 0.0]], "count": 1, "density": 1.0}, "push": None,
                        "mass": None, "noise": None, "variant": None}}
     res = C.execute(task)
@@ -345,9 +345,11 @@ def test_same_seed_same_row(campaign):
     v = V.Variations.from_dict(cfg["variations"])
     picks = [next(r for r in rows if r["category"] != "ok"), next(r for r in rows if r["category"] == "ok")]
     for r in picks:
-        task = {"run": r["run"], "seed": V.run_seed(cfg["seed"], r["run"]), "config": cfg, "keep_all": False}
+        task = {"run": r["run"], "seed": V.run_seed(cfg["seed"], r["run"]), "config": cfg, "keep": "none"}
         task["params"] = V.draw(v, task["seed"], st)
-        again = C.execute(task)["row"]
+        res = C.execute(task)
+        assert res["files"] == {}  # --keep none
+        again = res["row"]
         again["kept"] = r["kept"]
         a, b = C.format_row(again), C.format_row(r)
         for col in C.VOLATILE:
