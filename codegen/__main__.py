@@ -13,9 +13,9 @@ import sys
 import time
 from pathlib import Path
 
-from .emit import DEFAULT_CFLAGS, DEFAULT_OUT, generate_leash, generate_model, load_manifest
-from .errors import ModelError
-from .spec import RobotSpec, load_spec
+from .library.emit import DEFAULT_CFLAGS, DEFAULT_OUT, generate_leash, generate_model, load_manifest
+from .model.errors import ModelError
+from .model.spec import RobotSpec, load_spec
 
 ROBOTS = Path(__file__).resolve().parent / "robots"
 

@@ -35,7 +35,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from codegen.progress import Progress  # noqa: E402
+from common.progress import Progress  # noqa: E402
 
 from .log import SimulationLog  # noqa: E402
 

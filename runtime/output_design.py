@@ -33,14 +33,12 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
-from codegen.progress import Progress
+from common.progress import Progress
 
 from .gait import DEFAULT_GAITS, Gait, load_gait
-from .outputs import DEFAULT_GAINS, gait_controller
+from .outputs import CONTROLLER_DIR, DEFAULT_GAINS, gait_controller
 from .plant import load_model
 from .poincare import ReturnMap, analyse, gait_section
-
-CONTROLLER_DIR = Path(__file__).resolve().parents[1] / "generated" / "controllers"
 
 
 def mirror_of(model, gait: Gait) -> tuple[np.ndarray, np.ndarray]:

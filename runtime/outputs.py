@@ -19,11 +19,14 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from .gait import Gait, GaitDomain, elevate
 from .hzd import DomainParams, HZDController
+
+CONTROLLER_DIR = Path(__file__).resolve().parents[1] / "generated" / "controllers"  # written by output_design.py
 
 BASE_ROWS = {"dog": ["z", "yaw", "pitch", "roll"], "human": ["pitch", "roll"]}
 DEFAULT_GAINS = (2500.0, 100.0, 50.0)  # kp, kd (omega_n = 50 rad/s, zeta = 1), kv

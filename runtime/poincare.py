@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import null_space
 
-from codegen.progress import Progress
+from common.progress import Progress
 
 from .gait import DEFAULT_GAITS, load_gait
 from .hybrid import Edge

@@ -16,7 +16,7 @@ import sys
 
 import numpy as np
 
-from codegen.progress import Progress
+from common.progress import Progress
 
 
 def trial(norm: float, seed: int, duration: float = 4.0, width: float = 0.01,

@@ -612,8 +612,7 @@ def _gait(agent: str, spec: AgentSpec, model):
 
 
 def _hzd(agent: str, spec: AgentSpec, model, gait):
-    from .output_design import CONTROLLER_DIR
-    from .outputs import gait_controller
+    from .outputs import CONTROLLER_DIR, gait_controller
 
     design = spec.controller.design
     H0s = None

@@ -24,7 +24,7 @@ from typing import Callable, Protocol
 import numpy as np
 from scipy.optimize import brentq
 
-from codegen.progress import Progress
+from common.progress import Progress
 
 from .hybrid import Edge, ProductGraph, product_of
 from .log import SimulationLog

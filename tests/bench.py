@@ -150,7 +150,7 @@ def limbs_urdf(joints: int, limbs: int = 4) -> str:
 
 
 def _build_cost(spec, out: Path) -> dict:
-    from codegen.emit import generate_model
+    from codegen.library.emit import generate_model
 
     import contextlib
     import io
@@ -168,7 +168,7 @@ def _build_cost(spec, out: Path) -> dict:
 def bench_codegen_real(quick: bool) -> None:
     """Codegen cost of the published URDFs (every link a frame, unconstrained dynamics) and its
     growth with the number of joints on a synthetic four-limb family."""
-    from codegen.spec import RobotSpec
+    from codegen.model.spec import RobotSpec
 
     data = REPO / "tests" / "data" / "urdf"
     print("\n[codegen_real] clean build per robot, in-process, 2 gcc jobs (wall time; every link a named frame)")

@@ -140,8 +140,8 @@ PENDULUM = """<?xml version="1.0"?>
 def small(tmp_path_factory):
     """hip (floating base, massless link, mimic chain) and pendulum (fixed base, n = 1, a spec
     with one named frame: the one-column outputs of issue 14)."""
-    from codegen.emit import generate_model
-    from codegen.spec import load_spec
+    from codegen.library.emit import generate_model
+    from codegen.model.spec import load_spec
 
     d = tmp_path_factory.mktemp("small")
     (d / "hip.urdf").write_text(HIP)

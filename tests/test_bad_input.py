@@ -12,9 +12,9 @@ import pytest
 from conftest import REPO
 
 import generated
-from codegen.errors import ModelError
-from codegen.spec import load_spec
-from codegen.tree import build_tree
+from codegen.model.errors import ModelError
+from codegen.model.spec import load_spec
+from codegen.model.urdf import build_tree
 
 LINK = '<link name="{0}"><inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>'
 
@@ -155,7 +155,7 @@ def test_missing_library_says_make_codegen(tmp_path):
 
 def test_committed_wrapper_is_generator_output():
     """generated/__init__.py is written by codegen, never by hand."""
-    from codegen.emit import wrapper_text
+    from codegen.library.emit import wrapper_text
 
     assert (REPO / "generated" / "__init__.py").read_text() == wrapper_text()
 

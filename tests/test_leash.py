@@ -122,8 +122,8 @@ def test_leash_coordinates_against_finite_differences(tmp_path):
 
 
 def _zero_g(tmp_path_factory, spec_name: str):
-    from codegen.emit import generate_model
-    from codegen.spec import load_spec
+    from codegen.library.emit import generate_model
+    from codegen.model.spec import load_spec
 
     d = tmp_path_factory.mktemp(f"g0{spec_name}")
     text = (REPO / f"codegen/robots/{spec_name}.toml").read_text()

@@ -6,7 +6,7 @@ import pytest
 import yourdfpy
 from conftest import REPO
 
-from codegen.tree import build_tree
+from codegen.model.urdf import build_tree
 
 
 def test_dog_mass(dog):

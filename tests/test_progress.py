@@ -11,7 +11,7 @@ import sys
 import pytest
 from conftest import REPO
 
-from codegen.progress import Progress, mode
+from common.progress import Progress, mode
 
 
 class Terminal(io.StringIO):

@@ -16,10 +16,10 @@ import pytest
 from conftest import REPO
 from oracle import Oracle, random_state
 
-from codegen.emit import generate_model
-from codegen.errors import ModelError
-from codegen.spec import RobotSpec
-from codegen.tree import build_tree
+from codegen.library.emit import generate_model
+from codegen.model.errors import ModelError
+from codegen.model.spec import RobotSpec
+from codegen.model.urdf import build_tree
 
 DATA = REPO / "tests" / "data" / "urdf"
 TOL = 1e-9

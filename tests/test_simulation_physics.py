@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from conftest import REPO, oracle_for
 
-from codegen.emit import generate_model
-from codegen.spec import load_spec
+from codegen.library.emit import generate_model
+from codegen.model.spec import load_spec
 from runtime.controllers import PerAgent
 from runtime.hybrid import graph_from_sequence
 from runtime.plant import Plant

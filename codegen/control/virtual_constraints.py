@@ -36,8 +36,8 @@ from __future__ import annotations
 import casadi as ca
 
 from . import bezier as bz
-from .contact import ConstrainedSolver, _dense_ldl_solve
-from .dynamics import PointFrame, SymbolicModel
+from ..model.contact import ConstrainedSolver, _dense_ldl_solve
+from ..model.dynamics import PointFrame, SymbolicModel
 
 PHASE_DEFINITION = ("theta(q) = cos(q_yaw) (q_x - xs) + sin(q_yaw) (q_y - ys), (xs, ys) = mean xy of the stance "
                     "feet; tau = (theta - theta_plus) / (theta_minus - theta_plus)")

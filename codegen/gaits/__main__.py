@@ -31,13 +31,14 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from common.progress import Progress  # noqa: E402
+
+from ..control.virtual_constraints import PHASE_DEFINITION  # noqa: E402
 from .collocation import Collocation, CollocationSettings, hybrid_cycle  # noqa: E402
-from .gait_guess import kinematic_guess  # noqa: E402
-from .gait_io import FORMAT, GAITS_DIR, REPO, read_gait, source_info, warm_start_blocks, write_gait  # noqa: E402
-from .gait_model import GaitModel, load_gait_model  # noqa: E402
-from .virtual_constraints import PHASE_DEFINITION  # noqa: E402
-from .gait_result import expand_cycle, fit_domain  # noqa: E402
-from .progress import Progress  # noqa: E402
+from .guess import kinematic_guess  # noqa: E402
+from .io import FORMAT, GAITS_DIR, REPO, read_gait, source_info, warm_start_blocks, write_gait  # noqa: E402
+from .model import GaitModel, load_gait_model  # noqa: E402
+from .result import expand_cycle, fit_domain  # noqa: E402
 
 MAX_VIOLATION = 1e-6  # largest accepted constraint violation of a stored gait (physical units)
 
@@ -247,7 +248,7 @@ def gait_data(cfg: GaitConfig, model: GaitModel, col: Collocation, w: np.ndarray
 
 # ---------------------------------------------------------------------------- one gait
 def run_gait(cfg: GaitConfig, args, common: dict) -> bool:
-    from .gait_plot import plot_gait
+    from .plot import plot_gait
 
     out: Path = args.out
     path = out / f"{cfg.name}.json"

@@ -55,8 +55,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .gait_model import GaitModel
-from .gait_phase import phase_expression
+from .model import GaitModel
+from .phase import phase_expression
 
 
 # ============================================================================ hybrid cycle

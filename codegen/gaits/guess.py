@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from .collocation import Collocation
-from .gait_model import GaitModel
+from .model import GaitModel
 
 
 def solve_feet_ik(model: GaitModel, q: np.ndarray, target: np.ndarray, iters: int = 50,

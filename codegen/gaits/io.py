@@ -15,11 +15,12 @@ from pathlib import Path
 import numpy as np
 
 FORMAT = "guidedog.gait/1"
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 GAITS_DIR = REPO / "generated" / "gaits"
-SOURCES = ["codegen/collocation.py", "codegen/gaits.py", "codegen/gait_model.py", "codegen/gait_phase.py",
-           "codegen/gait_guess.py", "codegen/gait_result.py", "codegen/gait_io.py", "codegen/bezier.py",
-           "codegen/dynamics.py", "codegen/spatial.py", "codegen/tree.py", "codegen/spec.py"]
+SOURCES = ["codegen/gaits/collocation.py", "codegen/gaits/__main__.py", "codegen/gaits/model.py",
+           "codegen/gaits/phase.py", "codegen/gaits/guess.py", "codegen/gaits/result.py", "codegen/gaits/io.py",
+           "codegen/control/bezier.py", "codegen/model/dynamics.py", "codegen/model/spatial.py",
+           "codegen/model/tree.py", "codegen/model/urdf.py", "codegen/model/spec.py"]
 
 
 @functools.lru_cache(maxsize=1)

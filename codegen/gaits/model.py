@@ -19,12 +19,13 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .dynamics import PointFrame, SymbolicModel
-from .errors import ModelError
-from .spec import RobotSpec, load_spec
-from .tree import KinematicTree, build_tree
+from ..model.dynamics import PointFrame, SymbolicModel
+from ..model.errors import ModelError
+from ..model.spec import RobotSpec, load_spec
+from ..model.tree import KinematicTree
+from ..model.urdf import build_tree
 
-ROBOTS = Path(__file__).resolve().parent / "robots"
+ROBOTS = Path(__file__).resolve().parents[1] / "robots"
 
 
 def swap_side(name: str, whole: bool = False) -> str:

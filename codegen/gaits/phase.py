@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .gait_model import GaitModel
-from .virtual_constraints import phase
+from ..control.virtual_constraints import phase
+from .model import GaitModel
 
 
 def phase_expression(model: GaitModel, stance: tuple[str, ...]) -> tuple[ca.SX, ca.SX]:

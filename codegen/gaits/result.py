@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import bezier
+from ..control import bezier
 from .collocation import Collocation
-from .gait_model import GaitModel
-from .gait_phase import phase_function
+from .model import GaitModel
+from .phase import phase_function
 
 S_Y = np.diag([1.0, -1.0, 1.0])
 DWEIGHT = 0.1  # weight of the dq/dtau residuals in the fit of q*(tau) (Hermite-type least squares)

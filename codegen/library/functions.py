@@ -28,13 +28,13 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from .cbf import affine_function, ecbf_rows_function
-from .contact import ConstrainedSolver
-from .dynamics import PointFrame, SymbolicModel
-from .errors import ModelError
-from .spec import RobotSpec, contact_set_name
-from .tree import KinematicTree
-from .virtual_constraints import PHASE_DEFINITION, controller_function, phase
+from ..control.cbf import affine_function, ecbf_rows_function
+from ..control.virtual_constraints import PHASE_DEFINITION, controller_function, phase
+from ..model.contact import ConstrainedSolver
+from ..model.dynamics import PointFrame, SymbolicModel
+from ..model.errors import ModelError
+from ..model.spec import RobotSpec, contact_set_name
+from ..model.tree import KinematicTree
 
 
 @dataclass

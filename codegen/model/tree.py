@@ -15,7 +15,8 @@ coordinate -- its angle is ``multiplier * q[master] + offset`` (`Body.coord`, `B
 trees: the kinematic parents), which is what the LTDL factorisation in `dynamics.py` needs.
 
 Links without ``<inertial>`` are massless (as in Pinocchio); inertias are checked by
-`inertia.py` on each lumped moving body, and the mass matrix must be regular.
+`inertia.py` on each lumped moving body, and the mass matrix must be regular (checked by
+`urdf.build_tree`, the front end, since it needs the recursions of `dynamics.py`).
 """
 from __future__ import annotations
 
@@ -79,6 +80,7 @@ class KinematicTree:
     parents: list[int] = field(default_factory=list)  # elimination tree of D in coordinates
     fixed_mass: float = 0.0  # mass welded to the world (fixed base only)
     warnings: list[str] = field(default_factory=list)
+    massless_links: list[str] = field(default_factory=list)  # URDF links without <inertial> (or mass 0)
 
     @property
     def n(self) -> int:
@@ -202,11 +204,11 @@ def _resolve_mimics(path: object, joints: dict) -> dict[str, tuple[str, float, f
     return out
 
 
-def build_tree(path: str | Path, name: str | None = None, fixed_base: bool = False,
-               strict_inertia: bool = False, check_regular: bool = True) -> KinematicTree:
+def read_tree(path: str | Path, name: str | None = None, fixed_base: bool = False,
+              strict_inertia: bool = False) -> KinematicTree:
     """Read a tree-structured URDF and return its kinematic tree (floating base unless
-    `fixed_base`); `strict_inertia` turns inertia warnings into errors; `check_regular`
-    evaluates the mass matrix at random states and rejects a singular one."""
+    `fixed_base`); `strict_inertia` turns inertia warnings into errors.  The regularity of the
+    mass matrix is checked on top of this by `urdf.build_tree` (it needs `dynamics.py`)."""
     robot = load_urdf(path)
     links = {}
     for link in robot.links:
@@ -361,36 +363,13 @@ def build_tree(path: str | Path, name: str | None = None, fixed_base: bool = Fal
             a = bodies[a].parent
     tree = KinematicTree(name or robot.name, str(path), root, bodies, link_frames, floating_base=not fixed_base,
                          coordinate_bodies=coordinate_bodies, parents=elimination_parents(len(coordinate_bodies), coupled),
-                         fixed_mass=fixed_mass, warnings=report.warnings)
+                         fixed_mass=fixed_mass, warnings=report.warnings,
+                         massless_links=[k for k, link in links.items() if not _has_mass(link)])
     if not coordinate_bodies:
         raise ModelError(path, "the model has no moving joint (a fixed-base URDF with only fixed joints)")
-    if check_regular:
-        _check_regular(path, tree, links)
     return tree
 
 
-def _check_regular(path: object, tree: KinematicTree, links: dict) -> None:
-    """Evaluate D(q) numerically and reject a singular one, naming the massless coordinates."""
-    import casadi as ca
+def _has_mass(link) -> bool:
+    return link.inertial is not None and (link.inertial.mass or 0.0) > 0.0
 
-    from .dynamics import SymbolicModel
-
-    model = SymbolicModel(tree, gravity=0.0)
-    D = ca.Function("D", [model.q], [model.crba()])
-    lo = np.array([v if np.isfinite(v) else -np.pi for v in tree.limits("lower")])
-    hi = np.array([v if np.isfinite(v) else np.pi for v in tree.limits("upper")])
-    lo, hi = np.maximum(lo, -np.pi), np.minimum(hi, np.pi)
-    if tree.floating_base:
-        lo[:6], hi[:6] = -1.0, 1.0  # pitch away from the Euler singularity at +-pi/2
-
-    def sample(rng):
-        return rng.uniform(lo, hi)
-
-    massless: dict[str, list[str]] = {}
-    for b in tree.bodies:
-        if b.coord < 0:
-            continue
-        name = tree.coordinates[b.coord]
-        empty = [x for x in b.links if links[x].inertial is None or not (links[x].inertial.mass or 0.0) > 0.0]
-        massless.setdefault(name, []).extend(empty)
-    inertia_checks.check_mass_matrix(path, tree.coordinates, lambda q: np.asarray(D(q)), sample, massless)
