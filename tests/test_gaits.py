@@ -1,6 +1,6 @@
 """Independent re-check of every stored gait in generated/gaits/ (issue 4, "Must show").
 
-Nothing of the optimiser (codegen/collocation.py, codegen/gait_*.py) is used: the gait file is
+Nothing of the optimiser (codegen/gaits/) is used: the gait file is
 read with json + numpy, the robot comes from Pinocchio built from the URDF (tests/oracle.py,
 joints matched by name), the foot points and the contact sequence from the robot spec (TOML
 read here with tomllib), the joint / velocity / torque limits from Pinocchio's URDF parser.

@@ -23,7 +23,7 @@ def _bez_in(alpha, tau, d=0):
 
 def bez(alpha, tau):
     """b(tau), continued before 0 by the second-order Taylor polynomial at 0 and after 1 by the
-    tangent line at 1 (codegen/virtual_constraints.py: bezier)."""
+    tangent line at 1 (codegen/control/virtual_constraints.py: bezier)."""
     if 0.0 <= tau <= 1.0:
         return _bez_in(alpha, tau)
     if tau > 1.0:

@@ -1,4 +1,4 @@
-"""Progress output (codegen/progress.py): a tqdm bar on a terminal, a few plain lines elsewhere,
+"""Progress output (common/progress.py): a tqdm bar on a terminal, a few plain lines elsewhere,
 nothing when disabled; `python -m runtime.simulate` under a real pseudo-terminal and piped."""
 from __future__ import annotations
 

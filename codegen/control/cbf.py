@@ -1,7 +1,7 @@
 """Exponential control barrier functions and the affine terms of the safety QP (paper eqs.
 CBFS_1 .. ECBFs_02ver3 and QP_otptimization).
 
-In a contact set v the constrained dynamics (eq. EL_equations / coupled_dyn, codegen/contact.py)
+In a contact set v the constrained dynamics (eq. EL_equations / coupled_dyn, codegen/model/contact.py)
 are affine in the generalised force, so with the agent's torques written as
 
     u = u0 + U1 F + v            (dog: u0 = 0, U1 = 0, v = u^d;  human: u0 + U1 F = Gamma0 + Gamma1 F, v = 0)

@@ -1,7 +1,7 @@
 """Virtual constraints, their Lie derivatives and the HZD baseline controller (paper eqs.
 virtual_constraint_outputs, output_dyn_0, output_dyn, HZD_controllers).
 
-Per contact set v, with the state-based phase (codegen/gait_phase.py)
+Per contact set v, with the state-based phase (codegen/gaits/phase.py)
 
     theta(q) = [cos yaw, sin yaw] . (p_base_xy - mean of the stance feet xy),
     tau = (theta - theta_plus) / (theta_minus - theta_plus),
@@ -69,7 +69,7 @@ def bezier(alpha: ca.SX, tau: ca.SX, M: int) -> tuple[ca.SX, ca.SX, ca.SX]:
 
 
 def _bezier_inside(alpha: ca.SX, tau: ca.SX, M: int) -> tuple[ca.SX, ca.SX, ca.SX]:
-    """b, db/dtau, d2b/dtau2 by the Bernstein sums of codegen/bezier.py."""
+    """b, db/dtau, d2b/dtau2 by the Bernstein sums of codegen/control/bezier.py."""
     zero = ca.SX.zeros(alpha.shape[0])
     if M < 1:
         return bz.evaluate(alpha, tau), zero, zero

@@ -78,7 +78,7 @@ GAITS = {
         notes=[
             "Nominal standing pose (initial guess only): body frame 0.45 m above the ground, each foot "
             "under its hip-pitch joint (x = +-0.325 m, y = +-0.2255 m in the body frame), found by IK "
-            "(codegen/gait_guess.py solve_feet_ik): (roll, pitch, knee) = (0, 0.854, 1.645) rad per leg, "
+            "(codegen/gaits/guess.py solve_feet_ik): (roll, pitch, knee) = (0, 0.854, 1.645) rad per leg, "
             "~10 N m static knee torque per leg; a body height in the middle of the leg's range "
             "(0.35 m: knee 1.12 rad, 0.48 m: knee 1.84 rad).",
             "Body height bounded to [0.35, 0.48] m: without the upper bound the torque optimum rises to "
@@ -231,7 +231,7 @@ def gait_data(cfg: GaitConfig, model: GaitModel, col: Collocation, w: np.ndarray
             "linear_controls": s.linear_controls, "linear_forces": s.linear_forces,
             "continuation": cfg.continuation if not warm else [],
             "cost": "(1/T) int |u|^2 dt / u_ref^2 + w_acc (1/T) int |ddq_joints|^2 dt / a_ref^2 + w_odd (knot/mid-point force oscillation)",
-            "initial_guess": "stored gait (warm start)" if warm else "kinematic IK sketch (codegen/gait_guess.py)",
+            "initial_guess": "stored gait (warm start)" if warm else "kinematic IK sketch (codegen/gaits/guess.py)",
             "notes": cfg.notes},
         "solver": {"name": "ipopt (casadi " + __import__("casadi").__version__ + ", MUMPS, exact Hessian)",
                    "status": res.status, "success": res.success, "iterations": res.iterations,

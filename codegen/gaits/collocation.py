@@ -23,7 +23,7 @@ Constraints (groups, as reported when the optimisation fails):
   unilateral            f_z >= 0 (a variable bound)
   clearance             swing-foot height >= c * 16 s^2 (1 - s)^2, s = normalised swing time
                         (no foot below the ground; apex c at mid-swing)
-  phase_rate            d theta/dt >= r_min (gait_phase.py: tau strictly increasing)
+  phase_rate            d theta/dt >= r_min (phase.py: tau strictly increasing)
   guard_touchdown       height of the touching foot = 0 at the domain end, moving down at >= 0.1 m/s
                         (touchdown_speed_min: the orbit crosses the guard transversally, paper
                         Assumption 1; a torque-optimal gait otherwise lands its feet with zero speed)

@@ -1,12 +1,12 @@
 """The robot terms a gait optimisation needs, as casadi Functions (paper eqs. EL_equations, impact).
 
-Built once from a robot spec with the project's own symbolic dynamics (`dynamics.py`, no
+Built once from a robot spec with the project's own symbolic dynamics (`codegen/model/dynamics.py`, no
 symbolic Lagrangian), then called inside the collocation NLP (`collocation.py`):
 
   inverse_dynamics(q, dq, ddq) -> D ddq + H           (RNEA with accelerations)
   mass_matrix(q) -> D                                 (CRBA; impact maps)
   feet(q, dq) -> (P 3 x nf, J 3nf x n, dJdq 3 x nf)   (point feet, world frame)
-  phase(q, dq; stance weights) -> (theta, dtheta)     (state-based phase variable, gait_phase.py)
+  phase(q, dq; stance weights) -> (theta, dtheta)     (state-based phase variable, phase.py)
 
 plus the left/right mirror of the model (a signed permutation of the coordinates that maps a
 left step onto a right step), found from the joint names and axes and verified numerically.

@@ -7,7 +7,7 @@ import numpy as np
 
 
 def plot_gait(data: dict, foot_heights: list[np.ndarray], path: Path) -> None:
-    """Write a PNG of the gait `data` (gait_io format); foot_heights[d] is nf x points of domain d."""
+    """Write a PNG of the gait `data` (io.py format); foot_heights[d] is nf x points of domain d."""
     import matplotlib
 
     matplotlib.use("Agg")

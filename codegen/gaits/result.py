@@ -4,7 +4,7 @@ docs/gait_format.md).
 
 * The optimised half cycle is expanded with the mirror: domain H + v is domain v reflected
   (q -> M q moved forward by speed * T/2, dq -> M dq, feet and forces left <-> right).
-* Per domain: tau(q) of `gait_phase.py`, checked to increase strictly at the collocation
+* Per domain: tau(q) of `phase.py`, checked to increase strictly at the collocation
   points and on the Hermite-cubic interpolant between them, and the Bezier fit q*(tau) of every
   coordinate (alpha_q, n x (M+1)), with b(0) = q+ and b(1) = q- exactly, so that any output
   y = H0 q - H0 b(tau) vanishes on the orbit up to the reported fit error (hzd_output_design.md
@@ -80,7 +80,7 @@ def expand_cycle(col: Collocation, w: np.ndarray) -> tuple[list[dict], list[dict
 
 # ---------------------------------------------------------------------------- phase and fits
 def phase_values(ph, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray | None = None):
-    """theta, dtheta/dt, d2theta/dt2 of `ph` (gait_phase.phase_function) at the columns of q, dq,
+    """theta, dtheta/dt, d2theta/dt2 of `ph` (phase.phase_function) at the columns of q, dq,
     ddq (numpy; ddq = 0 if not given: the second derivative is then meaningless), one mapped call."""
     out = ph.map(q.shape[1])(q, dq, np.zeros_like(q) if ddq is None else ddq)
     return tuple(np.array(v).ravel() for v in out)
@@ -128,7 +128,7 @@ def fit_domain(model: GaitModel, dom: dict, degree: int, dense: int = 10) -> dic
         ends_q.append([dom["q"][:, j], d1, d2][:END_ORDER + 1])
         ends_th.append([np.array([dth[j]]), np.array([ddth[j] / tdot])])
     alpha_q = bezier.fit(taud, qd, degree, dvalues=dqd / taudot, dweight=DWEIGHT, ends=tuple(ends_q))
-    # feet heights z_f(q*(tau)) (task-space swing outputs, codegen/virtual_constraints.py: H1): the same
+    # feet heights z_f(q*(tau)) (task-space swing outputs, codegen/control/virtual_constraints.py: H1): the same
     # end-exact Hermite-type fit; at the ends z' = J_z q*', z'' = J_z q*'' + (dJ_z/dq q*') q*'
     Pd, Jd, _ = model.feet.map(qd.shape[1])(qd, dqd)
     nf = len(model.foot_frames)

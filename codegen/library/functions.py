@@ -14,11 +14,11 @@ manifest records names and shapes so that nobody relies on an implicit order.
   step_<set>(x, u, F, h, anchors) -> (x_next, lambda_start, lambda_end, feet_p, feet_v, stats)   RK4
   control_<set>(q, dq, H0, H1, alpha, alpha_v, alpha_u, theta_limits, gains)
                                               -> (tau, dtau, y, dy, A, b0, b1, Gamma0, Gamma1)
-                                                 virtual constraints + HZD controller (virtual_constraints.py)
+                                                 virtual constraints + HZD controller (control/virtual_constraints.py)
   affine_<set>(q, dq, u0, U1) -> (lambda0, Lambda, r, dr, ddr0, Ddr)
                                               contact forces and critical-point accelerations, affine in
-                                                 z = (v, F) with u = u0 + U1 F + v (cbf.py; safety QP)
-  ecbf_rows(r, dr, ddr0, Ddr, obstacle, params) -> (h, dh, A, b)   one obstacle, all critical points (cbf.py)
+                                                 z = (v, F) with u = u0 + U1 F + v (control/cbf.py; safety QP)
+  ecbf_rows(r, dr, ddr0, Ddr, obstacle, params) -> (h, dh, A, b)   one obstacle, all critical points (control/cbf.py)
   feet_kinematics(q, dq) -> (p, v)               feet positions / velocities (3 x #feet)
   leash_point(q, dq) -> (p, v)                   the leash frame's position / velocity (models with a [leash])
 """

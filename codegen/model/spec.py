@@ -22,9 +22,9 @@ A spec is a small TOML file (`codegen/robots/<name>.toml`).  Schema (all keys op
     [gait]
     cycle = [["FL", "FR", "HL", "HR"], ["FL", "HL", "HR"], ...]   # the directed cycle of contact sets
     liftoff = "force"                  # liftoff guard: "force" (normal force reaches 0) or "phase"
-    [safety]                           # control barrier functions (codegen/cbf.py)
+    [safety]                           # control barrier functions (codegen/control/cbf.py)
     critical_points = ["FL_hip", ...]  # named frames kept away from obstacles (their xy position)
-    [control]                          # virtual-constraint controllers (codegen/virtual_constraints.py)
+    [control]                          # virtual-constraint controllers (codegen/control/virtual_constraints.py)
     bezier_degree = 6                  # degree M of the Bezier polynomials
     holonomic_outputs = { FL_HR = 10 } # rows of H0 per contact set (default: functions.output_counts)
     velocity_output = { R = false }    # phase-rate output per contact set (default: if the free DOF fit in m)
