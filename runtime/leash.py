@@ -1,7 +1,7 @@
 """The leash at run time: its measured coordinates (r, theta, z, dr, dtheta) and the leash
 baseline controller F_b (paper section "Leash Baseline Controller", Assumption 3).
 
-The equations are in codegen/leash.py and run as the generated `leash` library; each agent's
+The equations are in codegen/control/leash.py and run as the generated `leash` library; each agent's
 leash point (position, velocity) comes from its model's generated `leash_point(q, dq)`.  F is
 the force on the hand (`hand` agent); the head (`head` agent) feels -F through its generated
 dynamics (eq. coupled_dyn), so one F goes to both plants and both HZD controllers.

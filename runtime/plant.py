@@ -1,6 +1,6 @@
 """One agent's plant: a generated model plus its hybrid graph (the Drake-style "plant").
 
-The plant owns private compiled step functions (RK4 in C, `codegen/functions.py: rk4_step`),
+The plant owns private compiled step functions (RK4 in C, `codegen/library/functions.py: rk4_step`),
 the guard values of every edge, and the resets (rigid impact / identity).  It holds no state:
 the simulator passes `x = (q, dq)` in and gets views of the step outputs back.
 """

@@ -84,7 +84,7 @@ class ReturnMap:
         self.domain = section_edge.target
         self.stance = [plant.foot_index[f] for f in plant.graph.domains[self.domain].contacts]
         self.evaluations = 0
-        self.progress = None  # a codegen.progress.Progress counting return maps, or None
+        self.progress = None  # a common.progress.Progress counting return maps, or None
 
     def __call__(self, x0: np.ndarray) -> tuple[np.ndarray, float]:
         name = self.plant.name

@@ -16,7 +16,7 @@ e = u^d - Gamma^d(x^d, F) = S z - Gamma0^d, and the cost is
                                  their Bezier paths (DESIGN section 7: with M = I the
                                  minimum-norm change drives the swing legs and the trot breaks).
 
-Constraints (all affine in z, generated: codegen/cbf.py), each optional:
+Constraints (all affine in z, generated: codegen/control/cbf.py), each optional:
   * ECBF rows of every (obstacle, critical point): the dog's hips in z; the human's hips in F
     alone, with u^h = Gamma0^h + Gamma1^h F substituted (the person's torques are never modified);
   * contact feasibility: the dog's stance feet (f_z >= f_min, |f_x|, |f_y| <= mu / sqrt 2 f_z:
@@ -77,7 +77,7 @@ class SafetyParams:
         return d
 
     def obstacle_array(self) -> np.ndarray:
-        """K x 7 (x, y, radius, vx, vy, ax, ay) of codegen/cbf.py: OBSTACLE."""
+        """K x 7 (x, y, radius, vx, vy, ax, ay) of codegen/control/cbf.py: OBSTACLE."""
         ob = np.zeros((len(self.obstacles), 7))
         for i, o in enumerate(self.obstacles):
             ob[i, :len(o)] = o

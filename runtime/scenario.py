@@ -35,7 +35,7 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
                                    # default selection of runtime/outputs.py), "default", or a JSON path
     saturate = true                # hzd: clip to the URDF effort limits (counted in the summary)
 
-    [leash]                        # the actuated leash between two agents (runtime/leash.py, codegen/leash.py)
+    [leash]                        # the actuated leash between two agents (runtime/leash.py, codegen/control/leash.py)
     enabled = true                 # false: no leash (F = 0); the table's presence enables it
     head = "dog"                   # agent whose leash point is the head (feels -F); its model needs a leash frame
     hand = "human"                 # agent whose leash point is the hand (feels +F)
