@@ -31,13 +31,14 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from common.progress import Progress  # noqa: E402
+
+from ..control.virtual_constraints import PHASE_DEFINITION  # noqa: E402
 from .collocation import Collocation, CollocationSettings, hybrid_cycle  # noqa: E402
-from .gait_guess import kinematic_guess  # noqa: E402
-from .gait_io import FORMAT, GAITS_DIR, REPO, read_gait, source_info, warm_start_blocks, write_gait  # noqa: E402
-from .gait_model import GaitModel, load_gait_model  # noqa: E402
-from .virtual_constraints import PHASE_DEFINITION  # noqa: E402
-from .gait_result import expand_cycle, fit_domain  # noqa: E402
-from .progress import Progress  # noqa: E402
+from .guess import kinematic_guess  # noqa: E402
+from .io import FORMAT, GAITS_DIR, REPO, read_gait, source_info, warm_start_blocks, write_gait  # noqa: E402
+from .model import GaitModel, load_gait_model  # noqa: E402
+from .result import expand_cycle, fit_domain  # noqa: E402
 
 MAX_VIOLATION = 1e-6  # largest accepted constraint violation of a stored gait (physical units)
 
@@ -77,7 +78,7 @@ GAITS = {
         notes=[
             "Nominal standing pose (initial guess only): body frame 0.45 m above the ground, each foot "
             "under its hip-pitch joint (x = +-0.325 m, y = +-0.2255 m in the body frame), found by IK "
-            "(codegen/gait_guess.py solve_feet_ik): (roll, pitch, knee) = (0, 0.854, 1.645) rad per leg, "
+            "(codegen/gaits/guess.py solve_feet_ik): (roll, pitch, knee) = (0, 0.854, 1.645) rad per leg, "
             "~10 N m static knee torque per leg; a body height in the middle of the leg's range "
             "(0.35 m: knee 1.12 rad, 0.48 m: knee 1.84 rad).",
             "Body height bounded to [0.35, 0.48] m: without the upper bound the torque optimum rises to "
@@ -230,7 +231,7 @@ def gait_data(cfg: GaitConfig, model: GaitModel, col: Collocation, w: np.ndarray
             "linear_controls": s.linear_controls, "linear_forces": s.linear_forces,
             "continuation": cfg.continuation if not warm else [],
             "cost": "(1/T) int |u|^2 dt / u_ref^2 + w_acc (1/T) int |ddq_joints|^2 dt / a_ref^2 + w_odd (knot/mid-point force oscillation)",
-            "initial_guess": "stored gait (warm start)" if warm else "kinematic IK sketch (codegen/gait_guess.py)",
+            "initial_guess": "stored gait (warm start)" if warm else "kinematic IK sketch (codegen/gaits/guess.py)",
             "notes": cfg.notes},
         "solver": {"name": "ipopt (casadi " + __import__("casadi").__version__ + ", MUMPS, exact Hessian)",
                    "status": res.status, "success": res.success, "iterations": res.iterations,
@@ -247,7 +248,7 @@ def gait_data(cfg: GaitConfig, model: GaitModel, col: Collocation, w: np.ndarray
 
 # ---------------------------------------------------------------------------- one gait
 def run_gait(cfg: GaitConfig, args, common: dict) -> bool:
-    from .gait_plot import plot_gait
+    from .plot import plot_gait
 
     out: Path = args.out
     path = out / f"{cfg.name}.json"
