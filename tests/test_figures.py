@@ -59,8 +59,9 @@ def test_run_figures_are_written_with_the_runs_numbers(short_runs, tmp_path):
     assert n4a["qp"]["max_abs_deg"] == pytest.approx(np.degrees(np.max(np.abs(yaw))))
 
 
-def test_a_missing_scenario_run_or_poincare_output_is_skipped_with_the_reason(tmp_path, capsys):
-    with pytest.raises(FigureSkipped, match="scenario 'dense' is not available"):
+def test_a_missing_scenario_run_or_poincare_output_is_skipped_with_the_reason(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(figures.RUNS, "dense", figures.RunSpec("dense", "no_such_scenario"))
+    with pytest.raises(FigureSkipped, match="scenario 'no_such_scenario' is not available"):
         figures.scenario_hash(figures.RUNS["dense"])
     with pytest.raises(FigureSkipped, match="has no results"):
         Runs(tmp_path, {}).get("leashed")
@@ -68,7 +69,7 @@ def test_a_missing_scenario_run_or_poincare_output_is_skipped_with_the_reason(tm
     assert main(["--only", "4c,multipliers", "--out", str(out), "--runs", str(tmp_path / "runs"),
                  "--poincare-json", str(tmp_path / "absent.json"), "--quiet"]) == 0
     res = json.loads((out / "figures.json").read_text())
-    assert res["4c"]["status"] == "skipped" and "dense" in res["4c"]["reason"]
+    assert res["4c"]["status"] == "skipped" and "no_such_scenario" in res["4c"]["reason"]
     assert res["multipliers"]["status"] == "skipped" and "Poincare JSON" in res["multipliers"]["reason"]
     table = (out / "README.md").read_text()
     assert "| 4c |" in table and "skipped:" in table

@@ -175,7 +175,9 @@ def test_schema_covers_every_dataclass_field():
     assert set(AGENT_SCHEMA.fields) == {f.name for f in fields(AgentSpec)}
     assert set(CONTROLLER_SCHEMA.fields) == {f.name for f in fields(ControllerSpec)}
     assert set(OPTIONS_SCHEMA.fields) == {f.name for f in fields(SimOptions)} - {"control_period", "fall_height"}
-    assert set(LEASH_SCHEMA.fields) == {f.name for f in fields(LeashParams)} | {"enabled"}
+    from runtime.scenario import SYNC_KEYS
+
+    assert set(LEASH_SCHEMA.fields) == {f.name for f in fields(LeashParams)} | {"enabled"} | set(SYNC_KEYS)
     assert set(SAFETY_SCHEMA.fields) == ({f.name for f in fields(SafetyParams)} - {"lam"}) | {"lambda"}
     assert set(SAFETY_SCHEMA.fields["weights"].fields) == set(DEFAULT_WEIGHTS)
     assert set(SAFETY_SCHEMA.fields["heading"].fields) == {f.name for f in fields(HeadingParams)}
