@@ -108,26 +108,44 @@ class LinkPoses:
 # ---------------------------------------------------------------------------------- run data
 @dataclass
 class Obstacle:
-    x: float
+    x: float  # centre at t = 0
     y: float
     radius: float
     safety_radius: float
+    track: object = None  # runtime/obstacles.py ObstacleTrack of a moving obstacle (None: fixed)
+    index: int = 0  # its row in the track
+
+    @property
+    def moves(self) -> bool:
+        return self.track is not None
+
+    def at(self, t: float) -> tuple[float, float]:
+        """Centre at time t."""
+        if self.track is None:
+            return self.x, self.y
+        c = self.track.at(float(t))[self.index]
+        return float(c[0]), float(c[1])
 
 
 def obstacles(summary: dict) -> list[Obstacle]:
     """Obstacles of a run: summary["scenario"]["safety"]["obstacles"] = [[x, y], [x, y, radius] or
-    [x, y, radius, vx, vy, ...], ...] (radius 0 when absent; drawn where listed) with the margin
-    ["safety"]["h_min"] (safety radius = radius + h_min); none when "scenario" is just a name."""
+    [x, y, radius, vx, vy], ...] (radius 0 when absent; [.., vx, vy] moves at constant velocity
+    from (x, y) at t = 0) and ["safety"]["moving"] = [{path: [[t, x, y], ...], radius, blend}, ...]
+    (runtime/obstacles.py; absent in older summaries), with the margin ["safety"]["h_min"]
+    (safety radius = radius + h_min); none when "scenario" is just a name."""
+    from .obstacles import track_from_summary
+
     sc = summary.get("scenario")
     safety = sc.get("safety") if isinstance(sc, dict) else None
     if not isinstance(safety, dict):
         return []
     h_min = float(safety.get("h_min", 0.0))
+    track = track_from_summary(safety)
     out = []
-    for ob in safety.get("obstacles", []):
-        x, y = float(ob[0]), float(ob[1])
-        r = float(ob[2]) if len(ob) > 2 else 0.0
-        out.append(Obstacle(x, y, r, r + h_min))
+    for i, ob in enumerate(track.at(0.0).copy()):
+        fixed = i < track.n_fixed and not np.any(ob[3:5])
+        out.append(Obstacle(float(ob[0]), float(ob[1]), float(ob[2]), float(ob[2]) + h_min,
+                            None if fixed else track, i))
     return out
 
 
@@ -404,7 +422,8 @@ def build_scene(log: SimulationLog, summary: dict, fps: float = DEFAULT_FPS):
         com[n] = np.array([models[n].center_of_mass(a.q[k]) for k in idx])
 
     _set_camera(vis, com)
-    _set_ground(vis, np.vstack([c[:, :2] for c in com.values()] + [np.array([[o.x, o.y] for o in obs]).reshape(-1, 2)]))
+    _set_ground(vis, np.vstack([c[:, :2] for c in com.values()]
+                               + [np.array([o.at(tt) for o in obs for tt in (times[0], times[-1])]).reshape(-1, 2)]))
     _set_obstacles(vis, obs)
     for c, (n, shp) in enumerate(shapes.items()):
         for link, items in shp.items():
@@ -436,6 +455,11 @@ def build_scene(log: SimulationLog, summary: dict, fps: float = DEFAULT_FPS):
             frame["leash"].set_transform(_pose(_rotation_y_to(d), (ends[0][f] + ends[1][f]) / 2))
             frame["leash"].set_property("scale", "vector3", [1.0, max(float(np.linalg.norm(d)), 1e-6), 1.0])
             frame["leash/<object>"].set_property("material.color", "color", [float(v) for v in colours[f]])
+        for i, o in enumerate(obs):
+            if o.moves:
+                T = _pose(np.eye(3), [*o.at(times[f]), OBSTACLE_HEIGHT / 2]) @ _rot_x(np.pi / 2)
+                frame[f"obstacles/{i}/safety"].set_transform(T)
+                frame[f"obstacles/{i}/core"].set_transform(T)
     vis.set_animation(anim, play=True, repetitions=float("inf"))
     return vis
 

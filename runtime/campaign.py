@@ -50,7 +50,7 @@ from . import variations as V
 from .campaign_report import plot, summarize
 from .campaign_rows import (CATEGORIES, COLUMNS, FALLS, NAMES, VOLATILE, CampaignError, RowWriter, categorize,
                             format_row, keep_files, read_rows, write_rows)
-from .campaign_run import _base_row, build_run, execute
+from .campaign_run import _base_row, apply_options, build_run, execute
 
 __all__ = ["main", "run_campaign", "parser", "execute", "build_run", "categorize", "summarize", "plot", "read_rows",
            "write_rows", "format_row", "RowWriter", "keep_files", "CampaignError", "COLUMNS", "NAMES", "CATEGORIES",
@@ -80,6 +80,9 @@ def parser() -> argparse.ArgumentParser:
                                         "LocalCluster; its workers need this repository installed and `make codegen`")
     ap.add_argument("--duration", type=float, help="seconds per run (default: the scenario's)")
     ap.add_argument("--no-qp", dest="qp", action="store_false", help="baseline controllers only (obstacles monitored)")
+    ap.add_argument("--leash", choices=("scenario", "rigid", "cable"), default="scenario",
+                    help="leash kind of every run: the scenario's own (default), the rigid actuated leash, or a cable "
+                         "that only pulls ([leash] kind)")
     ap.add_argument("--resume", action="store_true", help="continue the campaign in --out with its stored options")
     ap.add_argument("--keep", choices=("failing", "all", "none"), default="failing",
                     help="which runs keep DIR/runs/run_NNNNN (log.npz + summary.json; ~0.8 MB per simulated second): "
@@ -160,6 +163,7 @@ def _start(config: dict) -> tuple[V.Start, object]:
     v = V.Variations.from_dict(config["variations"])
     try:
         sc = load_scenario(config["scenario"])
+        apply_options(sc, config)
         sc.duration = float(config["duration"])
         built = build(sc)
     except (ScenarioError, MissingModel, ValueError) as exc:
@@ -274,12 +278,13 @@ def _config(args, stored: dict | None) -> dict:
             raise CampaignError(f"--resume: {args.out} holds no campaign (no campaign.json)")
         return stored
     cfg = {"format": 1, "scenario": args.scenario, "seed": int(args.seed), "qp": bool(args.qp),
-           "keep": args.keep, "variations": _variations(args).as_dict()}
+           "keep": args.keep, "leash": getattr(args, "leash", "scenario"), "variations": _variations(args).as_dict()}
     from .scenario import ScenarioError, load_scenario
 
     try:
         sc = load_scenario(args.scenario)
-    except ScenarioError as exc:
+        apply_options(sc, cfg)
+    except (ScenarioError, ValueError) as exc:
         raise CampaignError(str(exc)) from None
     duration = sc.duration if args.duration is None else args.duration
     if not math.isfinite(duration) or duration <= 0:
@@ -290,7 +295,7 @@ def _config(args, stored: dict | None) -> dict:
 
 
 def _same(a: dict, b: dict) -> list[str]:
-    keys = ("scenario", "seed", "qp", "keep", "duration", "variations", "scenario_resolved")
+    keys = ("scenario", "seed", "qp", "keep", "leash", "duration", "variations", "scenario_resolved")
     return [k for k in keys if json.dumps(a.get(k), sort_keys=True) != json.dumps(b.get(k), sort_keys=True)]
 
 
@@ -313,6 +318,7 @@ def run_campaign(args) -> int:
                                 f"with --resume --out {out}, or choose another --out")
     if stored is not None and args.resume:
         now = _config(argparse.Namespace(**{**vars(args), "resume": False, "scenario": stored["scenario"],
+                                            "leash": stored.get("leash", "scenario"),
                                             "duration": stored["duration"]}), None)["scenario_resolved"]
         if json.dumps(now, sort_keys=True) != json.dumps(stored.get("scenario_resolved"), sort_keys=True):
             raise CampaignError(f"scenario '{stored['scenario']}' changed since {out} was started (its resolved "
@@ -345,7 +351,8 @@ def run_campaign(args) -> int:
     v = V.Variations.from_dict(config["variations"])
     h_min = sc.safety.h_min if sc.safety is not None else None
     title = (f"{config['scenario']}: {len(rows) + len(todo)} runs of {config['duration']:g} s, seed {config['seed']}"
-             + ("" if config["qp"] else ", no QP"))
+             + ("" if config["qp"] else ", no QP")
+             + (f", {config['leash']} leash" if config.get("leash", "scenario") != "scenario" else ""))
     if not args.quiet:
         print(f"campaign: {out}: {len(done & set(range(requested)))} of {requested} runs done, {len(todo)} to run "
               f"({config['scenario']}, {config['duration']:g} s each, seed {config['seed']}"

@@ -54,7 +54,7 @@ def summarize(rows: list[dict], config: dict, requested: int) -> dict:
     falls = sum(r["fall"] for r in rows)
     agents = sorted({r["fall_agent"] for r in rows if r["fall"] and r["fall_agent"]})
     return {
-        "runs": n, "requested": requested, "complete": n >= requested,
+        "runs": n, "requested": requested, "complete": n >= requested, "leash": config.get("leash", "scenario"),
         "ok": sum(r["category"] == "ok" and not r["collision"] for r in rows),
         "collisions": coll, "falls": falls, "crashes": cat["crash"], "qp_infeasible": sum(bool(r["qp_infeasible"])
                                                                                           for r in rows),

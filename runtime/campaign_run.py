@@ -51,6 +51,16 @@ def _base_row(task: dict) -> dict:
     return row
 
 
+def apply_options(sc, cfg: dict) -> None:
+    """The campaign-wide scenario options: `leash` ("rigid" / "cable": the leash kind; absent or
+    "scenario": the scenario's own)."""
+    kind = cfg.get("leash", "scenario")
+    if kind not in (None, "scenario"):
+        if sc.leash is None:
+            raise ValueError(f"scenario '{sc.name}' has no [leash]: --leash {kind} needs one")
+        sc.leash.kind = kind
+
+
 def build_run(task: dict):
     """(built, installed) for a task: the scenario with the run's variations applied."""
     from .scenario import build, load_scenario
@@ -58,6 +68,7 @@ def build_run(task: dict):
     cfg = task["config"]
     v = V.Variations.from_dict(cfg["variations"])
     sc = load_scenario(cfg["scenario"])
+    apply_options(sc, cfg)
     sc.duration = float(cfg["duration"])
     if not cfg["qp"] and sc.safety is not None:
         sc.safety.qp = False
@@ -89,6 +100,7 @@ def _execute(task: dict) -> tuple[dict, dict]:
     res = log.results
     S, Q, L = res.get("safety") or {}, res.get("qp") or {}, res.get("leash") or {}
     md = S.get("min_distance")
+    row.update(leash_kind=sc.leash.kind if sc.leash is not None else "")
     row.update(status=log.status, category=cat, fall=cat in FALLS, fall_agent=agent if cat in FALLS else "",
                reason=log.reason, sim_time=float(log.t[-1]) if len(log.t) else 0.0,
                min_distance=md if md is not None and math.isfinite(md) else None,

@@ -1,6 +1,6 @@
 """The reference heading psi_ref(t) of the leashed pair: a control barrier function on the pair's
 planar kinematics that steers the dog's yaw output and the leash angle around obstacles
-(the output-space modification of issue 10; psi_ref(t) of issue 13).
+(the output-space modification of issue 10; psi_ref(t), moving obstacles and routes of issue 13).
 
 Why a heading layer: on this model a torque-level ECBF-QP alone cannot make the trot go
 around an obstacle (README "Safety"): the virtual constraints pull every output back to its
@@ -11,28 +11,48 @@ is measured from psi_ref) lets the unchanged controllers do the walking: the dog
 psi_ref, the leash pulls the person in behind it.
 
 Model (unicycle, measured speed v of the dog's base, heading psi = psi_ref, decision omega =
-dpsi/dt).  An obstacle (r_o, radius R_o) is seen in the heading frame of a point p: along
-a = (r_o - p).e, lateral l = (r_o - p).e_perp.  Passing it at |l| >= R (R = R_o + h_min + rho
-+ margin, rho the largest lateral offset of the agent's critical points from its base) is safe, so while it
-is ahead (-a_min < a < D, the look-ahead distance) the barrier is the collision cone
+dpsi/dt).  A point P of the pair (the dog's base p, or the person's in-track point p - L e, L
+the dog-to-person distance) moves with v e (the person's point also with -L omega e_perp); an
+obstacle at r_o moves with v_o, a_o (runtime/obstacles.py).  In the obstacle's frame P moves
+with the relative velocity w = v e - v_o, so with d = r_o - P, w^ = w / |w|, the obstacle's
+distance ahead along the relative motion a = d . w^ and the signed miss distance
+l = w^ x d (the closest approach if nothing changes: the collision cone), passing is safe when
+|l| >= R (R = R_o + h_min + rho + margin, rho the largest offset of the agent's critical points
+from its base across the relative motion, max_i |w^ x o_i|: for a fixed obstacle their lateral
+offset in the heading frame; a pedestrian crossing from the side meets the front hips first).  While the obstacle is ahead (-a_min < a, a / |w| < lookahead / v) the
+barrier is
 
-    h = l^2 - R^2,     dh/dt = 2 l dl/dt,     dl/dt = -a omega        (the dog's base p)
-                                              dl/dt = (L - a) omega   (the person's in-track point
-                                                                      p - L e, L the dog-to-person distance)
-    dh/dt >= -k v / max(a, a_min) h                                    (a CBF of relative degree 1)
+    h = l^2 - R^2,   dh/dt = 2 l dl/dt,   dl/dt = c1 omega + c0,
+    c1 = (-v (d . e) + L (w . e)) / |w| - l v (w^ . e_perp) / |w|,
+    c0 = (-(a_o x d) + l (w^ . a_o)) / |w|                          (from dd/dt = -w + L omega e_perp,
+                                                                   dw/dt = v omega e_perp - a_o)
+    dh/dt >= -k |w| / max(a, a_min) h                                (a CBF of relative degree 1)
 
-(the urgency k v / a grows as the time to reach the obstacle shrinks).  Each row is a bound on
-omega, so the QP  min (omega - omega_nom)^2  s.t. the rows and |omega| <= omega_max  is solved
-exactly by clipping omega_nom to the feasible interval (when the rows conflict, the omega that
-violates the worst row least; an obstacle dead ahead, l = 0, is passed on the side of the
-reference line).  omega_nom steers back to the line y = y_ref: psi_goal = -atan(k_y (y - y_ref)),
-omega_nom = k_psi (psi_goal - psi).
+(the urgency k |w| / a grows as the time to reach the obstacle shrinks).  A fixed obstacle gives
+w = v e, l = d . e_perp, c1 = -a (the dog) or L - a (the person), c0 = 0: the rows of issue 10.
+Each row is a bound on omega, so the QP  min (omega - omega_nom)^2  s.t. the rows and the
+bounds is solved exactly by clipping omega_nom to the feasible interval (when the rows
+conflict, the omega that violates the worst row least; an obstacle dead ahead, l = 0, is passed
+on the side of the route).
+
+Nominal steering and bounds, relative to the route (runtime/route.py; default: the line
+y = y_ref, heading 0): at the route point nearest to p, with its heading psi_r, curvature kappa
+and the signed lateral offset e of p,
+
+    psi_goal = psi_r - atan(k_y e),   omega_nom = v kappa + k_psi (psi_goal - psi),
+    |psi - psi_r| <= psi_max,  |omega - v kappa| <= omega_max
+
+(the route's own turn rate v kappa is fed forward; the bounds measured for the pair hold
+around it).  With `[safety] qp = false` the layer still steers along a route (nominal only,
+no rows), so the comparison without the safety layer walks the same route.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
+
+from .route import Route
 
 
 @dataclass
@@ -41,69 +61,104 @@ class HeadingParams:
 
     enabled: bool = True
     margin: float = 0.1  # m added to h_min (the torque-level rows keep h_min; this keeps them inactive)
-    k: float = 1.0  # CBF urgency (dimensionless: dh/dt >= -k v / a h)
-    lookahead: float = 5.0  # m, obstacles farther ahead than this are not steered for yet
-    a_min: float = 0.5  # m, obstacles are kept until this far behind; the urgency is capped at k v / a_min
-    omega_max: float = 0.1  # rad/s, bound on the heading rate
-    psi_max: float = 0.1  # rad, bound on |psi_ref - 0|: the leashed pair follows heading waves of 0.1 rad
+    k: float = 1.0  # CBF urgency (dimensionless: dh/dt >= -k |w| / a h)
+    lookahead: float = 5.0  # m at the dog's speed (a time lookahead / v): obstacles farther ahead are not steered for yet
+    a_min: float = 0.5  # m, obstacles are kept until this far behind; the urgency is capped at k |w| / a_min
+    omega_max: float = 0.1  # rad/s, bound on the heading rate (around the route's own turn rate)
+    psi_max: float = 0.1  # rad, bound on |psi_ref - psi_route|: the leashed pair follows heading waves of 0.1 rad
     #                       (8 s period) and the person trips at 0.2 rad (measured: README "Safety")
     k_psi: float = 1.0  # 1/s, heading gain of the nominal steering
-    k_y: float = 0.5  # 1/m, return-to-line gain
-    y_ref: float = 0.0  # m, the line the pair walks along when no obstacle is near
+    k_y: float = 0.5  # 1/m, return-to-route gain
+    y_ref: float = 0.0  # m, the line the pair walks along when no obstacle is near (no route)
     person_rows: bool = True
+    route: list = field(default_factory=list)  # [[x, y], ...] waypoints (m); empty: the line y = y_ref
+    turn_radius: float = 10.0  # m, the route's corners are arcs of this radius (turn rate v / turn_radius)
 
     def as_dict(self) -> dict:
         return asdict(self)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
 class HeadingCBF:
     """psi_ref(t) by the CBF of the module docstring (one call per control tick)."""
 
-    def __init__(self, params: HeadingParams, obstacles: np.ndarray, h_min: float, rho_dog: float,
-                 rho_person: float) -> None:
+    def __init__(self, params: HeadingParams, obstacles: np.ndarray, h_min: float, rho_dog,
+                 rho_person, rows: bool = True) -> None:
+        """rho_dog, rho_person: the critical points' offsets from the agent's base in its heading
+        frame ((k, 2) arrays), or a number (their largest lateral offset)."""
         self.p = params
         self.ob = np.asarray(obstacles, float).reshape(-1, 7)
-        self.R_d = self.ob[:, 2] + h_min + rho_dog + params.margin
-        self.R_h = self.ob[:, 2] + h_min + rho_person + params.margin
-        self.psi = 0.0
+        self.h_min = h_min
+        self.off_d, self.off_h = (np.array([[0.0, float(r)]]) if np.ndim(r) == 0 else np.asarray(r, float).reshape(-1, 2)
+                                  for r in (rho_dog, rho_person))
+        self.rows = rows  # False: nominal steering along the route only (no safety rows)
+        self.route = Route(params.route, params.turn_radius) if params.route else None
+        self.psi = self.route.psi[0] if self.route is not None else 0.0
         self.omega = 0.0
+        self.psi_route = self.psi
+        self.kappa = 0.0
         self.t = None
         self.active = 0  # 1 when a row changed omega at the last call
         self.conflicts = 0  # ticks whose rows had no common omega
 
-    def _rows(self, p: np.ndarray, e: np.ndarray, ep: np.ndarray, R: np.ndarray, v: float, L: float | None):
+    def _rows(self, p: np.ndarray, e: np.ndarray, ep: np.ndarray, R: np.ndarray, v: float, L: float | None,
+              ob: np.ndarray, side_sign: float, off: np.ndarray | None = None):
         """(c, b) with rows c omega >= b for the point p (L: None for the dog's base, else the
-        person's in-track point p = p_dog - L e)."""
+        person's in-track point p = p_dog - L e); R without rho, off the critical points' offsets."""
         P = self.p
-        d = self.ob[:, :2] - p
-        a, l = d @ e, d @ ep
-        near = (a > -P.a_min) & (a < P.lookahead) & (np.abs(l) < R + 1.0)
-        a, l, R = a[near], l[near], R[near]
-        # dead ahead: pass on the side of the reference line (l -> the sign that moves p toward it)
-        side = np.where(np.abs(l) < 1e-3, np.sign(p[1] - P.y_ref + 1e-9) * 1e-3, l)
+        d = ob[:, :2] - p
+        w = v * e - ob[:, 3:5]
+        nw = np.maximum(np.linalg.norm(w, axis=1), 1e-3)
+        wh = w / nw[:, None]
+        if off is not None:  # + rho: the points' largest offset across the relative motion
+            o = off @ np.array([e, ep])  # heading frame -> world
+            R = R + np.max(np.abs(wh[:, 0:1] * o[None, :, 1] - wh[:, 1:2] * o[None, :, 0]), axis=1)
+        a = np.einsum("ij,ij->i", d, wh)
+        l = _cross(wh, d)
+        near = (a > -P.a_min) & (a / nw < P.lookahead / v) & (np.abs(l) < R + 1.0)
+        d, w, nw, wh, a, l, R, ao = d[near], w[near], nw[near], wh[near], a[near], l[near], R[near], ob[near, 5:7]
+        # dead ahead: pass on the side of the route (l -> the sign that moves p toward it)
+        side = np.where(np.abs(l) < 1e-3, side_sign * 1e-3, l)
         h = side ** 2 - R ** 2
-        rate = -a if L is None else (L - a)  # dl/dt per unit omega
-        c = 2 * side * rate
-        b = -P.k * v / np.maximum(a, P.a_min) * h
-        return c, b
+        Lv = 0.0 if L is None else L
+        c1 = (-v * (d @ e) + Lv * (w @ e)) / nw - side * v * (wh @ ep) / nw
+        c0 = (-_cross(ao, d) + side * np.einsum("ij,ij->i", wh, ao)) / nw
+        b = -P.k * nw / np.maximum(a, P.a_min) * h - 2 * side * c0
+        return 2 * side * c1, b
 
-    def __call__(self, t: float, p: np.ndarray, v_xy: np.ndarray, p_person: np.ndarray | None) -> float:
-        """Advance psi to time t with the omega of the last call, then choose the next omega."""
+    def __call__(self, t: float, p: np.ndarray, v_xy: np.ndarray, p_person: np.ndarray | None,
+                 obstacles: np.ndarray | None = None) -> float:
+        """Advance psi to time t with the omega of the last call, then choose the next omega
+        (obstacles: the (K, 7) array at t, runtime/obstacles.py; default: those given at construction)."""
         if self.t is not None:
             self.psi += self.omega * (t - self.t)
         self.t = t
         P = self.p
+        ob = self.ob if obstacles is None else obstacles
         e = np.array([np.cos(self.psi), np.sin(self.psi)])
         ep = np.array([-e[1], e[0]])
         v = max(float(v_xy @ e), 0.1)
-        lo = max(-P.omega_max, 2.0 * (-P.psi_max - self.psi))  # keep |psi| <= psi_max (rate 2 1/s toward it)
-        hi = min(P.omega_max, 2.0 * (P.psi_max - self.psi))
+        if self.route is not None:
+            _, psi_r, kappa, lat = self.route.project(np.asarray(p, float))
+        else:
+            psi_r, kappa, lat = 0.0, 0.0, float(p[1] - P.y_ref)
+        self.psi_route, self.kappa = psi_r, kappa
+        w_r = v * kappa  # the route's own turn rate
+        b_lo = max(w_r - P.omega_max, 2.0 * (psi_r - P.psi_max - self.psi))  # |psi - psi_r| <= psi_max (rate 2 1/s)
+        b_hi = min(w_r + P.omega_max, 2.0 * (psi_r + P.psi_max - self.psi))
+        b_hi = max(b_hi, b_lo)
+        lo, hi = b_lo, b_hi
         rows = []
-        if len(self.ob):
-            rows.append(self._rows(p, e, ep, self.R_d, v, None))
+        side = float(np.sign(lat + 1e-9))
+        if self.rows and len(ob):
+            R0 = ob[:, 2] + self.h_min + P.margin
+            rows.append(self._rows(p, e, ep, R0, v, None, ob, side, self.off_d))
             if P.person_rows and p_person is not None:
                 L = float(np.linalg.norm(p - p_person))
-                rows.append(self._rows(p - L * e, e, ep, self.R_h, v, L))
+                rows.append(self._rows(p - L * e, e, ep, R0, v, L, ob, side, self.off_h))
         worst = []
         for c, b in rows:
             for ci, bi in zip(c, b):
@@ -114,16 +169,14 @@ class HeadingCBF:
                     lo = max(lo, bi / ci)
                 else:
                     hi = min(hi, bi / ci)
-        psi_goal = -np.arctan(P.k_y * (p[1] - P.y_ref))
-        nom = float(np.clip(P.k_psi * (np.clip(psi_goal, -P.psi_max, P.psi_max) - self.psi), -P.omega_max,
-                            P.omega_max))
+        psi_goal = psi_r - np.arctan(P.k_y * lat)
+        nom = w_r + P.k_psi * (np.clip(psi_goal, psi_r - P.psi_max, psi_r + P.psi_max) - self.psi)
+        nom = float(np.clip(nom, b_lo, b_hi))
         if lo <= hi:
             w = float(np.clip(nom, lo, hi))
         else:  # no omega satisfies every row: the one with the smallest worst violation (within the bounds)
             self.conflicts += 1
-            b_lo = max(-P.omega_max, 2.0 * (-P.psi_max - self.psi))
-            b_hi = min(P.omega_max, 2.0 * (P.psi_max - self.psi))
-            cand = np.linspace(b_lo, max(b_lo, b_hi), 81)
+            cand = np.linspace(b_lo, b_hi, 81)
             w = float(cand[np.argmin(np.max([np.maximum(bi - ci * cand, 0.0) for ci, bi in worst], axis=0))])
         self.active = int(w != nom)
         self.omega = w

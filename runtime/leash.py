@@ -34,6 +34,14 @@ class LeashParams:
     F_max: float = 20.0  # N, |F| < F_max (smooth saturation): a firm tug at the hand
     kappa_scale: float = 1.0  # s in kappa = s (k_r, c_r, k_theta, c_theta); 0 gives F_b = 0 (Assumption 3)
     psi_ref: float = 0.0  # rad, reference heading theta is measured from (0 = +x, the direction of travel)
+    follow_gain: float = 0.0  # rad/N, the person steps into a sideways pull (runtime/follow.py); 0: off
+    follow_tau: float = 0.3  # s, its time constant
+    kind: str = "rigid"  # "rigid": actuated (F_r, F_theta), pushes and pulls; "cable": F = T e_r, 0 <= T (pulls only,
+    #                      zero when slack: r <= r_max), one actuator (codegen/control/leash.py: cable_baseline)
+
+    @property
+    def n_actuators(self) -> int:
+        return 1 if self.kind == "cable" else 2
 
     @property
     def kappa(self) -> np.ndarray:
@@ -49,7 +57,7 @@ class LeashParams:
 
 class Leash:
     """Leash measurement and F_b on pre-allocated generated-function buffers (one tick: three
-    compiled calls, no allocation)."""
+    compiled calls, no allocation).  A cable leash (`kind = "cable"`) has F_b = T e_r, T >= 0."""
 
     def __init__(self, head_model, hand_model, params: LeashParams) -> None:
         import generated
@@ -68,7 +76,7 @@ class Leash:
         self._hand = hand_model.function("leash_point", private=True)
         lib = generated.load_library("leash")
         self._geo = lib.function("leash_coordinates", private=True)
-        self._base = lib.function("leash_baseline", private=True)
+        self._base = lib.function("leash_cable_baseline" if params.kind == "cable" else "leash_baseline", private=True)
         g = self._geo.inputs
         self._head_out, self._hand_out = self._head.outputs, self._hand.outputs
         # the geometry reads the two points straight from the leash_point output buffers
@@ -82,6 +90,10 @@ class Leash:
         self.E = self._geo.outputs[1]  # [e_r e_theta] (3 x 2)
         self.F_b = self._base.outputs[0]
         self.F_polar = self._base.outputs[1]
+        # the actuated directions and components (views): rigid [e_r e_theta], (F_r, F_theta); cable e_r, T
+        self.n_act = params.n_actuators
+        self.E_act = self.E[:, :self.n_act]
+        self.F_act = self.F_polar[:self.n_act]
 
     def measure(self, x_head: np.ndarray, x_hand: np.ndarray) -> np.ndarray:
         """(r, theta, z, dr, dtheta) from the two agents' states; also sets E."""

@@ -139,10 +139,15 @@ def plot_leash(log: SimulationLog, path: str | Path, band: tuple[float, float], 
     return _finish(fig, log, title, path, 100)
 
 
-def plot_safety(log: SimulationLog, path: str | Path, obstacles: list, h_min: float, title: str = "") -> Path:
+def plot_safety(log: SimulationLog, path: str | Path, obstacles, h_min: float, title: str = "") -> Path:
     """Paper Figs. 3c, 4a, 4b: COM and critical-point paths with every obstacle drawn as its
     safety circle (radius + h_min), the dog's yaw and roll, the smallest distance with h_min,
-    and the QP's activity."""
+    and the QP's activity.  `obstacles`: the [safety] obstacles list, or an ObstacleTrack
+    (runtime/obstacles.py): a moving obstacle is drawn along its path, with its safety circle
+    where it was at the run's closest approach and faint ones every 2 s."""
+    from .obstacles import ObstacleTrack
+
+    track = obstacles if isinstance(obstacles, ObstacleTrack) else ObstacleTrack(list(obstacles))
     fig = plt.figure(figsize=(13, 10))
     gs = fig.add_gridspec(3, 2, height_ratios=[1.3, 1, 1])
     ax0 = fig.add_subplot(gs[0, :])
@@ -151,10 +156,22 @@ def plot_safety(log: SimulationLog, path: str | Path, obstacles: list, h_min: fl
         ax0.plot(c[:, 0], c[:, 1], label=f"{n} COM")
     from matplotlib.patches import Ellipse
 
-    for i, o in enumerate(obstacles):
-        R = o[2] if len(o) > 2 else 0.0
-        ax0.add_patch(Ellipse((o[0], o[1]), 2 * (R + h_min), 2 * (R + h_min), color="r", alpha=0.15))
-        ax0.add_patch(Ellipse((o[0], o[1]), 2 * max(R, 0.02), 2 * max(R, 0.02), color="r"))
+    d_min = log.channels.get("safety/min_distance")
+    k_close = int(np.argmin(d_min)) if d_min is not None and len(d_min) else 0
+    ts = log.t[::100]
+    centres = track.positions(ts) if track.moves else track.at(0.0)[None, :, :2]
+    radii = track.at(0.0)[:, 2].copy()
+    here = track.at(float(log.t[k_close]))[:, :2].copy() if len(log.t) else centres[0]
+    for i in range(len(track)):
+        R = radii[i]
+        moving = track.moves and np.ptp(centres[:, i], axis=0).max() > 1e-9
+        if moving:
+            ax0.plot(centres[:, i, 0], centres[:, i, 1], color="r", lw=0.8, ls=":")
+            for c in centres[::20, i]:
+                ax0.add_patch(Ellipse(c, 2 * (R + h_min), 2 * (R + h_min), fill=False, ec="r", alpha=0.25, lw=0.5))
+        c = here[i] if moving else centres[0, i]
+        ax0.add_patch(Ellipse(c, 2 * (R + h_min), 2 * (R + h_min), color="r", alpha=0.15))
+        ax0.add_patch(Ellipse(c, 2 * max(R, 0.02), 2 * max(R, 0.02), color="r"))
     for n, a in log.agents.items():  # the critical points (hips): what must stay h_min away
         import generated
 
@@ -166,7 +183,7 @@ def plot_safety(log: SimulationLog, path: str | Path, obstacles: list, h_min: fl
                           for q in a.q[idx]])
             for j in range(P.shape[2]):
                 ax0.plot(P[:, 0, j], P[:, 1, j], lw=0.3, color="0.4")
-    ys = np.concatenate([c[:, 1] for _, c in com.values()] + [np.array([o[1] for o in obstacles])])
+    ys = np.concatenate([c[:, 1] for _, c in com.values()] + [here[:, 1]])
     ax0.set_ylim(ys.min() - 0.6, ys.max() + 0.6)
     ax0.set_xlabel("x (m)")
     ax0.set_ylabel("y (m, stretched)")
@@ -178,6 +195,8 @@ def plot_safety(log: SimulationLog, path: str | Path, obstacles: list, h_min: fl
     ax1.plot(t, np.degrees(dog.coordinate("yaw")), lw=0.8, label=f"{dog.name} yaw")
     if "safety/psi_ref" in log.channels:
         ax1.plot(t, np.degrees(log.channels["safety/psi_ref"]), lw=0.8, ls="--", label="psi_ref (heading layer)")
+    if "safety/psi_route" in log.channels:
+        ax1.plot(t, np.degrees(log.channels["safety/psi_route"]), lw=0.8, ls=":", label="route heading")
     ax1.set_ylabel("yaw (deg)")
     ax2 = fig.add_subplot(gs[1, 1])
     ax2.plot(t, np.degrees(dog.coordinate("roll")), lw=0.6, label=f"{dog.name} roll")

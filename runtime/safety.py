@@ -2,7 +2,8 @@
 PIQP's dense solver; the low level under the dog's HZD controller and the leash baseline.
 
 Decision z = (u^d, F_r, F_theta) (a dog alone: z = u^d); the leash force is F = E (F_r, F_theta)
-with E = [e_r e_theta] (F_z = 0).  With S = [I, -Gamma1^d E] the torque change is
+with E = [e_r e_theta] (F_z = 0).  A cable leash (issue 13 part 4) has one actuator: z = (u^d, T),
+F = T e_r, E = e_r, with the bound 0 <= T <= F_max (it can only pull) instead of the octagon.  With S = [I, -Gamma1^d E] the torque change is
 e = u^d - Gamma^d(x^d, F) = S z - Gamma0^d, and the cost is
 
     e^T M e + w_F |(F_r, F_theta) - F_b,polar|^2,
@@ -38,6 +39,7 @@ import numpy as np
 import piqp
 
 from .heading import HeadingCBF, HeadingParams
+from .obstacles import MovingObstacle, ObstacleTrack
 
 STATUS = ("shortcut", "solved", "slack", "baseline")  # logged per tick as qp/status = index
 DEFAULT_WEIGHTS = {"velocity": 1.0, "z": 100.0, "pitch": 100.0, "roll": 10.0, "yaw": 1.0, "x": 1.0, "y": 1.0,
@@ -51,6 +53,7 @@ class SafetyParams:
     qp: bool = True  # false: no QP, the baseline controllers act alone (obstacles are still monitored)
     formulation: str = "output"  # "output" | "paper" (module docstring)
     obstacles: list = field(default_factory=list)  # [[x, y], [x, y, radius], [x, y, radius, vx, vy]] (m, m/s)
+    moving: list = field(default_factory=list)  # [[safety.moving]] waypoint-path obstacles (runtime/obstacles.py)
     h_min: float = 0.25  # m, safety distance from a critical point to an obstacle's edge
     lam: float = 10.0  # 1/s, ECBF lambda of the controlled agent's rows (TOML key "lambda")
     omega: float = 10.0  # 1/s, ECBF omega
@@ -76,12 +79,14 @@ class SafetyParams:
         d["lambda"] = d.pop("lam")
         return d
 
+    def track(self) -> ObstacleTrack:
+        """Every obstacle as a function of time (runtime/obstacles.py)."""
+        return ObstacleTrack(self.obstacles, [m if isinstance(m, MovingObstacle) else MovingObstacle(**m)
+                                              for m in self.moving])
+
     def obstacle_array(self) -> np.ndarray:
-        """K x 7 (x, y, radius, vx, vy, ax, ay) of codegen/control/cbf.py: OBSTACLE."""
-        ob = np.zeros((len(self.obstacles), 7))
-        for i, o in enumerate(self.obstacles):
-            ob[i, :len(o)] = o
-        return ob
+        """K x 7 (x, y, radius, vx, vy, ax, ay) of codegen/control/cbf.py: OBSTACLE, at t = 0."""
+        return self.track().at(0.0).copy()
 
 
 class _Agent:
@@ -113,10 +118,11 @@ class SafetyQP:
         self.leash = leash
         self.dog = _Agent(controlled, plants[controlled], laws[controlled])
         self.human = _Agent(leashed, plants[leashed], laws[leashed]) if leashed else None
-        self.nF = 2 if leash is not None else 0
+        self.nF = leash.n_act if leash is not None else 0  # (F_r, F_theta), or the cable's tension T
         self.m = self.dog.m
         self.nz = self.m + self.nF
-        self.obstacles = params.obstacle_array()
+        self.track = params.track()  # the obstacles at time t: one evaluation per tick
+        self.obstacles = self.track.at(0.0).copy()
         if self.dog.ecbf is not None:
             self.dog.ecbf.inputs[5][...] = (params.h_min, params.lam, params.omega)
         if self.human is not None and self.human.ecbf is not None:
@@ -130,7 +136,9 @@ class SafetyQP:
         c8 = F_max * np.cos(np.pi / 8)
         self.x_l = np.concatenate([-lim, -c8 * np.ones(self.nF)])
         self.x_u = np.concatenate([lim, c8 * np.ones(self.nF)])
-        if self.nF:
+        if self.nF == 1:  # cable: 0 <= T <= F_max (it can only pull)
+            self.x_l[-1], self.x_u[-1] = 0.0, F_max
+        if self.nF == 2:
             D = np.zeros((4, self.nz))
             D[:, self.m:] = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]]) / np.sqrt(2)
             self._F_rows, self._F_lo = -D, -c8 * np.ones(4)  # -D z >= -c8
@@ -156,12 +164,16 @@ class SafetyQP:
         self.closest = {"distance": np.inf}
         self.profile = None  # set to {} to accumulate the time per part of the tick (make bench)
         self.heading = None
-        if params.qp and params.heading.enabled and len(self.obstacles):
+        if params.heading.enabled and ((params.qp and len(self.track)) or params.heading.route):
             self.heading = HeadingCBF(params.heading, self.obstacles, params.h_min, self._rho(self.dog),
-                                      self._rho(self.human) if self.human is not None else 0.0)
+                                      self._rho(self.human) if self.human is not None else np.zeros((1, 2)),
+                                      rows=params.qp)
             self.channels["safety/psi_ref"] = 1
             self._psi = np.zeros(1)
             self.values["safety/psi_ref"] = self._psi
+            if self.heading.route is not None:
+                self.channels["safety/psi_route"] = 1
+                self.values["safety/psi_route"] = self._psi_route = np.zeros(1)
         if leash is not None:
             from .leash import COORDINATES
 
@@ -172,18 +184,18 @@ class SafetyQP:
             self.values["leash/F_b"] = leash.F_b
 
     @staticmethod
-    def _rho(agent: "_Agent") -> float:
-        """Largest lateral offset of the agent's critical points from its base, in its heading
-        frame (at the designed start of its gait): passing an obstacle, that is what the
-        clearance needs on top of h_min."""
+    def _rho(agent: "_Agent") -> np.ndarray:
+        """Offsets of the agent's critical points from its base in its heading frame (k x 2, at
+        the designed start of its gait): passing an obstacle, their largest offset across the
+        relative motion is what the clearance needs on top of h_min (runtime/heading.py)."""
         if not agent.points:
-            return 0.0
+            return np.zeros((1, 2))
         gait = agent.hzd.gait if hasattr(agent.hzd, "gait") else None
         q = gait.state(0)[:agent.model.n] if gait is not None else np.zeros(agent.model.n)
         P = agent.model.function("frame_positions")(q)
         pts = np.array([P[:2, agent.model.frame_index(c)] for c in agent.points]) - q[:2]
-        ep = np.array([-np.sin(q[3]), np.cos(q[3])])
-        return float(np.max(np.abs(pts @ ep)))
+        e, ep = np.array([np.cos(q[3]), np.sin(q[3])]), np.array([-np.sin(q[3]), np.cos(q[3])])
+        return np.column_stack([pts @ e, pts @ ep])
 
     def _weight(self, dom: str, name: str) -> float:
         w = self.p.weights
@@ -212,11 +224,14 @@ class SafetyQP:
             self.sync(domains, x)
         dd = domains[d.name]
         xd = x[d.name]
+        obs = self.track.at(t) if self.track.moves else self.obstacles
         if self.heading is not None:
             nd = d.model.n
             xh = x[hu.name] if hu is not None else None
-            psi = self.heading(t, xd[:2], xd[nd:nd + 2], xh[:2] if xh is not None else None)
+            psi = self.heading(t, xd[:2], xd[nd:nd + 2], xh[:2] if xh is not None else None, obs)
             self._psi[0] = psi
+            if self.heading.route is not None:
+                self._psi_route[0] = self.heading.psi_route
             d.hzd.set_heading(psi)
             if self.leash is not None:
                 self.leash.set_heading(psi, self.heading.omega)
@@ -225,8 +240,8 @@ class SafetyQP:
             L = self.leash
             L.measure(x[L.params.head], x[L.params.hand])
             L.baseline()
-            E = L.E
-            Fb = L.F_polar.copy()
+            E = L.E_act
+            Fb = L.F_act.copy()
             G1E = g1 @ E
         else:
             E = self.E
@@ -247,13 +262,13 @@ class SafetyQP:
             Lz = np.hstack([Lam[:, :m], Lam[:, m:] @ E]) if nF else Lam[:, :m]
             self._contact_rows(lam0, Lz, rows, lo, kinds, "dog_contact")
         mind = np.inf
-        if len(self.obstacles) and d.ecbf is not None:
+        if len(obs) and d.ecbf is not None:
             e = d.ecbf
             e.inputs[0][...] = r
             e.inputs[1][...] = dr
             e.inputs[2][...] = ddr0
             e.inputs[3][...] = Ddr
-            for k, ob in enumerate(self.obstacles):
+            for k, ob in enumerate(obs):
                 e.inputs[4][...] = ob
                 e.eval()
                 h, _, Ae, be = e.outputs
@@ -283,13 +298,13 @@ class SafetyQP:
                 n0 = len(rows)
                 self._contact_rows(hl0, Gh, rows, lo, kinds, "human_contact")
                 lo[n0] = np.minimum(lo[n0], rows[n0] @ zb)
-            if len(self.obstacles) and hu.ecbf is not None:
+            if len(obs) and hu.ecbf is not None:
                 e = hu.ecbf
                 e.inputs[0][...] = hr
                 e.inputs[1][...] = hdr
                 e.inputs[2][...] = hddr0
                 e.inputs[3][...] = hDdr
-                for k, ob in enumerate(self.obstacles):
+                for k, ob in enumerate(obs):
                     e.inputs[4][...] = ob
                     e.eval()
                     h, _, Ae, be = e.outputs
@@ -299,7 +314,7 @@ class SafetyQP:
                         lo.append(-be)
                         kinds.append("ecbf")
         self._min_dist[0] = mind
-        if nF:
+        if nF == 2:
             rows.append(self._F_rows)
             lo.append(self._F_lo)
             kinds.append("bound")

@@ -49,6 +49,10 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     F_max = 20.0                   # N, smooth bound on |F|
     kappa_scale = 1.0              # all four gains times this (0: F_b = 0, Assumption 3)
     psi_ref = 0.0                  # rad, heading theta is measured from
+    follow_gain = 0.0              # rad/N: the person steps into a sideways pull (swing hip-roll shift, runtime/follow.py);
+    follow_tau = 0.3               #   s, its time constant (0 gain: off)
+    kind = "rigid"                 # "rigid" (F_r, F_theta: pushes and pulls) or "cable" (F = T e_r, T >= 0: pulls
+                                   #   only, slack for r <= r_max; one actuator in the QP, 0 <= T <= F_max)
     stride_sync = false            # the dog adapts its stride to make sync_ratio strides per human stride with a
     sync_ratio = 3                 #   locked relative phase (runtime/sync.py); sync_gain = 0.35, sync_offset = 0.0,
                                    #   sync_scale = nominal span scale (default: from the designed stride lengths)
@@ -56,7 +60,8 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     [safety]                       # the safety QP (runtime/safety.py); the table's presence enables it
     qp = true                      # false: baseline controllers only; obstacles are still monitored
     formulation = "output"         # "output" (torque change measured in output space) or "paper" (eq. QP_otptimization)
-    obstacles = [[4.0, 0.3], [6.0, -0.2, 0.1]]   # [x, y] or [x, y, radius] (m); [x, y, radius, vx, vy] moves
+    obstacles = [[4.0, 0.3], [6.0, -0.2, 0.1]]   # [x, y] or [x, y, radius] (m); [x, y, radius, vx, vy] moves at
+                                   #   constant velocity from (x, y) at t = 0 (runtime/obstacles.py)
     h_min = 0.25                   # m, distance kept from each critical point to an obstacle's edge
     lambda = 5.0                   # 1/s, ECBF parameters (ddh + (lambda + omega) dh + lambda omega h >= 0)
     omega = 5.0
@@ -73,7 +78,13 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     [safety.heading]               # the heading layer (runtime/heading.py): psi_ref(t) of the dog's yaw output and
     enabled = true                 #   of the leash angle by a CBF on the pair's planar kinematics
     margin = 0.15                  # m beyond h_min; k = 1.0 (urgency), lookahead = 5.0 m, a_min = 0.5 m, omega_max = 0.2 rad/s
-    k_psi = 1.0                    # 1/s and k_y = 0.5 (1/m): steer back to the line y = y_ref (0.0)
+    k_psi = 1.0                    # 1/s and k_y = 0.5 (1/m): steer back to the line y = y_ref (0.0), or to the route:
+    route = [[0, 0], [20, 0], [20, 30]]  # waypoints (m) the nominal steering follows (runtime/route.py); psi_max and
+    turn_radius = 10.0             #   omega_max bound psi_ref around the route's heading; corners: arcs of this radius (m)
+    [[safety.moving]]              # an obstacle on a waypoint path (one table per obstacle; runtime/obstacles.py)
+    path = [[0.0, 8.0, -4.0], [6.0, 8.0, 3.2]]   # [t, x, y] (s, m), t increasing; held before / after
+    radius = 0.25                  # m
+    blend = 0.5                    # s, corners (and start / stop) rounded by constant-acceleration blends
 
     extends = "obstacles"          # (top level) start from a built-in scenario and override only some keys
 
@@ -207,11 +218,20 @@ LEASH_SCHEMA = Table({  # LeashParams + enabled; agent names, r_min < r_max: _le
     "F_max": POSITIVE, "kappa_scale": NONNEGATIVE, "psi_ref": Number(doc="rad"),
     "stride_sync": Flag(), "sync_ratio": Number(min=1, integer=True), "sync_gain": NONNEGATIVE,
     "sync_gain_i": NONNEGATIVE, "sync_scale": POSITIVE, "sync_offset": Number(doc="strides"),
+    "kind": Text(choices=("rigid", "cable"), doc="rigid actuated leash or a cable that only pulls"),
+    "follow_gain": NONNEGATIVE, "follow_tau": POSITIVE,
 })
 HEADING_SCHEMA = Table({  # HeadingParams ([safety.heading])
     "enabled": Flag(), "margin": NONNEGATIVE, "k": POSITIVE, "lookahead": POSITIVE, "a_min": POSITIVE,
     "omega_max": POSITIVE, "psi_max": POSITIVE, "k_psi": POSITIVE, "k_y": POSITIVE, "y_ref": Number(doc="m"),
     "person_rows": Flag(),
+    "route": ListOf(ListOf(Number(doc="m"), min_len=2, max_len=2), doc="[[x, y], ...] waypoints of the route"),
+    "turn_radius": POSITIVE,
+})
+MOVING_SCHEMA = Table({  # MovingObstacle ([[safety.moving]]); increasing times: _safety
+    "path": ListOf(ListOf(Number(), min_len=3, max_len=3), min_len=2, required=True,
+                   doc="[[t, x, y], ...] waypoints (s, m), t increasing"),
+    "radius": NONNEGATIVE, "blend": NONNEGATIVE,
 })
 SAFETY_SCHEMA = Table({  # SafetyParams (lam as "lambda"); obstacle shapes [x, y (, r (, vx, vy))]: _safety
     "qp": Flag(), "formulation": Text(choices=("output", "paper")),
@@ -221,6 +241,7 @@ SAFETY_SCHEMA = Table({  # SafetyParams (lam as "lambda"); obstacle shapes [x, y
     "weights": Table({k: NONNEGATIVE for k in DEFAULT_WEIGHTS}), "epsilon": POSITIVE, "leash_weight": NONNEGATIVE,
     "slack_weight": NONNEGATIVE, "eps_abs": POSITIVE, "eps_rel": POSITIVE,
     "human_lambda": NONNEGATIVE, "human_omega": NONNEGATIVE, "heading": HEADING_SCHEMA,
+    "moving": ListOf(MOVING_SCHEMA, doc="[[safety.moving]] tables: obstacles on waypoint paths"),
 })
 SCENARIO_SCHEMA = Table({
     "description": Text(),
@@ -352,7 +373,10 @@ def _leash(where: str, table, agents: dict) -> LeashParams | None:
     p = LeashParams()
     for k, v in t.items():
         default = getattr(p, k)
-        if isinstance(default, str):
+        if k == "kind":
+            if v not in ("rigid", "cable"):
+                raise ScenarioError(f"{where} [leash] kind: must be 'rigid' or 'cable', got {v!r}")
+        elif isinstance(default, str):
             if not isinstance(v, str) or v not in agents:
                 raise ScenarioError(f"{where} [leash] {k}: must name one of the agents {sorted(agents)}, got {v!r}")
         else:
@@ -367,6 +391,8 @@ def _leash(where: str, table, agents: dict) -> LeashParams | None:
                             f"(head = {p.head!r}, hand = {p.hand!r})")
     if not 0 < p.r_min < p.r_max:
         raise ScenarioError(f"{where} [leash]: needs 0 < r_min < r_max, got r_min = {p.r_min:g}, r_max = {p.r_max:g}")
+    if p.follow_tau <= 0:
+        raise ScenarioError(f"{where} [leash] follow_tau: must be > 0, got {p.follow_tau:g}")
     if p.delta <= 0 or p.F_max <= 0:
         raise ScenarioError(f"{where} [leash]: delta and F_max must be > 0, got delta = {p.delta:g}, F_max = {p.F_max:g}")
     p.sync = sync
@@ -421,10 +447,31 @@ def _safety(where: str, table) -> SafetyParams:
                 if isinstance(getattr(hp, kk), bool):
                     if not isinstance(vv, bool):
                         raise ScenarioError(f"{w}.heading {kk}: must be true or false, got {vv!r}")
+                elif kk == "route":
+                    vv = [[float(c) for c in pt] for pt in vv]
                 else:
                     vv = _number(f"{w}.heading", kk, vv, None if kk == "y_ref" else 0.0, kk != "y_ref" and kk != "margin")
                 setattr(hp, kk, vv)
+            if hp.route:
+                from .route import Route, RouteError
+
+                try:
+                    Route(hp.route, hp.turn_radius)
+                except RouteError as exc:
+                    raise ScenarioError(f"{where} [safety.heading]: key 'route': {exc}") from None
             v = hp
+        elif k == "moving":
+            from .obstacles import MovingObstacle
+
+            mv = []
+            for i, m in enumerate(v):
+                path = [[float(c) for c in pt] for pt in m["path"]]
+                ts = [pt[0] for pt in path]
+                if any(b_ <= a_ for a_, b_ in zip(ts, ts[1:])):
+                    raise ScenarioError(f"{where} [safety.moving[{i}]]: key 'path': the times must increase strictly, "
+                                        f"got {ts}")
+                mv.append(MovingObstacle(path, **{kk: float(vv) for kk, vv in m.items() if kk != "path"}))
+            v = mv
         elif k == "weights":
             if not isinstance(v, dict):
                 raise ScenarioError(f"{w} weights: must be a table, e.g. {{ swing = 1e4 }}")
@@ -446,13 +493,15 @@ def _check_safety_start(sc: Scenario, sim: Simulator, states: dict) -> None:
         if not pts:
             continue
         P = model.function("frame_positions")(st.x[:model.n])
-        for i, o in enumerate(p.obstacles):
-            R = o[2] if len(o) > 2 else 0.0
+        ob0 = p.track().at(0.0)
+        for i, o in enumerate(ob0):
+            name = f"obstacles[{i}] = {p.obstacles[i]}" if i < len(p.obstacles) else \
+                f"moving[{i - len(p.obstacles)}] (at t = 0: [{o[0]:g}, {o[1]:g}])"
             for c in pts:
                 r = P[:2, model.frame_index(c)]
-                dist = float(np.hypot(*(r - np.array(o[:2])))) - R
+                dist = float(np.hypot(*(r - o[:2]))) - o[2]
                 if dist < p.h_min:
-                    raise ScenarioError(f"[safety] obstacles[{i}] = {o}: {an}'s critical point {c} starts {dist:.3f} m "
+                    raise ScenarioError(f"[safety] {name}: {an}'s critical point {c} starts {dist:.3f} m "
                                         f"from it, inside h_min = {p.h_min:g} m (move the obstacle or the agent)")
 
 
@@ -471,6 +520,8 @@ class Built:
     @property
     def safety(self) -> SafetyQP | None:
         c = self.simulator.controller
+        while not isinstance(c, SafetyQP) and hasattr(c, "inner"):  # wrappers (runtime/follow.py, variations)
+            c = c.inner
         return c if isinstance(c, SafetyQP) else None
 
 
@@ -563,6 +614,16 @@ def _build(sc: Scenario) -> Built:
     if sc.safety is not None:
         ctrl = _safety_controller(sc, plants, laws, controllers, leash)
         ctrl.sync = sync
+    if sc.leash is not None and sc.leash.follow_gain > 0:
+        from .follow import Following, HarnessFollow
+
+        hand = sc.leash.hand
+        if hand not in controllers:
+            raise ScenarioError(f"[leash] follow_gain: the hand agent '{hand}' needs an hzd controller")
+        try:
+            ctrl = Following(ctrl, HarnessFollow(controllers[hand], hand, sc.leash.follow_gain, sc.leash.follow_tau))
+        except ValueError as exc:
+            raise ScenarioError(f"[leash] {exc}") from None
     sim = Simulator(plants, ctrl, opts)
     try:
         states = {an: sim.initial_state(an, d, x0) for an, (d, x0) in initial.items()}

@@ -70,6 +70,11 @@ class Where:
     def item(self, i: int) -> "Where":
         return Where(self.file, self.table, f"{self.key}[{i}]")
 
+    def item_table(self, i: int) -> "Where":
+        """Item i of a list of tables, as a table of its own ([safety.moving[0]])."""
+        base = f"{self.table}.{self.key}" if self.key and self.table else (self.key or self.table)
+        return Where(self.file, f"{base}[{i}]")
+
     def child_table(self, key: str) -> "Where":
         base = f"{self.table}.{self.key}" if self.key and self.table else (self.key or self.table)
         return Where(self.file, f"{base}.{key}" if base else key)
@@ -175,9 +180,13 @@ class ListOf(Spec):
         if len(value) < self.min_len or (self.max_len is not None and len(value) > self.max_len):
             span = f"{self.min_len}..{self.max_len}" if self.max_len is not None else f"at least {self.min_len}"
             raise where.fail(f"must have {span} entries, got {len(value)}")
+        if isinstance(self.item, Table):  # a list of tables ([[parent.key]]): each item is a table of its own
+            return [self.item.check(v, where.item_table(i)) for i, v in enumerate(value)]
         return [self.item.check(v, where.item(i)) for i, v in enumerate(value)]
 
     def malformed(self) -> list[Any]:
+        if isinstance(self.item, Table):
+            return ["text", 3, ["text"]]
         return ["text", 3] + [[b] for b in self.item.malformed()[:3]]
 
 
@@ -249,6 +258,8 @@ class Table(Spec):
                 out.extend(spec.leaves(path))
             elif isinstance(spec, MapOf) and isinstance(spec.value, Table):
                 out.extend(spec.value.leaves(path + ("<name>",)))
+            elif isinstance(spec, ListOf) and isinstance(spec.item, Table):
+                out.extend(spec.item.leaves(path + ("<item>",)))
         return out
 
 

@@ -95,10 +95,10 @@ def main(argv: list[str] | None = None) -> int:
 
         plot = plot_leash(log, out / "leash.png", (built.leash.params.r_min, built.leash.params.r_max),
                           f"{sc.name}: {sc.description}")
-    if built.safety is not None and built.safety.p.obstacles:
+    if built.safety is not None and len(built.safety.track):
         from .plots import plot_safety
 
-        plot = plot_safety(log, out / "safety.png", built.safety.p.obstacles, built.safety.p.h_min,
+        plot = plot_safety(log, out / "safety.png", built.safety.p.track(), built.safety.p.h_min,
                            f"{sc.name}: {sc.description}")
     written = [out / "log.npz", out / "summary.json", plot]
     if args.animate:

@@ -63,13 +63,13 @@ def critical_points(log: SimulationLog) -> dict[str, tuple[object, list[int], li
 def edge_distances(log: SimulationLog, obs: list[Obstacle], ticks: np.ndarray) -> dict[str, np.ndarray]:
     """Per agent: (len(ticks), len(obs)) smallest distance of its critical points to each obstacle's edge."""
     out = {}
-    centres = np.array([[o.x, o.y] for o in obs]).reshape(-1, 2)
     radii = np.array([o.radius for o in obs])
     for n, (model, idx, _) in critical_points(log).items():
         P = model.function("frame_positions", private=True)
         q = log.agents[n].q
         d = np.empty((len(ticks), len(obs)))
         for i, k in enumerate(ticks):
+            centres = np.array([o.at(log.t[k]) for o in obs]).reshape(-1, 2)  # moving obstacles where they are
             pts = P(q[k])[:2, idx].T  # (points, 2)
             d[i] = np.min(np.linalg.norm(pts[:, None, :] - centres[None], axis=2), axis=0) - radii
         out[n] = d
@@ -188,9 +188,10 @@ class Scene:
                     polys += faces
                     colours += shaded(faces, M[:3, 3], spec.rgba)
         for o in self.obstacles:
-            faces = [f + [o.x, o.y, POST_HEIGHT / 2] for f in _cylinder(max(o.radius, POST_RADIUS), POST_HEIGHT, 12)]
+            ox, oy = o.at(self.log.t[k])
+            faces = [f + [ox, oy, POST_HEIGHT / 2] for f in _cylinder(max(o.radius, POST_RADIUS), POST_HEIGHT, 12)]
             polys += faces
-            colours += shaded(faces, np.array([o.x, o.y, POST_HEIGHT / 2]), (0.25, 0.25, 0.25, 1.0))
+            colours += shaded(faces, np.array([ox, oy, POST_HEIGHT / 2]), (0.25, 0.25, 0.25, 1.0))
         return polys, colours
 
     def leash(self, k: int) -> tuple[np.ndarray, np.ndarray] | None:
@@ -224,8 +225,9 @@ def draw_panel(ax, scene: Scene, t: float, title: str, half: tuple[float, float]
     grid += [[[x0, gy, 0], [x1, gy, 0]] for gy in np.arange(np.ceil(y0 * 2) / 2, y1, 0.5)]
     ax.add_collection3d(Line3DCollection(grid, colors="0.82", linewidths=0.6, zorder=1))
     for o in scene.obstacles:
-        if x0 - 1 < o.x < x1 + 1 and y0 - 1 < o.y < y1 + 1:
-            ring = _ring(o.x, o.y, o.safety_radius)
+        ox, oy = o.at(t)
+        if x0 - 1 < ox < x1 + 1 and y0 - 1 < oy < y1 + 1:
+            ring = _ring(ox, oy, o.safety_radius)
             inside = (ring[:, 0] > x0) & (ring[:, 0] < x1) & (ring[:, 1] > y0) & (ring[:, 1] < y1)
             ring[~inside] = np.nan
             ax.plot(*ring.T, color="#d9a400", lw=1.6, zorder=1)

@@ -30,6 +30,18 @@ d clockwise, so F_theta > 0 drives theta back to 0.  The saturation is analytic 
 F_max, F_b = F (1 - |F|^2 / (3 F_max^2) + ...) for small F), so F_b is smooth in (r, dr, theta,
 dtheta, kappa) except at the C^2 corners, and kappa = 0 (s = 0) gives F_b = 0 identically, as
 Assumption 3 asks.
+
+Cable leash (`leash_cable_baseline`; issue 13 part 4, the taut / slack cable of Xiao et al.
+2021): a cable of length r_max acts only along the hand-to-head line and can only pull, so
+F = T e_r with one actuator T >= 0 (tension), zero when slack (r <= r_max).  Its baseline is
+the radial law above without the push below r_min (which a cable cannot give) and without F_theta,
+with the tension made one-sided by the same C^2 ramp and bounded by F_max:
+
+    T_raw = k_r sigma(e_hi) + c_r w(e_hi) dr,   T = sigma_T(max(T_raw, 0)),   sigma_T(x) = x^3 / (x^2 + eps_T^2)
+    F_b = T_sat e_r,   T_sat = F_max tanh(T / F_max)
+
+(eps_T = 0.5 N: a damper that would push, T_raw < 0, gives T = 0 exactly; T ~ T_raw for T_raw >> eps_T).
+On the band and below it T = 0 identically, so kappa = 0 gives F_b = 0 (Assumption 3).
 """
 from __future__ import annotations
 
@@ -75,6 +87,20 @@ def baseline(c: ca.SX, kappa: ca.SX, band: ca.SX, F_max: ca.SX) -> tuple[ca.SX, 
     return ca.vertcat(F_r, F_t), ca.tanh(x) / x
 
 
+CABLE_EPS = 0.5  # N, eps_T of the one-sided tension ramp
+
+
+def cable_baseline(c: ca.SX, kappa: ca.SX, band: ca.SX, F_max: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """(T_raw, T_sat) of the cable leash (module docstring); band = (r_min, r_max, delta)."""
+    r, dr = c[0], c[3]
+    e_hi = ca.fmax(r - band[1], 0)
+    d = band[2]
+    T_raw = kappa[0] * e_hi ** 3 / (e_hi ** 2 + d ** 2) + kappa[1] * e_hi ** 3 / (e_hi ** 3 + d ** 3) * dr
+    x = ca.fmax(T_raw, 0)
+    T = x ** 3 / (x ** 2 + CABLE_EPS ** 2)
+    return T_raw, F_max * ca.tanh(T / F_max)
+
+
 def leash_functions() -> list[tuple[str, ca.Function, str]]:
     """The generated functions of the `leash` library: (name, function, doc)."""
     ph, vh, pa, va = (ca.SX.sym(n, 3) for n in ("p_head", "v_head", "p_hand", "v_hand"))
@@ -92,7 +118,14 @@ def leash_functions() -> list[tuple[str, ca.Function, str]]:
     F_pol_sat = g * F_pol
     force = ca.Function("leash_baseline", [cs, Es, kappa, band, F_max], [Es @ F_pol_sat, F_pol_sat, F_pol],
                         ["c", "E", "kappa", "band", "F_max"], ["F_b", "F_polar", "F_polar_raw"])
+    T_raw, T_sat = cable_baseline(cs, kappa, band, F_max)
+    zero = ca.SX(1, 1)
+    cable = ca.Function("leash_cable_baseline", [cs, Es, kappa, band, F_max],
+                        [Es[:, 0] * T_sat, ca.vertcat(T_sat, zero), ca.vertcat(T_raw, zero)],
+                        ["c", "E", "kappa", "band", "F_max"], ["F_b", "F_polar", "F_polar_raw"])
     return [
+        ("leash_cable_baseline", cable,
+         "cable leash baseline F_b = T e_r, T >= 0 (zero when slack), F_polar = (T, 0) and (T_raw, 0)"),
         ("leash_coordinates", geometry,
          "hand-to-head vector in cylindrical coordinates c = (r, theta, z, dr, dtheta) from psi_ref, and E = [e_r e_theta]"),
         ("leash_baseline", force,
