@@ -119,6 +119,13 @@ class Leash:
         self._base.eval()
         return self.F_b
 
+    def tension_bound(self) -> float:
+        """Largest tension a cable can carry at the last measure(): F_max taut, 0 slack (r <= r_max),
+        with the baseline's ramp w(e_hi) = e^3 / (e^3 + delta^3) between (the QP's bound on T)."""
+        p = self.params
+        e = max(float(self.c[0]) - p.r_max, 0.0)
+        return p.F_max * e ** 3 / (e ** 3 + p.delta ** 3)
+
     def attach(self, head_model, hand_model) -> None:
         """Measure at these models' leash points from now on (plant variants whose attachment
         moved, runtime/model_variants.py: the leash's sensors see the real geometry)."""

@@ -112,6 +112,17 @@ class ObstacleTrack:
             out[k + j, 0:2], out[k + j, 3:7] = s[0:2], s[2:6]
         return out
 
+    @staticmethod
+    def near(obs: np.ndarray, points: np.ndarray, reach: float) -> tuple[np.ndarray, float]:
+        """(indices of the obstacles whose edge is within `reach` of one of the points (2 x P),
+        smallest edge distance of the others): the ECBF rows of the far ones are not built
+        (reach <= 0: all obstacles)."""
+        if reach <= 0 or not len(obs):
+            return np.arange(len(obs)), np.inf
+        d = np.sqrt(((obs[:, None, 0:2] - points.T[None]) ** 2).sum(axis=2)).min(axis=1) - obs[:, 2]
+        far = d >= reach
+        return np.flatnonzero(~far), float(d[far].min()) if far.any() else np.inf
+
     def positions(self, times: np.ndarray) -> np.ndarray:
         """(len(times), K, 2) centres (for plots, animations and distances after a run)."""
         times = np.asarray(times, float).ravel()

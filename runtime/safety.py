@@ -3,7 +3,8 @@ PIQP's dense solver; the low level under the dog's HZD controller and the leash 
 
 Decision z = (u^d, F_r, F_theta) (a dog alone: z = u^d); the leash force is F = E (F_r, F_theta)
 with E = [e_r e_theta] (F_z = 0).  A cable leash (issue 13 part 4) has one actuator: z = (u^d, T),
-F = T e_r, E = e_r, with the bound 0 <= T <= F_max (it can only pull) instead of the octagon.  With S = [I, -Gamma1^d E] the torque change is
+F = T e_r, E = e_r, with the bound 0 <= T <= F_max w(r - r_max) (it can only pull, and only when taut;
+runtime/leash.py: tension_bound) instead of the octagon.  With S = [I, -Gamma1^d E] the torque change is
 e = u^d - Gamma^d(x^d, F) = S z - Gamma0^d, and the cost is
 
     e^T M e + w_F |(F_r, F_theta) - F_b,polar|^2,
@@ -54,6 +55,9 @@ class SafetyParams:
     formulation: str = "output"  # "output" | "paper" (module docstring)
     obstacles: list = field(default_factory=list)  # [[x, y], [x, y, radius], [x, y, radius, vx, vy]] (m, m/s)
     moving: list = field(default_factory=list)  # [[safety.moving]] waypoint-path obstacles (runtime/obstacles.py)
+    reach: float = 3.0  # m: obstacles whose edge is farther than this from every critical point of an agent get no
+    #                     ECBF rows for it (inactive there: with lambda = omega = 10 a row 3 m away binds only for a
+    #                     hip acceleration of ~100 m/s^2 toward it); their distance is still monitored; 0: all rows
     h_min: float = 0.25  # m, safety distance from a critical point to an obstacle's edge
     lam: float = 10.0  # 1/s, ECBF lambda of the controlled agent's rows (TOML key "lambda")
     omega: float = 10.0  # 1/s, ECBF omega
@@ -242,6 +246,8 @@ class SafetyQP:
             L.baseline()
             E = L.E_act
             Fb = L.F_act.copy()
+            if nF == 1:  # a slack cable carries no tension: 0 <= T <= F_max w(r - r_max)
+                self.x_u[-1] = max(L.tension_bound(), 1e-3)  # 1 mN: PIQP fails on a box of zero width
             G1E = g1 @ E
         else:
             E = self.E
@@ -268,7 +274,10 @@ class SafetyQP:
             e.inputs[1][...] = dr
             e.inputs[2][...] = ddr0
             e.inputs[3][...] = Ddr
-            for k, ob in enumerate(obs):
+            near, far = self.track.near(obs, r, p.reach)
+            mind = min(mind, far)
+            for k in near:
+                ob = obs[k]
                 e.inputs[4][...] = ob
                 e.eval()
                 h, _, Ae, be = e.outputs
@@ -304,7 +313,10 @@ class SafetyQP:
                 e.inputs[1][...] = hdr
                 e.inputs[2][...] = hddr0
                 e.inputs[3][...] = hDdr
-                for k, ob in enumerate(obs):
+                near, far = self.track.near(obs, hr, p.reach)
+                mind = min(mind, far)
+                for k in near:
+                    ob = obs[k]
                     e.inputs[4][...] = ob
                     e.eval()
                     h, _, Ae, be = e.outputs

@@ -75,6 +75,7 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     f_min = 1.0                    # N, smallest stance normal force
     weights = { swing = 1e4, ... } # output weights W of the "output" formulation (runtime/safety.py)
     epsilon = 1e-3                 # null-space regulariser; leash_weight = 1.0; slack_weight = 1e6
+    reach = 3.0                    # m: no ECBF rows for obstacles farther from an agent's critical points (0: all)
     [safety.heading]               # the heading layer (runtime/heading.py): psi_ref(t) of the dog's yaw output and
     enabled = true                 #   of the leash angle by a CBF on the pair's planar kinematics
     margin = 0.15                  # m beyond h_min; k = 1.0 (urgency), lookahead = 5.0 m, a_min = 0.5 m, omega_max = 0.2 rad/s
@@ -242,6 +243,7 @@ SAFETY_SCHEMA = Table({  # SafetyParams (lam as "lambda"); obstacle shapes [x, y
     "slack_weight": NONNEGATIVE, "eps_abs": POSITIVE, "eps_rel": POSITIVE,
     "human_lambda": NONNEGATIVE, "human_omega": NONNEGATIVE, "heading": HEADING_SCHEMA,
     "moving": ListOf(MOVING_SCHEMA, doc="[[safety.moving]] tables: obstacles on waypoint paths"),
+    "reach": NONNEGATIVE,
 })
 SCENARIO_SCHEMA = Table({
     "description": Text(),
