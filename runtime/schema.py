@@ -181,6 +181,9 @@ class ListOf(Spec):
             span = f"{self.min_len}..{self.max_len}" if self.max_len is not None else f"at least {self.min_len}"
             raise where.fail(f"must have {span} entries, got {len(value)}")
         if isinstance(self.item, Table):  # a list of tables ([[parent.key]]): each item is a table of its own
+            for i, v in enumerate(value):
+                if not isinstance(v, dict):
+                    raise where.item(i).fail(f"must be a table, got {_show(v)}")
             return [self.item.check(v, where.item_table(i)) for i, v in enumerate(value)]
         return [self.item.check(v, where.item(i)) for i, v in enumerate(value)]
 

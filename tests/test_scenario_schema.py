@@ -68,11 +68,21 @@ def to_toml(data: dict, prefix: str = "") -> str:
     return text + "".join("\n" + t for t in tails)
 
 
+LIST_ITEMS = {("safety", "moving"): {"path": [[0.0, 5.0, -3.0], [5.0, 5.0, 3.0]]}}  # a valid item of each list of tables
+
+
 def set_path(data: dict, path: tuple[str, ...], value) -> None:
     d = data
-    for key in path[:-1]:
+    for i, key in enumerate(path[:-1]):
+        if key == "<item>":  # an item of a list of tables ([[safety.moving]]): a valid one, then the bad key
+            continue
         key = "dog" if key == "<name>" else key
-        d = d.setdefault(key, {})
+        if i + 1 < len(path) - 1 and path[i + 1] == "<item>":
+            item = dict(LIST_ITEMS[tuple(path[:i + 1])])
+            d[key] = [item]
+            d = item
+        else:
+            d = d.setdefault(key, {})
     d[path[-1]] = value
 
 
@@ -181,6 +191,9 @@ def test_schema_covers_every_dataclass_field():
     assert set(SAFETY_SCHEMA.fields) == ({f.name for f in fields(SafetyParams)} - {"lam"}) | {"lambda"}
     assert set(SAFETY_SCHEMA.fields["weights"].fields) == set(DEFAULT_WEIGHTS)
     assert set(SAFETY_SCHEMA.fields["heading"].fields) == {f.name for f in fields(HeadingParams)}
+    from runtime.obstacles import MovingObstacle
+
+    assert set(SAFETY_SCHEMA.fields["moving"].item.fields) == {f.name for f in fields(MovingObstacle)}
 
 
 def test_schema_building_blocks():
