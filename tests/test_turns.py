@@ -25,9 +25,10 @@ def test_harness_following_shifts_only_the_swing_hip_roll_references():
     x[3] = 0.3  # the person's heading
     f.F[...] = 5.0 * np.array([-np.sin(0.3), np.cos(0.3), 0.0])  # a pull of 5 N to the person's left
     f(0.0, x)
-    for k in range(1, 3001):  # 3 s >> tau: delta settles at -g F_lat
+    for k in range(1, 3001):  # 3 s = 10 tau: delta -> -g F_lat, the first-order lag sampled at 1 ms
         f(k * 1e-3, x)
-    assert f.delta == pytest.approx(-0.002 * 5.0, rel=1e-6)  # a left pull: the swing foot placed to the right
+    assert f.delta == pytest.approx(-0.002 * 5.0 * (1 - (1 - 1e-3 / 0.3) ** 3000), rel=1e-9)
+    assert f.delta < -0.0099  # a left pull: the swing foot placed to the right
     for d, fn in hzd._fn.items():
         now = fn.inputs[fn.input_names.index("alpha")]
         changed = np.flatnonzero(np.any(np.abs(now - before[d]) > 0, axis=1))
