@@ -234,3 +234,18 @@ def test_crossing_without_the_qp_collides(tmp_path):
     assert S["violations"] > 0 and S["min_distance"] < 0.05, S  # a hip within 5 cm of the pedestrian (contact: < 0)
     d = _independent_distances(s, log)
     assert abs(np.min(d[np.isfinite(d)]) - S["min_distance"]) < 0.01
+
+
+def test_animation_and_plots_read_moving_obstacles(crossing):
+    """summary.json's `scenario.safety` (obstacles + moving) gives the animation's obstacles where
+    they are at t; an older summary without `moving` reads as before."""
+    from runtime.animate import obstacles
+
+    s, log = crossing
+    (ped,) = obstacles(s)
+    assert ped.moves and ped.radius == 0.25 and ped.safety_radius == pytest.approx(0.5)
+    assert ped.at(3.0) == pytest.approx((10.0, -4.8)) and ped.at(7.6) == pytest.approx((10.0, 0.0), abs=1e-9)
+    old = {"scenario": {"safety": {"h_min": 0.25, "obstacles": [[6.0, 0.38], [7.0, -0.2, 0.1], [1.0, 0.0, 0.1, 0.5, 0.0]]}}}
+    a, b, c = obstacles(old)
+    assert (a.x, a.y, a.radius, a.moves) == (6.0, 0.38, 0.0, False) and (b.radius, b.moves) == (0.1, False)
+    assert c.moves and c.at(2.0) == pytest.approx((2.0, 0.0))
