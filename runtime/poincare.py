@@ -264,6 +264,7 @@ class ComplexReturnMap:
         # through the map: x^c = (x^d, x^h, s)
         self.sync = getattr(controller, "sync", None)
         self.n_extra = len(self.sync.state()) if self.sync is not None else 0
+        self.armed: dict | None = None  # per agent, which swing feet's touchdown guards are armed at the section
 
     def split(self, x: np.ndarray) -> dict[str, np.ndarray]:
         out, k = {}, 0
@@ -284,6 +285,8 @@ class ComplexReturnMap:
         if self.sync is not None:
             self.sync.set_state(xs["_extra"], current_domain=self.dog_domain)
         init = {n: self.sim.initial_state(n, self.domains[n], xs[n]) for n in self.names}
+        for n, armed in (self.armed or {}).items():  # the touchdown guards armed as on the orbit (discrete state)
+            init[n].armed = armed.copy()
         edge = self.edge.name
         log = self.sim.run(init, self.max_time, grid_offset=self.grid_offset,
                            stop_on=lambda ev: ev["agent"] == self.agent and ev["edge"] == edge)
@@ -481,6 +484,7 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
     _, b2 = built()
     rm = ComplexReturnMap(b2.plants, b2.simulator.controller, human, edge, dog, st[dog].domain, max_time=5.0,
                           period=b2.controllers[human].gait.period)
+    rm.armed = {n: st[n].armed.copy() for n in rm.names}
     extra = b.simulator.controller.sync.state() if getattr(b.simulator.controller, "sync", None) else np.zeros(0)
     x0 = rm.join({dog: st[dog].x.copy(), human: st[human].x.copy(), "_extra": extra})
     events = wlog.events
@@ -526,6 +530,13 @@ def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup:
     js.pop("invariant_directions", None)
     out.update(js)
     out["period_one"] = bool(res.fixed_point_residual < 1e-6)
+    if not out["period_one"]:  # a Jacobian away from a fixed point says nothing about its stability
+        out["reason"] = (f"no fixed point found: |P(x) - x| = {res.fixed_point_residual:.2e} after iteration and "
+                         f"{res.newton_iterations} Newton steps")
+        out["unconverged_jacobian"] = {"spectral_radius": out.pop("spectral_radius"),
+                                       "multipliers": out.pop("multipliers")}
+        out.pop("multipliers_restricted", None)
+        out["spectral_radius"], out["multipliers"] = None, []
     return out
 
 

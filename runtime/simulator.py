@@ -134,7 +134,7 @@ class Simulator:
             x = p.project(domain, x, fp)  # initial velocities consistent with the contacts
         # a swing foot is armed when it is clear of the ground or already coming down (a state given
         # mid-swing, e.g. by a return map, has no memory of the foot having risen)
-        st = AgentState(domain, x, 0.0, fp.copy(), (fp[2] > self.opt.arm_height) | (fv[2] < 0))
+        st = AgentState(domain, x, 0.0, fp.copy(), (fp[2] > self.opt.arm_height) | ((fv[2] < 0) & (fp[2] > 0)))
         st.rearm(p, fp[2], self.opt.arm_height)
         st.theta = p.theta(domain, x)
         return st
