@@ -16,10 +16,16 @@ a = (r_o - p).e, lateral l = (r_o - p).e_perp.  Passing it at |l| >= R (R = R_o 
 + margin, rho the largest lateral offset of the agent's critical points from its base) is safe, so while it
 is ahead (-a_min < a < D, the look-ahead distance) the barrier is the collision cone
 
-    h = l^2 - R^2,     dh/dt = 2 l dl/dt,     dl/dt = -a omega        (the dog's base p)
-                                              dl/dt = (L - a) omega   (the person's in-track point
-                                                                      p - L e, L the dog-to-person distance)
+    h = l^2 - R^2,     dh/dt = 2 l dl/dt,     dl/dt = -a omega        (p: the dog's base)
     dh/dt >= -k v / max(a, a_min) h                                    (a CBF of relative degree 1)
+
+The person walks in the dog's track (the leash pulls it in behind the dog), offset sideways by
+delta, its measured lateral position relative to the dog in the heading frame (low-pass filtered,
+1 s: under the leash it settles 5-10 cm to one side), so its rows are the dog's rows shifted by
+delta: l_h = l - delta, with R_h (the person's hip half-width and a larger margin for its lag in
+turns; `person_rows`).  (Measured: rows on the point L straight behind the dog's current heading
+let the person, who follows the dog's *past* path 7-10 cm to its right, cut into a pinch point of
+the `dense` field.)
 
 (the urgency k v / a grows as the time to reach the obstacle shrinks).  Each row is a bound on
 omega, so the QP  min (omega - omega_nom)^2  s.t. the rows and |omega| <= omega_max  is solved
@@ -40,7 +46,8 @@ class HeadingParams:
     """Scenario table [safety.heading] (defaults: README "Safety")."""
 
     enabled: bool = True
-    margin: float = 0.1  # m added to h_min (the torque-level rows keep h_min; this keeps them inactive)
+    margin: float = 0.1  # m added to h_min for the dog (the torque-level rows keep h_min; this keeps them inactive)
+    person_margin: float = 0.12  # m added to h_min for the person: it lags behind the in-track point in turns
     k: float = 1.0  # CBF urgency (dimensionless: dh/dt >= -k v / a h)
     lookahead: float = 5.0  # m, obstacles farther ahead than this are not steered for yet
     a_min: float = 0.5  # m, obstacles are kept until this far behind; the urgency is capped at k v / a_min
@@ -64,33 +71,32 @@ class HeadingCBF:
         self.p = params
         self.ob = np.asarray(obstacles, float).reshape(-1, 7)
         self.R_d = self.ob[:, 2] + h_min + rho_dog + params.margin
-        self.R_h = self.ob[:, 2] + h_min + rho_person + params.margin
+        self.R_h = self.ob[:, 2] + h_min + rho_person + params.person_margin
         self.psi = 0.0
         self.omega = 0.0
         self.t = None
         self.active = 0  # 1 when a row changed omega at the last call
+        self.delta = None  # the person's filtered lateral offset from the dog's track (m)
         self.conflicts = 0  # ticks whose rows had no common omega
 
-    def _rows(self, p: np.ndarray, e: np.ndarray, ep: np.ndarray, R: np.ndarray, v: float, L: float | None):
-        """(c, b) with rows c omega >= b for the point p (L: None for the dog's base, else the
-        person's in-track point p = p_dog - L e)."""
+    def _rows(self, p: np.ndarray, e: np.ndarray, ep: np.ndarray, R: np.ndarray, v: float, delta: float = 0.0):
+        """(c, b) with rows c omega >= b for the dog's base p (delta: a lateral offset from its track)."""
         P = self.p
         d = self.ob[:, :2] - p
-        a, l = d @ e, d @ ep
+        a, l = d @ e, d @ ep - delta
         near = (a > -P.a_min) & (a < P.lookahead) & (np.abs(l) < R + 1.0)
         a, l, R = a[near], l[near], R[near]
         # dead ahead: pass on the side of the reference line (l -> the sign that moves p toward it)
         side = np.where(np.abs(l) < 1e-3, np.sign(p[1] - P.y_ref + 1e-9) * 1e-3, l)
         h = side ** 2 - R ** 2
-        rate = -a if L is None else (L - a)  # dl/dt per unit omega
-        c = 2 * side * rate
+        c = -2 * side * a  # dh/dt per unit omega
         b = -P.k * v / np.maximum(a, P.a_min) * h
         return c, b
 
     def __call__(self, t: float, p: np.ndarray, v_xy: np.ndarray, p_person: np.ndarray | None) -> float:
         """Advance psi to time t with the omega of the last call, then choose the next omega."""
-        if self.t is not None:
-            self.psi += self.omega * (t - self.t)
+        dt = t - self.t if self.t is not None else 0.0
+        self.psi += self.omega * dt
         self.t = t
         P = self.p
         e = np.array([np.cos(self.psi), np.sin(self.psi)])
@@ -100,10 +106,11 @@ class HeadingCBF:
         hi = min(P.omega_max, 2.0 * (P.psi_max - self.psi))
         rows = []
         if len(self.ob):
-            rows.append(self._rows(p, e, ep, self.R_d, v, None))
+            rows.append(self._rows(p, e, ep, self.R_d, v))
             if P.person_rows and p_person is not None:
-                L = float(np.linalg.norm(p - p_person))
-                rows.append(self._rows(p - L * e, e, ep, self.R_h, v, L))
+                off = float((p_person - p) @ ep)
+                self.delta = off if self.delta is None else self.delta + min(dt / 1.0, 1.0) * (off - self.delta)
+                rows.append(self._rows(p, e, ep, self.R_h, v, self.delta))
         worst = []
         for c, b in rows:
             for ci, bi in zip(c, b):

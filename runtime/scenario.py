@@ -72,7 +72,8 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     epsilon = 1e-3                 # null-space regulariser; leash_weight = 1.0; slack_weight = 1e6
     [safety.heading]               # the heading layer (runtime/heading.py): psi_ref(t) of the dog's yaw output and
     enabled = true                 #   of the leash angle by a CBF on the pair's planar kinematics
-    margin = 0.15                  # m beyond h_min; k = 1.0 (urgency), lookahead = 5.0 m, a_min = 0.5 m, omega_max = 0.2 rad/s
+    margin = 0.1                   # m beyond h_min (person_margin = 0.12 for the person, who lags in turns);
+                                   # k = 1.0 (urgency), lookahead = 5.0 m, a_min = 0.5 m, omega_max = 0.1 rad/s, psi_max = 0.1 rad
     k_psi = 1.0                    # 1/s and k_y = 0.5 (1/m): steer back to the line y = y_ref (0.0)
 
     extends = "obstacles"          # (top level) start from a built-in scenario and override only some keys
@@ -209,7 +210,7 @@ LEASH_SCHEMA = Table({  # LeashParams + enabled; agent names, r_min < r_max: _le
     "sync_gain_i": NONNEGATIVE, "sync_scale": POSITIVE, "sync_offset": Number(doc="strides"),
 })
 HEADING_SCHEMA = Table({  # HeadingParams ([safety.heading])
-    "enabled": Flag(), "margin": NONNEGATIVE, "k": POSITIVE, "lookahead": POSITIVE, "a_min": POSITIVE,
+    "enabled": Flag(), "margin": NONNEGATIVE, "person_margin": NONNEGATIVE, "k": POSITIVE, "lookahead": POSITIVE, "a_min": POSITIVE,
     "omega_max": POSITIVE, "psi_max": POSITIVE, "k_psi": POSITIVE, "k_y": POSITIVE, "y_ref": Number(doc="m"),
     "person_rows": Flag(),
 })
@@ -422,7 +423,8 @@ def _safety(where: str, table) -> SafetyParams:
                     if not isinstance(vv, bool):
                         raise ScenarioError(f"{w}.heading {kk}: must be true or false, got {vv!r}")
                 else:
-                    vv = _number(f"{w}.heading", kk, vv, None if kk == "y_ref" else 0.0, kk != "y_ref" and kk != "margin")
+                    vv = _number(f"{w}.heading", kk, vv, None if kk == "y_ref" else 0.0,
+                                 kk not in ("y_ref", "margin", "person_margin"))
                 setattr(hp, kk, vv)
             v = hp
         elif k == "weights":
