@@ -42,13 +42,7 @@ class PerAgent:
         self.channels: dict[str, int] = {}
         self.values: dict[str, np.ndarray] = {}
         if leash is not None:
-            from .leash import COORDINATES
-
-            for k, name in enumerate(COORDINATES):
-                self.channels[f"leash/{name}"] = 1
-                self.values[f"leash/{name}"] = leash.c[k:k + 1]
-            self.channels["leash/F_b"] = 3
-            self.values["leash/F_b"] = leash.F_b
+            self.channels, self.values = leash.channels()
             self.head, self.hand = leash.params.head, leash.params.hand
 
     def force(self, x: dict) -> np.ndarray:

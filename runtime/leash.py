@@ -83,6 +83,13 @@ class Leash:
         self.F_b = self._base.outputs[0]
         self.F_polar = self._base.outputs[1]
 
+    def channels(self) -> tuple[dict[str, int], dict[str, np.ndarray]]:
+        """What a controller with this leash logs per tick: (name -> width, name -> view)."""
+        chan = {f"leash/{n}": 1 for n in COORDINATES}
+        vals = {f"leash/{n}": self.c[k:k + 1] for k, n in enumerate(COORDINATES)}
+        chan["leash/F_b"], vals["leash/F_b"] = 3, self.F_b
+        return chan, vals
+
     def measure(self, x_head: np.ndarray, x_hand: np.ndarray) -> np.ndarray:
         """(r, theta, z, dr, dtheta) from the two agents' states; also sets E."""
         h, a, g = self._head, self._hand, self._geo_in

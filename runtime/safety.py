@@ -148,7 +148,6 @@ class SafetyQP:
         self._status = np.zeros(1)
         self._active = np.zeros(1)
         self._min_dist = np.full(1, np.inf)
-        self._h_min_row = np.full(1, np.inf)
         self._u_change = np.zeros(1)
         self.channels = {"qp/status": 1, "qp/active_rows": 1, "qp/torque_change": 1, "safety/min_distance": 1}
         self.values = {"qp/status": self._status, "qp/active_rows": self._active, "qp/torque_change": self._u_change,
@@ -163,13 +162,9 @@ class SafetyQP:
             self._psi = np.zeros(1)
             self.values["safety/psi_ref"] = self._psi
         if leash is not None:
-            from .leash import COORDINATES
-
-            for k, name in enumerate(COORDINATES):
-                self.channels[f"leash/{name}"] = 1
-                self.values[f"leash/{name}"] = leash.c[k:k + 1]
-            self.channels["leash/F_b"] = 3
-            self.values["leash/F_b"] = leash.F_b
+            chan, vals = leash.channels()
+            self.channels.update(chan)
+            self.values.update(vals)
 
     @staticmethod
     def _rho(agent: "_Agent") -> float:
