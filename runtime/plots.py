@@ -67,10 +67,7 @@ def plot_walk(log: SimulationLog, path: str | Path, title: str = "") -> Path:
         ax[0, 0].plot(com[:, 0], com[:, 1], label=f"{a.name} COM")
         ax[0, 1].plot(t, np.degrees(a.coordinate("yaw")), label=f"{a.name} yaw")
         ax[1, 0].plot(t, np.degrees(a.coordinate("roll")), label=f"{a.name} roll", lw=0.8)
-        w = max(1, int(round(0.4 / (tt[1] - tt[0])))) if len(tt) > 1 else 1
-        if len(tt) > w:
-            v = np.linalg.norm(com[w:, :2] - com[:-w, :2], axis=1) / (tt[w:] - tt[:-w])
-            ax[1, 1].plot(tt[w:], v, label=f"{a.name} (0.4 s average)")
+        _plot_speed(ax[1, 1], tt, com, 0.4, a.name)
     ax[0, 0].set_xlabel("x (m)")
     ax[0, 0].set_ylabel("y (m)")
     ax[0, 0].set_title("COM path (xy plane)")
@@ -87,6 +84,14 @@ def plot_walk(log: SimulationLog, path: str | Path, title: str = "") -> Path:
         axx.grid(alpha=0.3)
         axx.legend(fontsize=8)
     return _finish(fig, log, title, path, 100)
+
+
+def _plot_speed(ax, t: np.ndarray, com: np.ndarray, window: float, name: str) -> None:
+    """Horizontal COM speed averaged over `window` seconds."""
+    w = max(1, int(round(window / (t[1] - t[0])))) if len(t) > 1 else 1
+    if len(t) > w:
+        v = np.linalg.norm(com[w:, :2] - com[:-w, :2], axis=1) / (t[w:] - t[:-w])
+        ax.plot(t[w:], v, label=f"{name} ({window:g} s average)")
 
 
 def _coms(log: SimulationLog, every: int = 10) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -109,10 +114,7 @@ def plot_leash(log: SimulationLog, path: str | Path, band: tuple[float, float], 
     com = _coms(log)
     for n, (tt, c) in com.items():
         ax[0, 0].plot(c[:, 0], c[:, 1], label=f"{n} COM")
-        w = max(1, int(round(1.2 / (tt[1] - tt[0])))) if len(tt) > 1 else 1
-        if len(tt) > w:
-            v = np.linalg.norm(c[w:, :2] - c[:-w, :2], axis=1) / (tt[w:] - tt[:-w])
-            ax[1, 1].plot(tt[w:], v, label=f"{n} (1.2 s average)")
+        _plot_speed(ax[1, 1], tt, c, 1.2, n)
     ax[0, 0].set_xlabel("x (m)")
     ax[0, 0].set_ylabel("y (m)")
     ax[0, 0].set_title("COM paths (xy plane)")
