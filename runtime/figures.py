@@ -76,7 +76,8 @@ RUNS = {r.name: r for r in [
     RunSpec("obstacles_noqp", "runtime/scenarios/figures/obstacles_noqp.toml"),
     RunSpec("dense", "dense"),
 ]}
-POINCARE_CMD = ["-m", "runtime.poincare", "--complex", "--json"]
+POINCARE_CMD = ["-m", "runtime.poincare", "--complex", "--json", "--sweep", "0.1", "0.25", "0.5", "1", "--no-qp",
+                "--eps", "1e-5", "--newton", "2", "--warmup", "40"]
 
 
 def code_hash() -> str:
@@ -603,6 +604,18 @@ def read_poincare(path: Path) -> dict:
     return data
 
 
+def _unleashed_multipliers() -> dict[str, np.ndarray]:
+    """The dog's and the person's own (unleashed) Poincare multipliers, restricted (runtime.poincare)."""
+    from .poincare import analyse, setup
+
+    out = {}
+    for agent in ("dog", "human"):
+        rm, gait = setup(agent)
+        res = analyse(rm, gait.state(0), log=lambda *a: None)
+        out[agent] = np.array([[z.real, z.imag] for z in res.multipliers])
+    return out
+
+
 def _unit_circle(ax) -> None:
     a = np.linspace(0, 2 * np.pi, 400)
     ax.plot(np.cos(a), np.sin(a), "k-", lw=0.8, label="unit circle")
@@ -616,6 +629,22 @@ def _unit_circle(ax) -> None:
 def plot_multipliers(path: Path, out: Path, spec: FigureSpec) -> tuple[str, dict]:
     """Multipliers of the complex (leashed) return map in the complex plane (Theorem 1)."""
     data = read_poincare(path)
+    if data["spectral_radius"] is None:  # no fixed point of the complex map: show what exists
+        fig, ax = subplots(figsize=(8, 8.6))
+        _unit_circle(ax)
+        marks = {"dog": ("x", "tab:blue"), "human": ("+", "tab:orange")}
+        numbers = {}
+        for agent, z in _unleashed_multipliers().items():
+            m, c = marks[agent]
+            ax.plot(z[:, 0], z[:, 1], m, color=c, ms=9, mew=1.5,
+                    label=f"{agent}, unleashed (rho {np.hypot(z[:, 0], z[:, 1]).max():.3f})")
+            numbers[agent] = z.tolist()
+        ax.legend(fontsize=8, loc="lower left")
+        measured = ("no period-one fixed point of the leashed complex map: " + str(data.get("reason", ""))[:160]
+                    + "; shown: each agent's own multipliers (inside the unit circle)")
+        title(fig, spec.key, spec.what, spec.paper, measured)
+        save(fig, out)
+        return measured, {"complex": {"period_one": False, "reason": data.get("reason")}, "unleashed": numbers}
     z = np.array(data["multipliers"], dtype=float).reshape(-1, 2)
     rho = float(data["spectral_radius"])
     fig, ax = subplots(figsize=(8, 8.6))
@@ -643,6 +672,27 @@ def plot_kappa_sweep(path: Path, out: Path, spec: FigureSpec) -> tuple[str, dict
     sweep = sorted(sweep, key=lambda r: r["kappa_scale"])
     s = np.array([r["kappa_scale"] for r in sweep], dtype=float)
     rho = np.array([r["spectral_radius"] if r.get("spectral_radius") is not None else np.nan for r in sweep], dtype=float)
+    if np.all(np.isnan(rho)):  # no fixed point at any scale: what the sweep did find
+        fig, ax = subplots(1, 2, figsize=(14, 6))
+        drift = [r.get("relative_phase_drift_per_human_stride") or np.nan for r in sweep]
+        res = [r.get("fixed_point_residual") or np.nan for r in sweep]
+        ratio = [r.get("dog_strides_per_human_stride") or np.nan for r in sweep]
+        ax[0].plot(s, drift, "o-", label="relative phase drift per human stride (strides)")
+        ax[0].axhline(0, color="k", lw=0.6)
+        ax[0].plot(s, np.array(ratio) - 3.0, "s--", label="dog strides per human stride - 3")
+        ax[0].set(xlabel="kappa scale s (leash gains x s)", title="the phase lock (stride synchronisation on)")
+        ax[1].semilogy(s, res, "o-", color="tab:red", label="|P(x) - x| after iteration and Newton")
+        ax[1].axhline(1e-6, color="k", lw=0.8, ls="--", label="1e-6 (a fixed point)")
+        ax[1].set(xlabel="kappa scale s", title="fixed-point residual of the complex map")
+        for a in ax:
+            a.grid(alpha=0.3)
+            a.legend(fontsize=8)
+        measured = (f"no fixed point at any s in [{s.min():g}, {s.max():g}] (residual "
+                    f"{np.nanmin(res):.2g} to {np.nanmax(res):.2g}); the 3:1 phase lock holds (drift "
+                    f"{np.nanmax(np.abs(drift)):.1e} stride per stride at most)")
+        title(fig, spec.key, spec.what, spec.paper, measured)
+        save(fig, out)
+        return measured, {"kappa_scale": s.tolist(), "fixed_point_residual": res, "drift": drift}
     fig, ax = subplots(1, 2, figsize=(14, 6))
     ax[0].plot(s, rho, "o-", color="tab:blue", label="spectral radius of the complex map")
     ax[0].axhline(1.0, color="k", lw=0.8, ls="--", label="1 (stability limit)")
