@@ -11,9 +11,8 @@ is measured from psi_ref) lets the unchanged controllers do the walking: the dog
 psi_ref, the leash pulls the person in behind it.
 
 Model (unicycle, measured speed v of the dog's base, heading psi = psi_ref, decision omega =
-dpsi/dt).  A point P of the pair (the dog's base p, or the person's in-track point p - L e, L
-the dog-to-person distance) moves with v e (the person's point also with -L omega e_perp); an
-obstacle at r_o moves with v_o, a_o (runtime/obstacles.py).  In the obstacle's frame P moves
+dpsi/dt).  A point P of the pair (the dog's base p, or the person's point, below) moves with
+v e; an obstacle at r_o moves with v_o, a_o (runtime/obstacles.py).  In the obstacle's frame P moves
 with the relative velocity w = v e - v_o, so with d = r_o - P, w^ = w / |w|, the obstacle's
 distance ahead along the relative motion a = d . w^ and the signed miss distance
 l = w^ x d (the closest approach if nothing changes: the collision cone), passing is safe when
@@ -28,8 +27,18 @@ barrier is
                                                                    dw/dt = v omega e_perp - a_o)
     dh/dt >= -k |w| / max(a, a_min) h                                (a CBF of relative degree 1)
 
-(the urgency k |w| / a grows as the time to reach the obstacle shrinks).  A fixed obstacle gives
-w = v e, l = d . e_perp, c1 = -a (the dog) or L - a (the person), c0 = 0: the rows of issue 10.
+(L = 0 for the pair's points; a point P = p - L e that swings with the heading has L > 0), and
+the urgency k |w| / a grows as the time to reach the obstacle shrinks.  A fixed obstacle gives
+w = v e, l = d . e_perp, c1 = -a, c0 = 0: the rows of issue 10.
+
+The person walks in the dog's track (the leash pulls it in behind the dog), offset sideways by
+delta, its measured lateral position relative to the dog in the heading frame (low-pass filtered,
+1 s: under the leash it settles 5-10 cm to one side), so its rows are the dog's rows at the point
+p + delta e_perp: l_h = l - delta for a fixed obstacle, with R_h (the person's hip half-width and a
+larger margin for its lag in turns; `person_rows`).  (Measured: rows on the point L straight behind
+the dog's current heading let the person, who follows the dog's *past* path 7-10 cm to its right,
+cut into a pinch point of the `dense` field.)  A moving obstacle is seen at the dog's timing, not
+the person's, L / v later: the `crossing` pedestrian passes ahead of the dog.
 Each row is a bound on omega, so the QP  min (omega - omega_nom)^2  s.t. the rows and the
 bounds is solved exactly by clipping omega_nom to the feasible interval (when the rows
 conflict, the omega that violates the worst row least; an obstacle dead ahead, l = 0, is passed
@@ -60,7 +69,8 @@ class HeadingParams:
     """Scenario table [safety.heading] (defaults: README "Safety")."""
 
     enabled: bool = True
-    margin: float = 0.1  # m added to h_min (the torque-level rows keep h_min; this keeps them inactive)
+    margin: float = 0.1  # m added to h_min for the dog (the torque-level rows keep h_min; this keeps them inactive)
+    person_margin: float = 0.12  # m added to h_min for the person: it lags behind the in-track point in turns
     k: float = 1.0  # CBF urgency (dimensionless: dh/dt >= -k |w| / a h)
     lookahead: float = 5.0  # m at the dog's speed (a time lookahead / v): obstacles farther ahead are not steered for yet
     a_min: float = 0.5  # m, obstacles are kept until this far behind; the urgency is capped at k |w| / a_min
@@ -102,6 +112,7 @@ class HeadingCBF:
         self.kappa = 0.0
         self.t = None
         self.active = 0  # 1 when a row changed omega at the last call
+        self.delta = None  # the person's filtered lateral offset from the dog's track (m)
         self.conflicts = 0  # ticks whose rows had no common omega
 
     def _rows(self, p: np.ndarray, e: np.ndarray, ep: np.ndarray, R: np.ndarray, v: float, L: float | None,
@@ -133,8 +144,8 @@ class HeadingCBF:
                  obstacles: np.ndarray | None = None) -> float:
         """Advance psi to time t with the omega of the last call, then choose the next omega
         (obstacles: the (K, 7) array at t, runtime/obstacles.py; default: those given at construction)."""
-        if self.t is not None:
-            self.psi += self.omega * (t - self.t)
+        dt = t - self.t if self.t is not None else 0.0
+        self.psi += self.omega * dt
         self.t = t
         P = self.p
         ob = self.ob if obstacles is None else obstacles
@@ -154,11 +165,12 @@ class HeadingCBF:
         rows = []
         side = float(np.sign(lat + 1e-9))
         if self.rows and len(ob):
-            R0 = ob[:, 2] + self.h_min + P.margin
-            rows.append(self._rows(p, e, ep, R0, v, None, ob, side, self.off_d))
+            rows.append(self._rows(p, e, ep, ob[:, 2] + self.h_min + P.margin, v, None, ob, side, self.off_d))
             if P.person_rows and p_person is not None:
-                L = float(np.linalg.norm(p - p_person))
-                rows.append(self._rows(p - L * e, e, ep, R0, v, L, ob, side, self.off_h))
+                off = float((p_person - p) @ ep)
+                self.delta = off if self.delta is None else self.delta + min(dt / 1.0, 1.0) * (off - self.delta)
+                rows.append(self._rows(p + self.delta * ep, e, ep, ob[:, 2] + self.h_min + P.person_margin, v, None,
+                                       ob, side, self.off_h))
         worst = []
         for c, b in rows:
             for ci, bi in zip(c, b):

@@ -78,7 +78,8 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     reach = 3.0                    # m: no ECBF rows for obstacles farther from an agent's critical points (0: all)
     [safety.heading]               # the heading layer (runtime/heading.py): psi_ref(t) of the dog's yaw output and
     enabled = true                 #   of the leash angle by a CBF on the pair's planar kinematics
-    margin = 0.15                  # m beyond h_min; k = 1.0 (urgency), lookahead = 5.0 m, a_min = 0.5 m, omega_max = 0.2 rad/s
+    margin = 0.1                   # m beyond h_min (person_margin = 0.12 for the person, who lags in turns);
+                                   # k = 1.0 (urgency), lookahead = 5.0 m, a_min = 0.5 m, omega_max = 0.1 rad/s, psi_max = 0.1 rad
     k_psi = 1.0                    # 1/s and k_y = 0.5 (1/m): steer back to the line y = y_ref (0.0), or to the route:
     route = [[0, 0], [20, 0], [20, 30]]  # waypoints (m) the nominal steering follows (runtime/route.py); psi_max and
     turn_radius = 10.0             #   omega_max bound psi_ref around the route's heading; corners: arcs of this radius (m)
@@ -223,7 +224,7 @@ LEASH_SCHEMA = Table({  # LeashParams + enabled; agent names, r_min < r_max: _le
     "follow_gain": NONNEGATIVE, "follow_tau": POSITIVE,
 })
 HEADING_SCHEMA = Table({  # HeadingParams ([safety.heading])
-    "enabled": Flag(), "margin": NONNEGATIVE, "k": POSITIVE, "lookahead": POSITIVE, "a_min": POSITIVE,
+    "enabled": Flag(), "margin": NONNEGATIVE, "person_margin": NONNEGATIVE, "k": POSITIVE, "lookahead": POSITIVE, "a_min": POSITIVE,
     "omega_max": POSITIVE, "psi_max": POSITIVE, "k_psi": POSITIVE, "k_y": POSITIVE, "y_ref": Number(doc="m"),
     "person_rows": Flag(),
     "route": ListOf(ListOf(Number(doc="m"), min_len=2, max_len=2), doc="[[x, y], ...] waypoints of the route"),
@@ -452,7 +453,8 @@ def _safety(where: str, table) -> SafetyParams:
                 elif kk == "route":
                     vv = [[float(c) for c in pt] for pt in vv]
                 else:
-                    vv = _number(f"{w}.heading", kk, vv, None if kk == "y_ref" else 0.0, kk != "y_ref" and kk != "margin")
+                    vv = _number(f"{w}.heading", kk, vv, None if kk == "y_ref" else 0.0,
+                                 kk not in ("y_ref", "margin", "person_margin"))
                 setattr(hp, kk, vv)
             if hp.route:
                 from .route import Route, RouteError
