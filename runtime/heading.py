@@ -12,14 +12,14 @@ psi_ref, the leash pulls the person in behind it.
 
 Model (unicycle, measured speed v of the dog's base, heading psi = psi_ref, decision omega =
 dpsi/dt).  A point P of the pair (the dog's base p, or the person's point, below) moves with
-v e; an obstacle at r_o moves with v_o, a_o (runtime/obstacles.py).  In the obstacle's frame P moves
-with the relative velocity w = v e - v_o, so with d = r_o - P, w^ = w / |w|, the obstacle's
+v e; an obstacle at r_o moves with v_o, a_o (runtime/obstacles.py).  In the obstacle's frame P
+moves with the relative velocity w = v e - v_o, so with d = r_o - P, w^ = w / |w|, the obstacle's
 distance ahead along the relative motion a = d . w^ and the signed miss distance
 l = w^ x d (the closest approach if nothing changes: the collision cone), passing is safe when
 |l| >= R (R = R_o + h_min + rho + margin, rho the largest offset of the agent's critical points
 from its base across the relative motion, max_i |w^ x o_i|: for a fixed obstacle their lateral
-offset in the heading frame; a pedestrian crossing from the side meets the front hips first).  While the obstacle is ahead (-a_min < a, a / |w| < lookahead / v) the
-barrier is
+offset in the heading frame; a pedestrian crossing from the side meets the front hips first).
+While the obstacle is ahead (-a_min < a, a / |w| < lookahead / v) the barrier is
 
     h = l^2 - R^2,   dh/dt = 2 l dl/dt,   dl/dt = c1 omega + c0,
     c1 = (-v (d . e) + L (w . e)) / |w| - l v (w^ . e_perp) / |w|,
@@ -39,6 +39,7 @@ larger margin for its lag in turns; `person_rows`).  (Measured: rows on the poin
 the dog's current heading let the person, who follows the dog's *past* path 7-10 cm to its right,
 cut into a pinch point of the `dense` field.)  A moving obstacle is seen at the dog's timing, not
 the person's, L / v later: the `crossing` pedestrian passes ahead of the dog.
+
 Each row is a bound on omega, so the QP  min (omega - omega_nom)^2  s.t. the rows and the
 bounds is solved exactly by clipping omega_nom to the feasible interval (when the rows
 conflict, the omega that violates the worst row least; an obstacle dead ahead, l = 0, is passed
