@@ -30,8 +30,10 @@ import casadi as ca
 
 from .cbf import affine_function, ecbf_rows_function
 from .contact import ConstrainedSolver
+from .cse import exact_cse
 from .dynamics import PointFrame, SymbolicModel
 from .errors import ModelError
+from .fused import ECBF_BLOCK, dynamics_terms_function, ecbf_block_function, terms_function
 from .spec import RobotSpec, contact_set_name
 from .tree import KinematicTree
 from .virtual_constraints import PHASE_DEFINITION, controller_function, phase
@@ -47,13 +49,13 @@ class Generated:
 
 
 def _fn(name: str, ins: list[tuple[str, ca.SX]], outs: list[tuple[str, ca.SX]]) -> ca.Function:
-    return ca.Function(
+    return exact_cse(ca.Function(
         name,
         [s for _, s in ins],
         [ca.densify(e) for _, e in outs],
         [n for n, _ in ins],
         [n for n, _ in outs],
-    )
+    ))
 
 
 STEP_STATS = ("drift", "min_stance_fz", "max_friction_ratio", "min_swing_z", "sum_x", "max_speed", "theta")
@@ -226,9 +228,9 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
             n_h, vel = output_counts(spec, cname, n, len(act), len(cset))
             out.append(Generated(
                 f"control_{cname}", f"control_{cname}",
-                controller_function(f"control_{cname}", m, solver, ddq_free, B, leash_J, spec.leash_sign,
-                                    [frames[fidx[spec.feet[f]]] for f in cset], n_h, spec.bezier_degree, vel,
-                                    [frames[fidx[spec.feet[f]]] for f in feet]),
+                exact_cse(controller_function(f"control_{cname}", m, solver, ddq_free, B, leash_J, spec.leash_sign,
+                                              [frames[fidx[spec.feet[f]]] for f in cset], n_h, spec.bezier_degree,
+                                              vel, [frames[fidx[spec.feet[f]]] for f in feet])),
                 f"virtual constraints, A_v, b_v = b0 + b1 F and Gamma = Gamma0 + Gamma1 F with feet {list(cset)} down "
                 "(eqs. virtual_constraint_outputs, output_dyn_0, HZD_controllers)",
                 ("H0", "alpha", "alpha_v", "alpha_u", "A", "b1", "Gamma1"),
@@ -243,9 +245,9 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
 
             out.append(Generated(
                 f"affine_{cname}", f"safety_{cname}",
-                affine_function(f"affine_{cname}", q, dq, len(act), dynamics,
-                                [(P[fidx[c]], Jcat[3 * fidx[c]:3 * fidx[c] + 3, :], Acat[:, fidx[c]])
-                                 for c in spec.critical_points]),
+                exact_cse(affine_function(f"affine_{cname}", q, dq, len(act), dynamics,
+                                          [(P[fidx[c]], Jcat[3 * fidx[c]:3 * fidx[c] + 3, :], Acat[:, fidx[c]])
+                                           for c in spec.critical_points])),
                 f"contact forces and critical-point accelerations affine in z = (v, F), u = u0 + U1 F + v, with feet "
                 f"{list(cset)} down (safety QP; eqs. ECBFs_01ver3, ECBFs_02ver3)",
             ))
@@ -258,9 +260,10 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
             ))
         sets[cname] = list(cset)
     if spec.critical_points:
-        out.append(Generated("ecbf_rows", "safety", ecbf_rows_function(len(spec.critical_points), len(act) + 3),
+        out.append(Generated("ecbf_rows", "safety", exact_cse(ecbf_rows_function(len(spec.critical_points), len(act) + 3)),
                              "ECBF rows A z + b >= 0 of one obstacle for every critical point (eqs. CBFS_1 .. "
                              "ECBFs_02ver3)"))
+    out += fused_functions(out)
     facts = {
         "floating_base": tree.floating_base,
         "mimic": tree.mimic,
@@ -279,3 +282,26 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
         if controls else None,
     }
     return out, facts
+
+
+def fused_functions(parts: list[Generated]) -> list[Generated]:
+    """The runtime fast path's fused functions (codegen/fused.py) from the functions above."""
+    by = {g.name: g.function for g in parts}
+    out = [Generated("dynamics_terms", "dynamics", dynamics_terms_function(by["mass_matrix"], by["bias_forces"]),
+                     "D(q) and H = C(q,dq) dq + G(q) in one call (eq. EL_equations)", ("D",))]
+    for name, f in by.items():
+        if not name.startswith("control_"):
+            continue
+        cname = name[len("control_"):]
+        out.append(Generated(
+            f"terms_{cname}", f"terms_{cname}",
+            terms_function(f"terms_{cname}", f, by[f"affine_{cname}"], by.get("leash_point")),
+            f"control_{cname}, affine_{cname} (u = closed Gamma + u0 + U1 F + v) and leash_point in one call "
+            "(the safety QP's terms of one agent)",
+            ("H0", "H1", "alpha", "alpha_v", "alpha_u", "A", "b1", "Gamma1", "U1", "Lambda", "Ddr", "r", "dr"),
+        ))
+    if "ecbf_rows" in by:
+        out.append(Generated("ecbf_block", "safety", ecbf_block_function(by["ecbf_rows"]),
+                             f"ecbf_rows of {ECBF_BLOCK} obstacles (columns of `obstacles`) in one call",
+                             ("r", "dr", "h", "dh", "A", "obstacles")))
+    return out

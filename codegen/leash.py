@@ -35,6 +35,8 @@ from __future__ import annotations
 
 import casadi as ca
 
+from .cse import compose, exact_symbolics
+
 COORDINATES = ("r", "theta", "z", "dr", "dtheta")
 GAINS = ("k_r", "c_r", "k_theta", "c_theta")
 
@@ -92,7 +94,14 @@ def leash_functions() -> list[tuple[str, ca.Function, str]]:
     F_pol_sat = g * F_pol
     force = ca.Function("leash_baseline", [cs, Es, kappa, band, F_max], [Es @ F_pol_sat, F_pol_sat, F_pol],
                         ["c", "E", "kappa", "band", "F_max"], ["F_b", "F_polar", "F_polar_raw"])
+    with exact_symbolics():  # the two in one call, bitwise equal to them (codegen/cse.py)
+        cc, EE = geometry.call([ph, vh, pa, va, psi])
+        Fo = force.call([cc, EE, kappa, band, F_max])
+    both = compose("leash_terms", [("p_head", ph), ("v_head", vh), ("p_hand", pa), ("v_hand", va), ("psi_ref", psi),
+                                   ("kappa", kappa), ("band", band), ("F_max", F_max)],
+                   [("c", cc), ("E", EE), ("F_b", Fo[0]), ("F_polar", Fo[1]), ("F_polar_raw", Fo[2])])
     return [
+        ("leash_terms", both, "leash_coordinates and leash_baseline in one call (the runtime's fast path)"),
         ("leash_coordinates", geometry,
          "hand-to-head vector in cylindrical coordinates c = (r, theta, z, dr, dtheta) from psi_ref, and E = [e_r e_theta]"),
         ("leash_baseline", force,

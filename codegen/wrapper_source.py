@@ -118,6 +118,28 @@ class CompiledFunction:
         if self._call(*self._argv):
             raise RuntimeError(f"generated function {self.name} returned an error")
 
+    def bind_input(self, k: int, array: np.ndarray) -> None:
+        """Make input k read `array` in place from now on (no copy per call): e.g. another
+        function's output buffer, or the parameter buffer of another function.  The array must be
+        float64, contiguous in Fortran order and of the input's size; it is kept alive."""
+        a = array
+        if not isinstance(a, np.ndarray) or a.dtype != np.float64 or a.size != self.inputs[k].size \
+                or not a.flags.f_contiguous:
+            raise ValueError(f"{self.name}: bind_input('{self.input_names[k]}') needs a Fortran-contiguous float64 "
+                             f"array of {self.inputs[k].size} entries, got {getattr(a, 'shape', type(a).__name__)}")
+        self.inputs[k] = a
+        self._arg[k] = a.ctypes.data if a.size else None
+
+    def bind_output(self, k: int, array: np.ndarray) -> None:
+        """Make output k write into `array` from now on (same conditions as `bind_input`)."""
+        a = array
+        if not isinstance(a, np.ndarray) or a.dtype != np.float64 or a.size != self.outputs[k].size \
+                or not a.flags.f_contiguous or not a.flags.writeable:
+            raise ValueError(f"{self.name}: bind_output('{self.output_names[k]}') needs a writeable Fortran-contiguous "
+                             f"float64 array of {self.outputs[k].size} entries, got {getattr(a, 'shape', type(a).__name__)}")
+        self.outputs[k] = a
+        self._res[k] = a.ctypes.data if a.size else None
+
     def _fill_slow(self, args) -> None:
         for k, value in enumerate(args):
             try:

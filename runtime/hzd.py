@@ -74,14 +74,28 @@ class HZDController:
             if rows:
                 self._yaw_rows[dom] = (fn.inputs[fn.input_names.index("alpha")], rows, p.alpha[rows].copy())
         self.psi_ref = 0.0
+        self._applied = {dom: 0.0 for dom in self._yaw_rows}  # psi_ref each domain's yaw rows hold
 
-    def set_heading(self, psi: float) -> None:
-        """Shift the yaw outputs' reference to psi (rad; 0 = the gait's own heading)."""
+    def set_heading(self, psi: float, lazy: bool = False) -> None:
+        """Shift the yaw outputs' reference to psi (rad; 0 = the gait's own heading).  `lazy`:
+        only record it; `apply_heading(domain)` writes it into that domain's buffer before use
+        (the fast path: one domain per tick instead of all of them, same values)."""
         if psi == self.psi_ref:
             return
         self.psi_ref = psi
-        for buf, rows, a0 in self._yaw_rows.values():
+        if lazy:
+            return
+        for dom, (buf, rows, a0) in self._yaw_rows.items():
             buf[rows, :] = a0 + psi
+            self._applied[dom] = psi
+
+    def apply_heading(self, domain: str) -> None:
+        """Write the current psi_ref into `domain`'s yaw rows if a lazy set_heading left them behind."""
+        e = self._yaw_rows.get(domain)
+        if e is not None and self._applied[domain] != self.psi_ref:
+            buf, rows, a0 = e
+            buf[rows, :] = a0 + self.psi_ref
+            self._applied[domain] = self.psi_ref
 
     def terms(self, domain: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(A_v, Gamma0, Gamma1) views at x (valid until the next call for this domain)."""
@@ -127,6 +141,10 @@ class HZDController:
 
     def __call__(self, domain: str, x: np.ndarray, F: np.ndarray | None = None) -> np.ndarray:
         g0, g1 = self.gamma(domain, x)
+        return self.law(g0, g1, F)
+
+    def law(self, g0: np.ndarray, g1: np.ndarray, F: np.ndarray | None) -> np.ndarray:
+        """u = sat(Gamma0 + Gamma1 F) from the generated terms (eq. HZD_controllers), saturations counted."""
         u = self._u
         if F is None:
             u[...] = g0

@@ -1,0 +1,225 @@
+"""The exact solution of the safety QP (eq. QP_otptimization) from an active set.
+
+    min 1/2 z^T P z + c^T z   s.t.   G z >= h,   x_l <= z <= x_u        (P positive definite)
+
+Why: PIQP stops at a point that satisfies its tolerances, not at the optimum.  On the safety QP
+the curvature of the cost spans 2e-3 .. 1e9 (the output weights against the null-space
+regulariser eps), so PIQP's point is off the optimum by up to 17 N m in the torque directions
+the outputs do not see (measured on 3796 QPs of the `obstacles` scenario: median 0.26 N m),
+and any change of how it is called (setup vs update, other rows, a warm start, other
+tolerances) moves it there.  The exact optimum is unique (P > 0) and does not depend on how it
+was found: with the working set W of the rows that hold with equality it is the solution of
+
+    [P  -A_W^T] [z]   [-c ]
+    [A_W    0 ] [y] = [b_W],      y >= 0,  A z >= b off W                         (KKT)
+
+so every path (PIQP's point polished, the previous tick's active set, a dual active-set solve)
+ends in `kkt_point` on the same sorted W and returns the same bits.
+
+Rows are numbered canonically: the rows of G, then the finite lower bounds, then the finite
+upper bounds (as -z_j >= -x_u_j).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg.lapack import dgesv as _dgesv
+
+PRIMAL_TOL = 1e-9  # relative: a row holds when A_i z - b_i >= -PRIMAL_TOL (1 + |b_i| + |A_i| |z|_inf)
+DUAL_TOL = 1e-9  # relative to max(1, |y|_inf): a multiplier may be this negative (degenerate rows)
+ACTIVE_TOL = 1e-7  # relative slack below which a row of PIQP's point is taken as active
+
+
+class Rows:
+    """The inequality rows A z >= b of one QP: G, h and the finite bounds, canonically numbered.
+    `load` refills the same buffers for the next QP with as many rows of G (no allocation)."""
+
+    __slots__ = ("A", "b", "scale", "rowabs", "n_g", "_sig")
+
+    def __init__(self, G: np.ndarray, h: np.ndarray, x_l: np.ndarray, x_u: np.ndarray) -> None:
+        n = G.shape[1]
+        lo, up = np.flatnonzero(np.isfinite(x_l)), np.flatnonzero(np.isfinite(x_u))
+        eye = np.eye(n)
+        self.A = np.vstack([G, eye[lo], -eye[up]])
+        self.b = np.concatenate([h, x_l[lo], -x_u[up]])
+        self.scale = 1.0 + np.abs(self.b)
+        self.rowabs = np.abs(self.A).sum(axis=1)
+        self.n_g = G.shape[0]
+        self._sig = (self.n_g, n, x_l.tobytes(), x_u.tobytes())
+
+    def fits(self, G: np.ndarray, x_l: np.ndarray, x_u: np.ndarray) -> bool:
+        return self._sig[0] == G.shape[0] and self._sig[1] == G.shape[1] and self._sig[2] == x_l.tobytes() \
+            and self._sig[3] == x_u.tobytes()
+
+    def load(self, G: np.ndarray, h: np.ndarray) -> "Rows":
+        """The rows of another QP with the same shape and bounds (see `fits`)."""
+        r = self.n_g
+        self.A[:r] = G
+        self.b[:r] = h
+        np.abs(h, out=self.scale[:r])
+        self.scale[:r] += 1.0
+        np.abs(G).sum(axis=1, out=self.rowabs[:r])
+        return self
+
+    def slack(self, z: np.ndarray) -> np.ndarray:
+        return self.A @ z - self.b
+
+    def tolerance(self, z: np.ndarray) -> np.ndarray:
+        return PRIMAL_TOL * (self.scale + self.rowabs * float(np.max(np.abs(z))))
+
+
+def rows_for(cache: dict, G: np.ndarray, h: np.ndarray, x_l: np.ndarray, x_u: np.ndarray) -> Rows:
+    """Rows of (G, h, bounds), reusing the buffers kept in `cache` for this shape."""
+    r = cache.get(G.shape[0])
+    if r is not None and r.fits(G, x_l, x_u):
+        return r.load(G, h)
+    r = cache[G.shape[0]] = Rows(G, h, x_l, x_u)
+    return r
+
+
+def kkt_point(P: np.ndarray, c: np.ndarray, rows: Rows, W: list[int]) -> tuple[np.ndarray, np.ndarray] | None:
+    """(z, y) of eq. KKT with the rows W (sorted canonical indices) as equalities; None if singular.
+    One LAPACK dgesv on the (n + |W|) system: the same bits for the same (P, c, rows, W)."""
+    n = c.size
+    k = len(W)
+    K = np.zeros((n + k, n + k), order="F")
+    K[:n, :n] = P
+    rhs = np.empty(n + k)
+    np.negative(c, out=rhs[:n])
+    if k:
+        A = rows.A[W]
+        K[n:, :n] = A
+        np.negative(A.T, out=K[:n, n:])
+        rhs[n:] = rows.b[W]
+    _, _, s, info = _dgesv(K, rhs, overwrite_a=1, overwrite_b=1)
+    if info != 0 or not np.isfinite(s).all():
+        return None
+    return s[:n], s[n:]
+
+
+def verify(rows: Rows, W: list[int], z: np.ndarray, y: np.ndarray) -> tuple[bool, int, int]:
+    """KKT check of (z, y): (optimal, index into W of the most negative multiplier or -1, most
+    violated row off W or -1)."""
+    drop = -1
+    if y.size:
+        j = int(y.argmin())
+        if y[j] < -DUAL_TOL * max(1.0, float(np.abs(y).max())):
+            drop = j
+    v = rows.A @ z
+    v -= rows.b
+    tol = rows.rowabs * (PRIMAL_TOL * float(np.abs(z).max()))
+    tol += PRIMAL_TOL * rows.scale
+    v += tol
+    v /= rows.scale
+    if W:
+        v[W] = np.inf
+    i = int(v.argmin())
+    add = i if v[i] < 0.0 else -1
+    return drop < 0 and add < 0, drop, add
+
+
+def from_working_set(P, c, rows: Rows, W: list[int], max_iter: int = 4) -> tuple[np.ndarray, list[int]] | None:
+    """The optimum from a guess of its active set (PIQP's point, the previous tick): the KKT
+    point of W, then at most max_iter changes (drop the most negative multiplier, else add the
+    most violated row); None when that does not verify (the caller solves from scratch)."""
+    W = sorted(W)
+    for _ in range(max_iter + 1):
+        sol = kkt_point(P, c, rows, W)
+        if sol is None:
+            return None
+        z, y = sol
+        ok, drop, add = verify(rows, W, z, y)
+        if ok:
+            return z, W
+        if drop >= 0:
+            W = W[:drop] + W[drop + 1:]
+        else:
+            W = sorted(W + [add])
+    return None
+
+
+def active_rows(rows: Rows, z: np.ndarray) -> list[int]:
+    """Rows (nearly) holding with equality at z (a guess of the working set from PIQP's point)."""
+    return np.flatnonzero(rows.slack(z) < ACTIVE_TOL * rows.scale).tolist()
+
+
+def dual_active_set(P: np.ndarray, c: np.ndarray, rows: Rows, max_iter: int = 200) -> list[int] | None:
+    """Active set of the optimum by Goldfarb and Idnani's dual method (strictly convex QP; from
+    the unconstrained minimum, adding the most violated row each time); None if infeasible.
+    Only the set matters: the caller recomputes the point by `kkt_point`."""
+    try:
+        Pinv = np.linalg.inv(P)
+    except np.linalg.LinAlgError:
+        return None
+    A, b = rows.A, rows.b
+    Z = Pinv @ A.T  # P^-1 a_i for every row
+    z = -Pinv @ c
+    W: list[int] = []
+    u = np.zeros(0)
+    for _ in range(max_iter):
+        s = (A @ z - b + rows.tolerance(z)) / rows.scale
+        if W:
+            s[W] = np.inf
+        p = int(np.argmin(s))
+        if s[p] >= 0.0:
+            return sorted(W)
+        up = 0.0
+        for _ in range(max_iter):
+            ap = A[p]
+            if W:
+                N = A[W]
+                ZW = Z[:, W]
+                M = N @ ZW
+                try:
+                    r = np.linalg.solve(M, ZW.T @ ap)
+                except np.linalg.LinAlgError:
+                    r = np.linalg.lstsq(M, ZW.T @ ap, rcond=None)[0]
+                d = Z[:, p] - ZW @ r
+            else:
+                r = np.zeros(0)
+                d = Z[:, p].copy()
+            # partial step: the largest t keeping the multipliers of W non-negative
+            t1, l = np.inf, -1
+            pos = np.flatnonzero(r > 1e-14 * max(1.0, float(np.max(np.abs(r))))) if r.size else r
+            if pos.size:
+                ratios = u[pos] / r[pos]
+                j = int(np.argmin(ratios))
+                t1, l = float(ratios[j]), int(pos[j])
+            # full step: the t that makes row p hold
+            ad = float(ap @ d)
+            viol = float(b[p] - ap @ z)
+            t2 = viol / ad if ad > 1e-14 * max(1.0, float(np.abs(ap) @ np.abs(d))) and viol > 0 else np.inf
+            if viol <= 0:
+                t2 = 0.0
+            t = min(t1, t2)
+            if not np.isfinite(t):
+                return None  # infeasible
+            if np.isfinite(t2):
+                z = z + t * d
+            u = u - t * r
+            up += t
+            if t == t2:
+                W.append(p)
+                u = np.append(u, up)
+                break
+            # partial step: row l of W leaves
+            W.pop(l)
+            u = np.delete(u, l)
+        else:
+            return None
+    return None
+
+
+def solve(P: np.ndarray, c: np.ndarray, rows: Rows, guess: list[int] | None, z_guess: np.ndarray | None = None) \
+        -> tuple[np.ndarray, list[int]] | None:
+    """The exact optimum and its sorted active set: from the working-set guess (or PIQP's point
+    z_guess), else by the dual active-set method; None if the QP is infeasible."""
+    if guess is None and z_guess is not None:
+        guess = active_rows(rows, z_guess)
+    if guess is not None:
+        res = from_working_set(P, c, rows, guess)
+        if res is not None:
+            return res
+    W = dual_active_set(P, c, rows)
+    if W is None:
+        return None
+    return from_working_set(P, c, rows, W, max_iter=8)
