@@ -33,7 +33,7 @@ from .contact import ConstrainedSolver
 from .cse import exact_cse
 from .dynamics import PointFrame, SymbolicModel
 from .errors import ModelError
-from .fused import ECBF_BLOCK, dynamics_terms_function, ecbf_block_function, terms_function
+from .fused import ECBF_BLOCK, contact_check_function, dynamics_terms_function, ecbf_block_function, terms_function
 from .spec import RobotSpec, contact_set_name
 from .tree import KinematicTree
 from .virtual_constraints import PHASE_DEFINITION, controller_function, phase
@@ -300,8 +300,12 @@ def fused_functions(parts: list[Generated]) -> list[Generated]:
             "(the safety QP's terms of one agent)",
             ("H0", "H1", "alpha", "alpha_v", "alpha_u", "A", "b1", "Gamma1", "U1", "Lambda", "Ddr", "r", "dr"),
         ))
+        out.append(Generated(
+            f"contact_check_{cname}", f"terms_{cname}", contact_check_function(f"contact_check_{cname}",
+                                                                              by[f"affine_{cname}"]),
+            "smallest value of the safety QP's contact rows at z, less a rounding margin (fast path)", ("Lambda", "E")))
     if "ecbf_rows" in by:
         out.append(Generated("ecbf_block", "safety", ecbf_block_function(by["ecbf_rows"]),
                              f"ecbf_rows of {ECBF_BLOCK} obstacles (columns of `obstacles`) in one call",
-                             ("r", "dr", "h", "dh", "A", "obstacles")))
+                             ("r", "dr", "h", "dh", "A", "obstacles", "E", "dist")))
     return out

@@ -9,8 +9,12 @@ control tick needs, with the work the parts share done once (codegen/cse.py).
       The parts are control_<set> (eq. HZD_controllers), affine_<set> (eqs. ECBFs_01ver3,
       ECBFs_02ver3) and leash_point called on the same state: D(q), its factorisation, the
       Jacobians and the bias forces are computed once instead of three times.
-  ecbf_block(r, dr, ddr0, Ddr, obstacles, params) -> (h, dh, A, b)
-      ecbf_rows for ECBF_BLOCK obstacles at once (columns of `obstacles`; rows obstacle-major).
+  ecbf_block(r, dr, ddr0, Ddr, obstacles, params, v, E, Fp, cR2, tol) -> (h, dh, A, b, dist, worst)
+      ecbf_rows for ECBF_BLOCK obstacles at once (columns of `obstacles`; rows obstacle-major),
+      the distances to them, and the rows' smallest value at z (less a rounding margin).
+  contact_check_<set>(lambda0, Lambda, v, E, Fp, params) -> worst
+      the same for the QP's contact rows: the fast path's exact shortcut test (worst > 0 proves
+      z_b satisfies every row whatever the rounding of the reference's G z_b - h).
   dynamics_terms(q, dq) -> (D, H)      mass matrix and bias forces in one call (eq. EL_equations).
 
 Every output equals its part's output bitwise (the parts are called with on-the-fly
@@ -51,18 +55,69 @@ def terms_function(name: str, control: ca.Function, affine: ca.Function, leash_p
     return compose(name, ins, outs)
 
 
+def _z_of(v: ca.SX, E: ca.SX, Fp: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """z = (v, E Fp) of the affine terms (Fp: the leash force in the QP's (F_r, F_theta)) and a
+    bound of |z| (for the rounding margin of a row's value)."""
+    return ca.vertcat(v, E @ Fp), ca.vertcat(ca.fabs(v), ca.fabs(E) @ ca.fabs(Fp))
+
+
 def ecbf_block_function(ecbf: ca.Function, block: int = ECBF_BLOCK) -> ca.Function:
-    """ecbf_rows for `block` obstacles in one call."""
+    """ecbf_rows for `block` obstacles in one call, plus what the fast path's exact shortcut test
+    needs: the distances of the critical points to the obstacles' edges (`dist`, the same
+    operations as runtime/safety.py: sqrt(max(h + (h_min + R)^2, 0)) - R with cR2 = (h_min +
+    R)^2 an input) and `worst`, the smallest value of a row A z + b at z = (v, E Fp) less a
+    rounding margin tol (|A| |z| + |b| + 1): worst > 0 proves that every row holds however it is
+    rounded."""
     args = [_sym_like(ecbf, i) for i in range(ecbf.n_in())]
     obstacles = ca.SX.sym("obstacles", ecbf.sparsity_in(4).size1(), block)
+    nz = ecbf.sparsity_in(3).size2()
+    v = ca.SX.sym("v", nz - 3)
+    E = ca.SX.sym("E", 3, 2)
+    Fp = ca.SX.sym("Fp", 2)
+    cR2 = ca.SX.sym("cR2", block)
+    tol = ca.SX.sym("tol")
     with exact_symbolics():
         res = [ecbf.call(args[:4] + [obstacles[:, k]] + args[5:]) for k in range(block)]
         h = ca.horzcat(*[r[0] for r in res])
         dh = ca.horzcat(*[r[1] for r in res])
         A = ca.vertcat(*[r[2] for r in res])
         b = ca.vertcat(*[r[3] for r in res])
-    ins = [(ecbf.name_in(i), args[i]) for i in range(4)] + [("obstacles", obstacles), (ecbf.name_in(5), args[5])]
-    return compose("ecbf_block", ins, [("h", h), ("dh", dh), ("A", A), ("b", b)])
+        dist = ca.horzcat(*[ca.sqrt(ca.fmax(res[k][0] + cR2[k], 0)) - obstacles[2, k] for k in range(block)])
+        z, za = _z_of(v, E, Fp)
+        val = A @ z + b
+        mag = ca.fabs(A) @ za + ca.fabs(b)
+        worst = ca.mmin(val - tol * (mag + 1))
+    ins = [(ecbf.name_in(i), args[i]) for i in range(4)] + [("obstacles", obstacles), (ecbf.name_in(5), args[5]),
+                                                            ("v", v), ("E", E), ("Fp", Fp), ("cR2", cR2), ("tol", tol)]
+    return compose("ecbf_block", ins, [("h", h), ("dh", dh), ("A", A), ("b", b), ("dist", dist), ("worst", worst)])
+
+
+def contact_check_function(name: str, affine: ca.Function) -> ca.Function:
+    """contact_check_<set>(lambda0, Lambda, v, E, Fp, params = (mu', f_min, tol)) -> worst: the
+    safety QP's contact rows (f_z >= f_min, |f_x|, |f_y| <= mu' f_z) at z = (v, E Fp), less the
+    rounding margin (see ecbf_block)."""
+    lam0 = ca.SX.sym("lambda0", affine.sparsity_out(0))
+    Lam = ca.SX.sym("Lambda", affine.sparsity_out(1))
+    nz = Lam.shape[1]
+    v = ca.SX.sym("v", nz - 3)
+    E = ca.SX.sym("E", 3, 2)
+    Fp = ca.SX.sym("Fp", 2)
+    par = ca.SX.sym("params", 3)
+    mu, f_min, tol = par[0], par[1], par[2]
+    with exact_symbolics():
+        z, za = _z_of(v, E, Fp)
+        lz = lam0 + Lam @ z
+        lm = ca.fabs(lam0) + ca.fabs(Lam) @ za
+        ws = []
+        for i in range(lam0.shape[0] // 3):
+            fx, fy, fz = lz[3 * i], lz[3 * i + 1], lz[3 * i + 2]
+            mx, my, mz = lm[3 * i], lm[3 * i + 1], lm[3 * i + 2]
+            for val, mag in ((fz - f_min, mz + ca.fabs(f_min)), (mu * fz - fx, mu * mz + mx), (mu * fz + fx, mu * mz + mx),
+                             (mu * fz - fy, mu * mz + my), (mu * fz + fy, mu * mz + my)):
+                ws.append(val - tol * (mag + 1))
+        worst = ca.mmin(ca.vertcat(*ws)) if ws else ca.SX(1e30)
+    return compose(name, [("lambda0", lam0), ("Lambda", Lam), ("v", v), ("E", E), ("Fp", Fp), ("params", par)],
+                   [("worst", worst)])
 
 
 def dynamics_terms_function(mass_matrix: ca.Function, bias_forces: ca.Function) -> ca.Function:

@@ -99,6 +99,7 @@ class HZDController:
 
     def terms(self, domain: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(A_v, Gamma0, Gamma1) views at x (valid until the next call for this domain)."""
+        self.apply_heading(domain)
         fn = self._fn[domain]
         fn.inputs[0][...] = x[:self.n]
         fn.inputs[1][...] = x[self.n:]
@@ -125,6 +126,7 @@ class HZDController:
 
     def evaluate(self, domain: str, x: np.ndarray) -> dict[str, np.ndarray]:
         """All outputs of the generated function (copies), e.g. for analysis and tests."""
+        self.apply_heading(domain)
         fn = self._fn[domain]
         fn.inputs[0][...] = x[:self.n]
         fn.inputs[1][...] = x[self.n:]
@@ -133,6 +135,7 @@ class HZDController:
 
     def gamma(self, domain: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(Gamma0, Gamma1) views at x (valid until the next call for this domain)."""
+        self.apply_heading(domain)
         fn = self._fn[domain]
         fn.inputs[0][...] = x[:self.n]
         fn.inputs[1][...] = x[self.n:]

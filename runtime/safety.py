@@ -23,7 +23,12 @@ Constraints (all affine in z, generated: codegen/cbf.py), each optional:
     the pyramid inside the friction cone mu) and the person's stance foot in F;
   * bounds: URDF torque limits, |F_r|, |F_theta| <= F_max (the leash force bound).
 Exact shortcut: z_b = (Gamma^d(F_b), F_b) makes the cost 0, so when z_b satisfies every row and
-bound it is the QP's solution and PIQP is not called.  When PIQP fails (infeasible, numerics,
+bound it is the QP's solution and PIQP is not called.  Otherwise the result is the QP's exact
+optimum (`exact`, default): PIQP's point stops within its tolerances, which on this badly scaled
+cost (curvature 2e-3 .. 1e9) leaves it up to 17 N m off the optimum in the torque directions the
+outputs do not see, so it is polished to the KKT point of its active set (runtime/qp_exact.py);
+the fast path (`set_fast`, runtime/safety_fast.py) reaches the same point from the previous
+tick's active set without PIQP when that verifies.  When PIQP fails (infeasible, numerics,
 max iterations) the ECBF rows get one slack each (penalty w_s s^2, s >= 0) and the QP is solved
 again ("slack" fallback); if that fails too, z_b clipped to the bounds is applied ("baseline"
 fallback).  Every fallback is counted and its first times logged; every entry handed to PIQP
@@ -37,6 +42,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import piqp
 
+from . import qp_exact
 from .heading import HeadingCBF, HeadingParams
 
 STATUS = ("shortcut", "solved", "slack", "baseline")  # logged per tick as qp/status = index
@@ -69,6 +75,7 @@ class SafetyParams:
     slack_weight: float = 1e6  # w_s of the slack fallback
     eps_abs: float = 1e-8  # PIQP tolerances
     eps_rel: float = 1e-9
+    exact: bool = True  # the QP's exact optimum (runtime/qp_exact.py: PIQP's point polished); false: PIQP's point
     heading: HeadingParams = field(default_factory=HeadingParams)  # the heading layer (runtime/heading.py)
 
     def as_dict(self) -> dict:
@@ -143,7 +150,11 @@ class SafetyQP:
         self.E = np.zeros((3, 2))
         self.stats = {"ticks": 0, "solves": 0, "shortcut": 0, "active_ticks": 0, "infeasible": 0, "slack": 0,
                       "baseline": 0, "iterations": [], "solve_time": [], "first_fallbacks": [], "rows_max": 0,
-                      "slack_used": {}}
+                      "slack_used": {}, "warm": 0, "inexact": 0}
+        self._rows_cache = {}  # qp_exact.Rows buffers per number of rows
+        self.active_set = []  # canonical rows active at the last exact solution (qp_exact)
+        self.fast = False  # set_fast(True): runtime/safety_fast.py computes the same tick
+        self._fast_tick = None
         # per tick, for the log
         self._status = np.zeros(1)
         self._active = np.zeros(1)
@@ -200,8 +211,19 @@ class SafetyQP:
                  for j in leg_joints(self.dog.model, f)}
         return float(w["swing"] if name in swing else w["stance"])
 
+    def set_fast(self, on: bool) -> None:
+        """Use the fast path (runtime/safety_fast.py: fused generated terms, no per-tick allocation,
+        warm-started exact QP) or this module's reference path; both give the same bits."""
+        self.fast = bool(on)
+
     # ------------------------------------------------------------------ one tick
     def __call__(self, t: float, domains: dict, x: dict):
+        if self.fast:
+            if self._fast_tick is None:
+                from .safety_fast import FastTick
+
+                self._fast_tick = FastTick(self)
+            return self._fast_tick(t, domains, x)
         p = self.p
         d, hu = self.dog, self.human
         m, nF, nz = self.m, self.nF, self.nz
@@ -305,6 +327,7 @@ class SafetyQP:
             kinds.append("bound")
         if prof is not None:
             t2 = time.perf_counter()
+        self._zb_last = zb
         z, status = self._solve(t, dd, A, g0, G1E, Fb, zb, rows, lo, kinds) if p.qp else (zb, 0)
         if prof is not None:
             t3 = time.perf_counter()
@@ -351,7 +374,7 @@ class SafetyQP:
     def _solve(self, t, dd, A, g0, G1E, Fb, zb, rows, lo, kinds):
         st = self.stats
         st["ticks"] += 1
-        m, nF, nz = self.m, self.nF, self.nz
+        nz = self.nz
         G = np.vstack(rows) if rows else np.zeros((0, nz))
         h_l = np.concatenate(lo) if lo else np.zeros(0)
         st["rows_max"] = max(st["rows_max"], G.shape[0])
@@ -363,7 +386,12 @@ class SafetyQP:
             return zb, 0
         st["active_ticks"] += 1
         self._active[0] = int(np.count_nonzero(viol < 0))
-        # cost: e^T M e + w_F |F - F_b|^2,  e = S z - g0
+        P, c = self._cost(dd, A, g0, G1E, Fb)
+        return self._solve_active(t, P, c, G, h_l, [(len(r), kd) for r, kd in zip(rows, kinds)])
+
+    def _cost(self, dd, A, g0, G1E, Fb) -> tuple[np.ndarray, np.ndarray]:
+        """(P, c) of the cost e^T M e + w_F |F - F_b|^2 (module docstring), e = S z - g0."""
+        m, nF = self.m, self.nF
         if self.p.formulation == "paper":
             M = np.eye(m)
         else:
@@ -375,7 +403,30 @@ class SafetyQP:
         if nF:
             P[m:, m:] += 2.0 * self.p.leash_weight * np.eye(nF)
             c[m:] -= 2.0 * self.p.leash_weight * Fb
+        return P, c
+
+    def _solve_active(self, t, P, c, G, h_l, blocks, guess: list[int] | None = None):
+        """The QP with a row active at z_b: (z, status).  `guess`: a working set to try first
+        (the fast path's previous active set); then PIQP (polished to the exact optimum), the
+        slack fallback and the clipped baseline.  blocks: (number of rows, kind) of G's blocks."""
+        st = self.stats
+        nz = self.nz
+        rows_x = qp_exact.rows_for(self._rows_cache, G, h_l, self.x_l, self.x_u) if self.p.exact else None
+        if guess is not None and rows_x is not None:
+            res = qp_exact.from_working_set(P, c, rows_x, guess)
+            if res is not None:
+                st["warm"] += 1
+                self.active_set = res[1]
+                return res[0], 1
         z, ok = self._piqp(P, c, G, h_l)
+        if rows_x is not None:
+            res = qp_exact.solve(P, c, rows_x, None, z if ok else None)
+            if res is not None:
+                self.active_set = res[1]
+                return res[0], 1
+            self.active_set = []
+            if ok:
+                st["inexact"] += 1
         if ok:
             return z, 1
         st["infeasible"] += 1
@@ -383,7 +434,7 @@ class SafetyQP:
         # contacts, then the person's, which the leash force alone often cannot fix)
         wk = {"ecbf": self.p.slack_weight, "dog_contact": 1e-2 * self.p.slack_weight,
               "human_contact": 1e-3 * self.p.slack_weight, "bound": 1e2 * self.p.slack_weight}
-        ws = np.concatenate([np.full(len(r), wk[kd]) for r, kd in zip(rows, kinds)])
+        ws = np.concatenate([np.full(nr, wk[kd]) for nr, kd in blocks])
         k = ws.size
         Ps = np.zeros((nz + k, nz + k))
         Ps[:nz, :nz] = P
@@ -398,13 +449,13 @@ class SafetyQP:
         if ok:
             st["slack"] += 1
             off = 0
-            for r, kd in zip(rows, kinds):
-                if np.any(zs[nz + off:nz + off + len(r)] > 1e-6):
+            for nr, kd in blocks:
+                if np.any(zs[nz + off:nz + off + nr] > 1e-6):
                     st["slack_used"][kd] = st["slack_used"].get(kd, 0) + 1
-                off += len(r)
+                off += nr
             return zs[:nz], 2
         st["baseline"] += 1
-        return np.clip(zb, self.x_l, self.x_u), 3
+        return np.clip(self._zb_last, self.x_l, self.x_u), 3
 
     def _piqp(self, P, c, G, h_l, x_l=None, x_u=None) -> tuple[np.ndarray, bool]:
         x_l = self.x_l if x_l is None else x_l
@@ -435,5 +486,6 @@ class SafetyQP:
                 "first_fallbacks": st["first_fallbacks"],
                 "iterations_median": float(np.median(it)), "iterations_max": int(it.max()),
                 "solve_time_median_us": float(1e6 * np.median(tt)), "solve_time_p99_us": float(1e6 * np.percentile(tt, 99)),
-                "shortcut_share": st["shortcut"] / n, "rows_max": st["rows_max"],
+                "shortcut_share": st["shortcut"] / n, "rows_max": st["rows_max"], "exact": self.p.exact,
+                "warm_started": st["warm"], "inexact": st["inexact"],
                 "heading": None if self.heading is None else {"conflicts": self.heading.conflicts}}

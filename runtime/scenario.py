@@ -70,6 +70,7 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     f_min = 1.0                    # N, smallest stance normal force
     weights = { swing = 1e4, ... } # output weights W of the "output" formulation (runtime/safety.py)
     epsilon = 1e-3                 # null-space regulariser; leash_weight = 1.0; slack_weight = 1e6
+    exact = true                   # the QP's exact optimum (PIQP's point polished, runtime/qp_exact.py); false: PIQP's point
     [safety.heading]               # the heading layer (runtime/heading.py): psi_ref(t) of the dog's yaw output and
     enabled = true                 #   of the leash angle by a CBF on the pair's planar kinematics
     margin = 0.15                  # m beyond h_min; k = 1.0 (urgency), lookahead = 5.0 m, a_min = 0.5 m, omega_max = 0.2 rad/s
@@ -79,6 +80,7 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
 
     [options]                      # simulator options (runtime/simulator.py: SimOptions; OPTIONS_SCHEMA)
     drift_tol = 1e-9  ...          # tolerances > 0, flags true / false (control_period is top-level)
+    fast = true                    # the fast path (same results); false: the reference path (simulate --reference)
 """
 from __future__ import annotations
 
@@ -199,7 +201,7 @@ OPTIONS_SCHEMA = Table({
     "event_tol": POSITIVE, "simultaneity_tol": POSITIVE, "touchdown_tol": POSITIVE, "arm_height": NONNEGATIVE,
     "drift_tol": POSITIVE, "project": Flag(), "penetration_tol": NONNEGATIVE, "negative_force_tol": NONNEGATIVE,
     "friction_mu": NONNEGATIVE, "max_speed": POSITIVE, "overdue_time": POSITIVE, "resample_at_events": Flag(),
-    "progress": Flag(), "slip_tol": NONNEGATIVE, "ground_stop": NONNEGATIVE,
+    "progress": Flag(), "slip_tol": NONNEGATIVE, "ground_stop": NONNEGATIVE, "fast": Flag(),
 })
 LEASH_SCHEMA = Table({  # LeashParams + enabled; agent names, r_min < r_max: _leash
     "enabled": Flag(), "head": Text(doc="agent"), "hand": Text(doc="agent"), "r_min": POSITIVE, "r_max": POSITIVE,
@@ -219,7 +221,7 @@ SAFETY_SCHEMA = Table({  # SafetyParams (lam as "lambda"); obstacle shapes [x, y
     "h_min": POSITIVE, "lambda": POSITIVE, "omega": POSITIVE, "dog_rows": Flag(), "human_rows": Flag(),
     "dog_contact": Flag(), "human_contact": Flag(), "mu": NONNEGATIVE, "f_min": NONNEGATIVE,
     "weights": Table({k: NONNEGATIVE for k in DEFAULT_WEIGHTS}), "epsilon": POSITIVE, "leash_weight": NONNEGATIVE,
-    "slack_weight": NONNEGATIVE, "eps_abs": POSITIVE, "eps_rel": POSITIVE,
+    "slack_weight": NONNEGATIVE, "eps_abs": POSITIVE, "eps_rel": POSITIVE, "exact": Flag(),
     "human_lambda": NONNEGATIVE, "human_omega": NONNEGATIVE, "heading": HEADING_SCHEMA,
 })
 SCENARIO_SCHEMA = Table({

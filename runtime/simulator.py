@@ -97,6 +97,7 @@ class SimOptions:
     resample_at_events: bool = True  # re-evaluate the controller right after an event (see Simulator._tick)
     fall_height: dict = field(default_factory=dict)  # agent -> minimum base height
     progress: bool = True
+    fast: bool = True  # the fast path (same results, tests/test_fast_path.py); False: the reference path
 
 
 class Simulator:
@@ -181,6 +182,15 @@ class Simulator:
         to keep the designed section event away from a sample instant (runtime/poincare.py)."""
         opt = self.opt
         self._stop_on = stop_on
+        set_fast = getattr(self.controller, "set_fast", None)
+        if set_fast is not None:
+            set_fast(opt.fast)
+        if opt.fast:
+            from .sim_fast import FastLoop
+
+            tick = FastLoop(self).tick
+        else:
+            tick = self._tick
         dt = opt.control_period
         n_ticks = int(round(duration / dt))
         chan = getattr(self.controller, "channels", None) or {}
@@ -218,7 +228,7 @@ class Simulator:
                     a.u[k] = us[n]
                 if k == n_ticks:
                     break
-                self._tick(t, dt - grid_offset if k == 0 else dt, states, us, F, log, k)
+                tick(t, dt - grid_offset if k == 0 else dt, states, us, F, log, k)
                 if (k % 20 == 0 or k == n_ticks - 1) and bar.mode != "off":
                     bar.update_to(t + dt, lambda: f"{len(log.events)} events, "
                                   f"{(t + dt) / (time.perf_counter() - t0):.2f}x real time")

@@ -1,0 +1,537 @@
+"""The fast path of the safety QP's control tick (issue 11): `SafetyQP.__call__` (runtime/safety.py,
+the reference path) computed with the same numbers, bit for bit, and a fraction of the work.
+
+What changes (each checked bitwise by tests/test_fast_path.py):
+  * one generated call per agent instead of three: `terms_<set>` returns the HZD terms
+    (eq. HZD_controllers), the affine contact / critical-point terms (eqs. ECBFs_01ver3,
+    ECBFs_02ver3) and the leash point, sharing D(q) and its factorisation (codegen/fused.py);
+    its parameter inputs are the HZD controller's own buffers (bound, not copied), so the
+    stride synchronisation and the heading layer act on it as on the reference;
+  * the ECBF rows of ECBF_BLOCK obstacles per call (`ecbf_block`, reading the terms' outputs in
+    place) instead of one call per obstacle, the distances noted vectorised;
+  * the leash coordinates and F_b in one call (`leash_terms`), writing the reference's buffers;
+  * the person's HZD law from the terms already evaluated (the reference evaluates it twice);
+  * the heading reference psi_ref written into the current domain's yaw rows only (lazy);
+  * the QP's rows written into preallocated buffers of the reference's shapes (every BLAS
+    product is taken on arrays of the same shape and layout as in the reference: OpenBLAS'
+    gemv rounds differently for different row counts, measured);
+  * the exact QP (runtime/qp_exact.py) from the previous tick's active set, mapped across
+    domain changes by row identity; PIQP only when that does not verify.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from . import qp_exact
+from .hzd import HZDController
+
+
+TOL = 1e-12  # relative rounding margin of the exact shortcut test (codegen/fused.py: ecbf_block, contact_check)
+
+
+class _Terms:
+    """One agent's fused generated calls, per domain: terms_<set> with its parameters bound to
+    the agent's HZD buffers; the ecbf_block and contact_check calls reading the terms' outputs
+    and the tick's z_b = (v, F_polar) in place (`v`, `Fp`, `E` are shared arrays)."""
+
+    def __init__(self, agent, closed: bool, obstacles: np.ndarray, v: np.ndarray, E: np.ndarray, Fp: np.ndarray,
+                 cR2: np.ndarray, contact: tuple[float, float]) -> None:
+        self.agent = agent
+        model, hzd = agent.model, agent.hzd
+        self.n = model.n
+        self.fn, self.ecbf, self.check = {}, {}, {}
+        K = len(obstacles)
+        P = len(agent.points)
+        block = model.function("ecbf_block").input_shapes[4][1] if agent.ecbf is not None else 1
+        nb = -(-K // block)
+        self.dist = np.zeros((P, nb * block), order="F")  # distances to the obstacles' edges (columns: obstacles)
+        for dom, par in hzd.params.items():
+            fn = model.function("terms_" + par.contact_set, private=True)
+            ctrl = hzd._fn[dom]
+            for k in range(2, len(ctrl.input_names)):
+                if fn.input_names[k] != ctrl.input_names[k]:
+                    raise RuntimeError(f"{fn.name}: inputs differ from {ctrl.name}: run `make codegen`")
+                fn.bind_input(k, ctrl.inputs[k])
+            fn.inputs[fn.input_names.index("closed")][...] = 1.0 if closed else 0.0
+            self.fn[dom] = fn
+            out = {nm: fn.outputs[i] for i, nm in enumerate(fn.output_names)}
+            blocks = []
+            if K and agent.ecbf is not None:
+                for j0 in range(0, K, block):
+                    e = model.function("ecbf_block", private=True)
+                    ix = {nm: i for i, nm in enumerate(e.input_names)}
+                    for nm in ("r", "dr", "ddr0", "Ddr"):
+                        e.bind_input(ix[nm], out[nm])
+                    e.bind_input(ix["params"], agent.ecbf.inputs[5])
+                    ob = obstacles[j0:j0 + block]
+                    nv = len(ob)
+                    e.inputs[ix["obstacles"]][...] = np.vstack([ob] + [ob[-1:]] * (block - nv)).T  # padding repeats
+                    e.inputs[ix["cR2"]][...] = np.concatenate([cR2[j0:j0 + nv], [cR2[j0 + nv - 1]] * (block - nv)])
+                    e.inputs[ix["tol"]][...] = TOL
+                    e.bind_input(ix["v"], v)
+                    e.bind_input(ix["E"], E)
+                    e.bind_input(ix["Fp"], Fp)
+                    e.bind_output(e.output_names.index("dist"), self.dist[:, j0:j0 + block])
+                    blocks.append((e, j0, nv))
+            self.ecbf[dom] = blocks
+            c = model.function("contact_check_" + par.contact_set, private=True)
+            for i, nm in enumerate(("lambda0", "Lambda")):
+                c.bind_input(i, out[nm])
+            c.bind_input(2, v)
+            c.bind_input(3, E)
+            c.bind_input(4, Fp)
+            c.inputs[5][...] = (contact[0], contact[1], TOL)
+            self.check[dom] = c
+        names = next(iter(self.fn.values())).output_names
+        self.idx = {nm: names.index(nm) for nm in names}
+        self.K = K
+
+    def eval(self, domain: str, x: np.ndarray):
+        fn = self.fn[domain]
+        fn.inputs[0][...] = x[:self.n]
+        fn.inputs[1][...] = x[self.n:]
+        fn.eval()
+        return fn.outputs
+
+    def rows(self, domain: str, ecbf: bool, contact: bool) -> float:
+        """Evaluate the ECBF blocks (distances, rows) and the contact check at the tick's z_b:
+        the smallest row value less its margin among the rows the QP has (inf: none)."""
+        worst = np.inf
+        for e, _, _ in self.ecbf[domain]:
+            e.eval()
+            if ecbf:
+                worst = min(worst, e.outputs[5][0])
+        if contact:
+            c = self.check[domain]
+            c.eval()
+            worst = min(worst, c.outputs[0][0])
+        return worst
+
+
+class _Layout:
+    """Preallocated rows G z >= h of one (dog domain, person domain) pair, in the reference's
+    order: dog contact, dog ECBF, person contact, person ECBF, leash-force octagon."""
+
+    def __init__(self, qp, kd: int, kh: int) -> None:
+        p, nz, m = qp.p, qp.nz, qp.m
+        K = len(qp.obstacles)
+        d, hu = qp.dog, qp.human
+        blocks, keys = [], []
+
+        def add(nr, kind, key_fn):
+            blocks.append((nr, kind))
+            keys.extend(key_fn(i) for i in range(nr))
+
+        self.dc = self.de = self.hc = self.he = self.fr = None
+        off = 0
+        if p.dog_contact and kd:
+            self.dc = off
+            add(5 * kd, "dog_contact", lambda i: ("dc", i // kd, i % kd))
+            off += 5 * kd
+        Pd = len(d.points)
+        if K and d.ecbf is not None and p.dog_rows:
+            self.de = off
+            add(K * Pd, "ecbf", lambda i: ("de", i))
+            off += K * Pd
+        if hu is not None:
+            if p.human_contact and kh:
+                self.hc = off
+                add(5 * kh, "human_contact", lambda i: ("hc", i // kh, i % kh))
+                off += 5 * kh
+            Ph = len(hu.points)
+            if K and hu.ecbf is not None and p.human_rows:
+                self.he = off
+                add(K * Ph, "ecbf", lambda i: ("he", i))
+                off += K * Ph
+        if qp.nF:
+            self.fr = off
+            add(4, "bound", lambda i: ("F", i))
+            off += 4
+        self.R = off
+        self.blocks = blocks
+        self.G = np.zeros((off, nz))  # C order, the shape of the reference's vstack
+        self.h = np.zeros(off)
+        if self.fr is not None:
+            self.G[self.fr:self.fr + 4] = qp._F_rows
+            self.h[self.fr:self.fr + 4] = qp._F_lo
+        keys += [("lb", j) for j in np.flatnonzero(np.isfinite(qp.x_l))]
+        keys += [("ub", j) for j in np.flatnonzero(np.isfinite(qp.x_u))]
+        self.keys = keys
+        self.index = {k: i for i, k in enumerate(keys)}
+        self.Lz = np.zeros((3 * kd, nz))  # the reference's hstack([Lam[:, :m], Lam[:, m:] E])
+        self.T = np.zeros((kd, nz))
+        self.HB = np.zeros((5 * kh, nz))  # the person's contact block as its own array (its gemv with z_b)
+        self.Lzh = np.zeros((3 * kh, nz))  # hstack([0, hLam[:, mh:] E])
+        self.Th = np.zeros((kh, nz))
+
+
+def contact_rows(mu: float, f_min: float, lam0: np.ndarray, Lz: np.ndarray, G: np.ndarray, h: np.ndarray,
+                 T: np.ndarray) -> None:
+    """SafetyQP._contact_rows into G (5k x nz) and h (5k), the same operations."""
+    k = lam0.size // 3
+    fz, fx, fy = Lz[2::3], Lz[0::3], Lz[1::3]
+    G[:k] = fz
+    np.multiply(mu, fz, out=T)
+    np.subtract(T, fx, out=G[k:2 * k])
+    np.add(T, fx, out=G[2 * k:3 * k])
+    np.subtract(T, fy, out=G[3 * k:4 * k])
+    np.add(T, fy, out=G[4 * k:5 * k])
+    l0z, l0x, l0y = lam0[2::3], lam0[0::3], lam0[1::3]
+    np.subtract(f_min, l0z, out=h[:k])
+    t = mu * l0z
+    for j, (op, v) in enumerate(((np.subtract, l0x), (np.add, l0x), (np.subtract, l0y), (np.add, l0y)), start=1):
+        seg = h[j * k:(j + 1) * k]
+        op(t, v, out=seg)
+        np.negative(seg, out=seg)
+
+
+def _heading_bounds(hc, p: np.ndarray, e: np.ndarray, ep: np.ndarray, R: np.ndarray, v: float, L: float | None,
+                    lo: float, hi: float, worst: list) -> tuple[float, float]:
+    """HeadingCBF._rows and the bounds loop of HeadingCBF.__call__ in Python floats on the
+    obstacles near enough to count (usually none or one): the same IEEE operations (numpy's
+    x ** 2 on arrays is x * x)."""
+    P = hc.p
+    d = hc.ob[:, :2] - p
+    aa, ll = (d @ e).tolist(), (d @ ep).tolist()
+    s_ref = None
+    a_min, ahead = -P.a_min, P.lookahead
+    for j, R1 in enumerate(_plus_one(R)):
+        a, l = aa[j], ll[j]
+        if not (a > a_min and a < ahead and abs(l) < R1):  # the reference's `near`
+            continue
+        Rj = float(R[j])
+        if abs(l) < 1e-3:
+            if s_ref is None:
+                s_ref = float(np.sign(p[1] - P.y_ref + 1e-9) * 1e-3)
+            side = s_ref
+        else:
+            side = l
+        h = side * side - Rj * Rj
+        rate = -a if L is None else (L - a)
+        ci = 2 * side * rate
+        bi = -P.k * v / max(a, P.a_min) * h
+        worst.append((ci, bi))
+        if abs(ci) < 1e-12:
+            continue
+        if ci > 0:
+            lo = max(lo, bi / ci)
+        else:
+            hi = min(hi, bi / ci)
+    return lo, hi
+
+
+_R1: dict = {}
+
+
+def _plus_one(R: np.ndarray) -> list:
+    """R + 1.0 as the reference computes it (cached per radius array)."""
+    v = _R1.get(id(R))
+    if v is None or v[0] is not R:
+        v = _R1[id(R)] = (R, (R + 1.0).tolist())
+    return v[1]
+
+
+def _clip(a: float, lo: float, hi: float) -> float:
+    """np.clip of a scalar, as numpy computes it (MIN(MAX(a, lo), hi), MAX(a, b) = a > b ? a : b)."""
+    a = a if a > lo else lo
+    return a if a < hi else hi
+
+
+def heading_step(hc, t: float, p: np.ndarray, v_xy: np.ndarray, p_person: np.ndarray | None) -> float:
+    """HeadingCBF.__call__ (runtime/heading.py), the same result with a few numpy calls."""
+    if hc.t is not None:
+        hc.psi += hc.omega * (t - hc.t)
+    hc.t = t
+    P = hc.p
+    e = np.array([np.cos(hc.psi), np.sin(hc.psi)])
+    ep = np.array([-e[1], e[0]])
+    v = max(float(v_xy @ e), 0.1)
+    lo = max(-P.omega_max, 2.0 * (-P.psi_max - hc.psi))
+    hi = min(P.omega_max, 2.0 * (P.psi_max - hc.psi))
+    worst: list = []
+    if len(hc.ob):
+        lo, hi = _heading_bounds(hc, p, e, ep, hc.R_d, v, None, lo, hi, worst)
+        if P.person_rows and p_person is not None:
+            L = float(np.linalg.norm(p - p_person))
+            lo, hi = _heading_bounds(hc, p - L * e, e, ep, hc.R_h, v, L, lo, hi, worst)
+    psi_goal = float(-np.arctan(P.k_y * (p[1] - P.y_ref)))
+    nom = _clip(P.k_psi * (_clip(psi_goal, -P.psi_max, P.psi_max) - hc.psi), -P.omega_max, P.omega_max)
+    if lo <= hi:
+        w = float(_clip(nom, lo, hi))
+    else:  # as the reference: the omega with the smallest worst violation (within the bounds)
+        hc.conflicts += 1
+        b_lo = max(-P.omega_max, 2.0 * (-P.psi_max - hc.psi))
+        b_hi = min(P.omega_max, 2.0 * (P.psi_max - hc.psi))
+        cand = np.linspace(b_lo, max(b_lo, b_hi), 81)
+        w = float(cand[np.argmin(np.max([np.maximum(bi - ci * cand, 0.0) for ci, bi in worst], axis=0))])
+    hc.active = int(w != nom)
+    hc.omega = w
+    return hc.psi
+
+
+class FastTick:
+    """SafetyQP.__call__ on the fast path (module docstring)."""
+
+    def __init__(self, qp) -> None:
+        from .heading import HeadingCBF
+
+        self.qp = qp
+        p = qp.p
+        d, hu = qp.dog, qp.human
+        ob = qp.obstacles
+        L = qp.leash
+        self.E = L.E if L is not None else np.zeros((3, 2), order="F")
+        self.Fp = np.zeros(2)
+        self.v = np.zeros(qp.m)
+        cR2 = np.array([(p.h_min + o[2]) ** 2 for o in ob])  # the reference's (h_min + R) ** 2, per obstacle
+        self.dog = _Terms(d, False, ob, self.v, self.E, self.Fp, cR2, (qp.mu_p, p.f_min))
+        self.hum = _Terms(hu, True, ob, np.zeros(hu.m), self.E, self.Fp, cR2, (qp.mu_p, p.f_min)) \
+            if hu is not None else None
+        self.layouts = {}
+        self.heading_is_reference = type(qp.heading) is HeadingCBF
+        self.last_W = None  # (layout, canonical active set) of the last exact solve
+        self.c8 = float(-qp._F_lo[0]) if qp.nF else 0.0
+        self.cheap = 0  # ticks decided by the exact shortcut test without building the rows
+        self._lt = None
+        if L is not None:
+            if L.params.head != d.name:
+                raise RuntimeError("fast path: the leash head must be the QP's controlled agent")
+            lt = __import__("generated").load_library("leash").function("leash_terms", private=True)
+            lt.bind_input(4, L._geo_in[4])
+            for k in range(3):
+                lt.bind_input(5 + k, L._base.inputs[2 + k])
+            for k, buf in enumerate((L.c, L.E, L.F_b, L.F_polar, L._base.outputs[2])):
+                lt.bind_output(k, buf)
+            self._lt = lt
+            self._lt_doms = None
+            self._hand_lp = hu is None or L.params.hand != hu.name  # the hand agent has no terms: its leash_point
+            if self._hand_lp:
+                lt.bind_input(2, L._hand.outputs[0])
+                lt.bind_input(3, L._hand.outputs[1])
+
+    # ------------------------------------------------------------------ helpers
+    def _layout(self, dd: str, dh: str | None) -> _Layout:
+        key = (dd, dh)
+        lay = self.layouts.get(key)
+        if lay is None:
+            qp = self.qp
+            kd = len(qp.dog.plant.graph.domains[dd].contacts)
+            kh = len(qp.human.plant.graph.domains[dh].contacts) if dh is not None else 0
+            lay = self.layouts[key] = _Layout(qp, kd, kh)
+        return lay
+
+    def _distances(self, t: float, agent, dist: np.ndarray, K: int, mind: float) -> float:
+        """SafetyQP._note_distance over all obstacles (dist: points x obstacles, the same values)."""
+        if not K:
+            return mind
+        qp = self.qp
+        D = dist[:, :K]
+        col = D.min(axis=0)
+        k = int(np.argmin(col))
+        if col[k] < qp.closest["distance"]:
+            i = int(np.argmin(D[:, k]))
+            o = qp.obstacles[k]
+            qp.closest = {"distance": float(D[i, k]), "agent": agent.name, "point": agent.points[i],
+                          "obstacle": k, "obstacle_xy": [float(o[0]), float(o[1])], "time": float(t)}
+        return min(mind, float(col[k]))
+
+    # ------------------------------------------------------------------ one tick
+    def __call__(self, t: float, domains: dict, x: dict):
+        qp = self.qp
+        p = qp.p
+        d, hu = qp.dog, qp.human
+        m, nF = qp.m, qp.nF
+        prof = qp.profile
+        if prof is not None:
+            t0 = time.perf_counter()
+        if qp.sync is not None:
+            qp.sync(domains, x)
+        dd = domains[d.name]
+        xd = x[d.name]
+        dh = domains[hu.name] if hu is not None else None
+        xh = x[hu.name] if hu is not None else None
+        L = qp.leash
+        if qp.heading is not None:
+            nd = d.model.n
+            args = (t, xd[:2], xd[nd:nd + 2], xh[:2] if xh is not None else None)
+            psi = heading_step(qp.heading, *args) if self.heading_is_reference else qp.heading(*args)
+            qp._psi[0] = psi
+            d.hzd.set_heading(psi, lazy=True)
+            if L is not None:
+                L.set_heading(psi, qp.heading.omega)
+        d.hzd.apply_heading(dd)
+        if prof is not None:
+            t1 = time.perf_counter()
+        T = self.dog
+        od = T.eval(dd, xd)
+        ix = T.idx
+        A, g0, g1 = od[ix["A"]], od[ix["Gamma0"]], od[ix["Gamma1"]]
+        if hu is not None:
+            oh = self.hum.eval(dh, xh)
+            ih = self.hum.idx
+        if L is not None:
+            lt = self._lt
+            if self._hand_lp:
+                xa = x[L.params.hand]
+                L._hand.inputs[0][...] = xa[:L.n_hand]
+                L._hand.inputs[1][...] = xa[L.n_hand:]
+                L._hand.eval()
+            doms = (dd, dh)
+            if doms != self._lt_doms:
+                lt.bind_input(0, od[ix["leash_p"]])
+                lt.bind_input(1, od[ix["leash_v"]])
+                if not self._hand_lp:
+                    lt.bind_input(2, oh[ih["leash_p"]])
+                    lt.bind_input(3, oh[ih["leash_v"]])
+                self._lt_doms = doms
+            lt.eval()
+            E = L.E
+            Fb = L.F_polar.copy()
+            G1E = g1 @ E
+        else:
+            E = qp.E
+            Fb = np.zeros(0)
+            G1E = np.zeros((m, 0))
+        zb = np.concatenate([g0 + G1E @ Fb, Fb])
+        self.v[...] = zb[:m]
+        if nF:
+            self.Fp[...] = zb[m:]
+        if prof is not None:
+            t2 = time.perf_counter()
+        K = len(qp.obstacles)
+        worst = T.rows(dd, p.dog_rows, p.dog_contact)
+        mind = self._distances(t, d, T.dist, K, np.inf)
+        if hu is not None:
+            worst = min(worst, self.hum.rows(dh, p.human_rows, p.human_contact))
+            mind = self._distances(t, hu, self.hum.dist, K, mind)
+        qp._min_dist[0] = mind
+        if prof is not None:
+            t3 = time.perf_counter()
+        qp._zb_last = zb
+        lay = self._layout(dd, dh)
+        if not p.qp:
+            z, status = np.clip(zb, qp.x_l, qp.x_u), 0
+        elif worst > 0.0 and self._inside(zb):
+            # exact shortcut test: every row holds at z_b with a margin above any rounding, so the
+            # reference's G z_b - h >= 0 too, and z_b is the QP's solution (the rows are not built)
+            st = qp.stats
+            st["ticks"] += 1
+            st["rows_max"] = max(st["rows_max"], lay.R)
+            st["shortcut"] += 1
+            qp._active[0] = 0
+            self.cheap += 1
+            z, status = zb, 0
+        else:
+            self._assemble(lay, dd, dh, od, ix, oh if hu is not None else None, ih if hu is not None else None, E, zb)
+            z, status = self._solve(t, dd, lay, A, g0, G1E, Fb, zb)
+        if prof is not None:
+            t4 = time.perf_counter()
+        qp._status[0] = status
+        ud = z[:m]
+        F = E @ z[m:] if nF else np.zeros(3)
+        qp._u_change[0] = float(np.linalg.norm(ud - zb[:m] - G1E @ (z[m:] - Fb))) if nF else \
+            float(np.linalg.norm(ud - zb[:m]))
+        us = {d.name: ud}
+        for n, law in qp.laws.items():
+            if n != d.name:
+                if hu is not None and n == hu.name and isinstance(law, HZDController) and law is hu.hzd:
+                    us[n] = law.law(oh[ih["Gamma0"]], oh[ih["Gamma1"]], F)
+                else:
+                    us[n] = law(domains[n], x[n], F)
+        if prof is not None:
+            t5 = time.perf_counter()
+            for k, v in (("sync + heading layer", t1 - t0), ("terms + leash (generated) + z_b", t2 - t1),
+                         ("ECBF rows, distances, shortcut test", t3 - t2), ("QP (assembly + solve)", t4 - t3),
+                         ("laws, output", t5 - t4)):
+                prof[k] = prof.get(k, 0.0) + v
+            prof["calls"] = prof.get("calls", 0) + 1
+        return us, F
+
+    def _inside(self, zb: np.ndarray) -> bool:
+        """The bounds as the reference tests them, and the leash-force octagon with a margin."""
+        qp = self.qp
+        if not (np.all(zb >= qp.x_l) and np.all(zb <= qp.x_u)):
+            return False
+        if qp.nF:
+            fr, ft = float(zb[qp.m]), float(zb[qp.m + 1])
+            s = abs(fr) + abs(ft)
+            return s * 0.7071067811865476 < self.c8 - TOL * (self.c8 + s + 1.0)
+        return True
+
+    def _assemble(self, lay: _Layout, dd: str, dh: str | None, od, ix, oh, ih, E, zb) -> None:
+        """The rows G, h of the reference (SafetyQP.__call__), the same operations on the same shapes."""
+        qp = self.qp
+        p = qp.p
+        m, nF = qp.m, qp.nF
+        d, hu = qp.dog, qp.human
+        G, hv = lay.G, lay.h
+        if lay.dc is not None:
+            lam0, Lam = od[ix["lambda0"]], od[ix["Lambda"]]
+            if nF:
+                Lz = lay.Lz
+                Lz[:, :m] = Lam[:, :m]
+                Lz[:, m:] = Lam[:, m:] @ E
+            else:
+                Lz = Lam[:, :m]
+            a, k = lay.dc, len(lay.T)
+            contact_rows(qp.mu_p, p.f_min, lam0, Lz, G[a:a + 5 * k], hv[a:a + 5 * k], lay.T)
+        if lay.de is not None:
+            Pd = len(d.points)
+            for e, j0, nv in self.dog.ecbf[dd]:
+                A_blk, b_blk = e.outputs[2], e.outputs[3]
+                r0, r1 = lay.de + j0 * Pd, lay.de + (j0 + nv) * Pd
+                if nF:
+                    G[r0:r1, :m] = A_blk[:nv * Pd, :m]
+                    G[r0:r1, m:] = (A_blk[:, m:] @ E)[:nv * Pd]
+                else:
+                    G[r0:r1] = A_blk[:nv * Pd, :m]
+                np.negative(b_blk[:nv * Pd], out=hv[r0:r1])
+        if hu is not None:
+            mh = hu.m
+            if lay.hc is not None:
+                hl0, hLam = oh[ih["lambda0"]], oh[ih["Lambda"]]
+                kh = hl0.size // 3
+                HB, Lzh = lay.HB, lay.Lzh
+                Lzh[:, m:] = hLam[:, mh:] @ E
+                a = lay.hc
+                hh = hv[a:a + 5 * kh]
+                contact_rows(qp.mu_p, p.f_min, hl0, Lzh, HB, hh, lay.Th)
+                # the person's rows no worse than F_b leaves them (SafetyQP.__call__)
+                np.minimum(hh, HB @ zb, out=hh)
+                G[a:a + 5 * kh] = HB
+            if lay.he is not None:
+                Ph = len(hu.points)
+                for e, j0, nv in self.hum.ecbf[dh]:
+                    A_blk, b_blk = e.outputs[2], e.outputs[3]
+                    r0, r1 = lay.he + j0 * Ph, lay.he + (j0 + nv) * Ph
+                    G[r0:r1, :m] = 0.0
+                    G[r0:r1, m:] = (A_blk[:, mh:] @ E)[:nv * Ph]
+                    np.negative(b_blk[:nv * Ph], out=hv[r0:r1])
+
+    def _solve(self, t: float, dd: str, lay: _Layout, A, g0, G1E, Fb, zb):
+        """SafetyQP._solve on the preallocated rows, the exact QP warm-started."""
+        qp = self.qp
+        st = qp.stats
+        st["ticks"] += 1
+        G, h_l = lay.G, lay.h
+        st["rows_max"] = max(st["rows_max"], G.shape[0])
+        viol = G @ zb - h_l
+        inside = np.all(zb >= qp.x_l) and np.all(zb <= qp.x_u)
+        if inside and (viol.size == 0 or viol.min() >= 0.0):
+            st["shortcut"] += 1
+            qp._active[0] = 0
+            return zb, 0
+        st["active_ticks"] += 1
+        qp._active[0] = int(np.count_nonzero(viol < 0))
+        P, c = qp._cost(dd, A, g0, G1E, Fb)
+        guess = None
+        if self.last_W is not None and qp.p.exact:
+            lw, W = self.last_W
+            guess = W if lw is lay else sorted(lay.index[lw.keys[i]] for i in W if lw.keys[i] in lay.index)
+        qp.active_set = []
+        z, status = qp._solve_active(t, P, c, G, h_l, lay.blocks, guess)
+        if status == 1 and qp.p.exact:
+            self.last_W = (lay, list(qp.active_set))
+        return z, status

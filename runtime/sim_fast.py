@@ -1,0 +1,82 @@
+"""The simulator's fast path (issue 11): `Simulator._tick` for the common tick without an event,
+with the same results (tests/test_fast_path.py).
+
+Per agent one compiled RK4 step (`step_<set>`, its input buffers written directly), then a
+conservative test of every outgoing guard on the step's outputs: a guard that cannot have been
+crossed (a landing foot still above the ground, a leaving foot still pushing, a phase not yet
+reached, a designed duration not yet over) is exactly the case in which the reference's
+`_event_time` returns None.  When any guard may have been crossed, the tick is redone by the
+reference `_tick` (the step is recomputed there with the same inputs, so nothing changes but the
+time of one step); the accepted steps go through the reference `_accept`.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class _Domain:
+    __slots__ = ("fn", "x", "u", "F", "h", "anchors", "res", "guards")
+
+    def __init__(self, plant, domain: str) -> None:
+        cs = plant.graph.domains[domain].contact_set
+        fn = plant._step[cs]
+        self.fn = fn
+        self.x, self.u, self.F, self.h = fn.inputs[0], fn.inputs[1], fn.inputs[2], fn.inputs[3]
+        self.anchors, self.res = plant._views[fn.name]
+        contacts = plant.graph.domains[domain].contacts
+        guards = []
+        for e in plant.graph.out_edges(domain):
+            if e.guard == "height":
+                guards.append((0, [plant.foot_index[f] for f in e.feet], 0.0))
+            elif e.guard == "phase":
+                guards.append((1, None, float(e.phase_end)))
+            elif e.guard == "force":
+                guards.append((2, [3 * contacts.index(f) + 2 for f in e.feet], 0.0))
+            else:  # time: decided from the tick's times
+                guards.append((3, None, float(e.duration)))
+        self.guards = guards
+
+
+class FastLoop:
+    """Simulator._tick without Python work beyond the guards' signs (module docstring)."""
+
+    def __init__(self, sim) -> None:
+        self.sim = sim
+        self.table = {n: {v: _Domain(p, v) for v in p.graph.vertices} for n, p in sim.plants.items()}
+
+    def tick(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log, k: int) -> None:
+        sim = self.sim
+        results = []
+        tau_end = t + dt
+        for n in sim.names:
+            st = states[n]
+            dm = self.table[n][st.domain]
+            dm.x[...] = st.x
+            dm.u[...] = us[n]
+            dm.F[...] = F
+            dm.h[...] = dt
+            dm.anchors[...] = st.anchors
+            dm.fn.eval()
+            res = dm.res
+            lam0 = res.lam_start
+            log.agents[n].lam[k, :lam0.size] = lam0
+            for kind, idx, val in dm.guards:
+                if kind == 0:  # height: the landing feet's lowest point is still above the ground
+                    z = res.feet_p[2]
+                    if min(z[i] for i in idx) > 0.0:
+                        continue
+                elif kind == 1:  # phase: theta has not reached its end
+                    if val - res.stats[6] > 0.0:
+                        continue
+                elif kind == 2:  # force: the leaving feet push at the start and at the end of the step
+                    if min(res.lam_start[i] for i in idx) > 0.0 and min(res.lam_end[i] for i in idx) > 0.0:
+                        continue
+                elif val - (t - st.t_enter) > dt:  # time: the designed end is after this tick
+                    continue
+                sim._last_inputs = (us, F, t)
+                sim._tick(t, dt, states, us, F, log, k)  # a guard may fire: the reference locates the event
+                return
+            results.append((n, st, res))
+        sim._last_inputs = (us, F, t)
+        for n, st, res in results:
+            sim._accept(n, st, res, tau_end, log, k)
