@@ -72,7 +72,8 @@ class HZDController:
             rows = [i for i, r in enumerate(p.H0) if iyaw is not None and r[iyaw] == 1.0 and np.count_nonzero(r) == 1
                     and (p.H1 is None or not np.any(p.H1[i]))]
             if rows:
-                self._yaw_rows[dom] = (fn.inputs[fn.input_names.index("alpha")], rows, p.alpha[rows].copy())
+                ix = slice(rows[0], rows[-1] + 1) if rows == list(range(rows[0], rows[-1] + 1)) else rows
+                self._yaw_rows[dom] = (fn.inputs[fn.input_names.index("alpha")], ix, p.alpha[rows].copy())
         self.psi_ref = 0.0
         self._applied = {dom: 0.0 for dom in self._yaw_rows}  # psi_ref each domain's yaw rows hold
 

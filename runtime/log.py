@@ -65,9 +65,17 @@ class SimulationLog:
                 np.zeros(n_ticks, dtype=np.int16), np.full((n_ticks, 2 * p.n), np.nan),
                 np.full((n_ticks, p.m), np.nan), np.full((n_ticks, 3 * nf), np.nan), np.zeros(n_ticks),
             )
-        chans = {k: np.full(n_ticks if w == 1 else (n_ticks, w), np.nan) for k, w in (channels or {}).items()}
-        return cls(np.full(n_ticks, np.nan), np.full((n_ticks, 3), np.nan), agents, meta=dict(meta or {}),
-                   channels=chans)
+        # every channel is a view into one (N, total width) block, so that a tick's values go in with one copy
+        widths = dict(channels or {})
+        block = np.full((n_ticks, sum(widths.values())), np.nan)
+        chans, off = {}, 0
+        for k, w in widths.items():
+            chans[k] = block[:, off] if w == 1 else block[:, off:off + w]
+            off += w
+        log = cls(np.full(n_ticks, np.nan), np.full((n_ticks, 3), np.nan), agents, meta=dict(meta or {}),
+                  channels=chans)
+        log.channel_block = block
+        return log
 
     def truncate(self, n: int) -> None:
         self.t = self.t[:n]

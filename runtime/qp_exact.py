@@ -142,19 +142,32 @@ def active_rows(rows: Rows, z: np.ndarray) -> list[int]:
     return np.flatnonzero(rows.slack(z) < ACTIVE_TOL * rows.scale).tolist()
 
 
-def dual_active_set(P: np.ndarray, c: np.ndarray, rows: Rows, max_iter: int = 200) -> list[int] | None:
-    """Active set of the optimum by Goldfarb and Idnani's dual method (strictly convex QP; from
-    the unconstrained minimum, adding the most violated row each time); None if infeasible.
-    Only the set matters: the caller recomputes the point by `kkt_point`."""
+def dual_active_set(P: np.ndarray, c: np.ndarray, rows: Rows, start: list[int] | None = None,
+                    max_iter: int = 200) -> list[int] | None:
+    """Active set of the optimum by Goldfarb and Idnani's dual method (strictly convex QP): from
+    the unconstrained minimum, or from the optimum on the rows `start` (after dropping the rows
+    whose multipliers are negative there, it is dual feasible), adding the most violated row each
+    time; None if infeasible.  Only the set matters: the caller recomputes the point by `kkt_point`."""
     try:
         Pinv = np.linalg.inv(P)
     except np.linalg.LinAlgError:
         return None
     A, b = rows.A, rows.b
     Z = Pinv @ A.T  # P^-1 a_i for every row
-    z = -Pinv @ c
-    W: list[int] = []
-    u = np.zeros(0)
+    W: list[int] = sorted(start) if start else []
+    z, u = -Pinv @ c, np.zeros(0)
+    while W:
+        sol = kkt_point(P, c, rows, W)
+        if sol is None:
+            W = W[:-1]
+            continue
+        zz, y = sol
+        j = int(np.argmin(y))
+        if y[j] < 0.0:
+            W.pop(j)
+            continue
+        z, u = zz, y.copy()
+        break
     for _ in range(max_iter):
         s = (A @ z - b + rows.tolerance(z)) / rows.scale
         if W:
@@ -212,14 +225,17 @@ def dual_active_set(P: np.ndarray, c: np.ndarray, rows: Rows, max_iter: int = 20
 def solve(P: np.ndarray, c: np.ndarray, rows: Rows, guess: list[int] | None, z_guess: np.ndarray | None = None) \
         -> tuple[np.ndarray, list[int]] | None:
     """The exact optimum and its sorted active set: from the working-set guess (or PIQP's point
-    z_guess), else by the dual active-set method; None if the QP is infeasible."""
+    z_guess), else by the dual active-set method (started from the guess); None if the QP is
+    infeasible."""
     if guess is None and z_guess is not None:
         guess = active_rows(rows, z_guess)
     if guess is not None:
         res = from_working_set(P, c, rows, guess)
         if res is not None:
             return res
-    W = dual_active_set(P, c, rows)
+    W = dual_active_set(P, c, rows, guess)
+    if W is None and guess:
+        W = dual_active_set(P, c, rows)
     if W is None:
         return None
     return from_working_set(P, c, rows, W, max_iter=8)

@@ -413,7 +413,9 @@ class SafetyQP:
         nz = self.nz
         rows_x = qp_exact.rows_for(self._rows_cache, G, h_l, self.x_l, self.x_u) if self.p.exact else None
         if guess is not None and rows_x is not None:
-            res = qp_exact.from_working_set(P, c, rows_x, guess)
+            # the optimum does not depend on how its active set is found: the previous tick's set,
+            # else the dual active-set method (PIQP's point is only a guess of it)
+            res = qp_exact.solve(P, c, rows_x, guess)
             if res is not None:
                 st["warm"] += 1
                 self.active_set = res[1]

@@ -294,6 +294,7 @@ class FastTick:
         self.last_W = None  # (layout, canonical active set) of the last exact solve
         self.c8 = float(-qp._F_lo[0]) if qp.nF else 0.0
         self.cheap = 0  # ticks decided by the exact shortcut test without building the rows
+        self._cc = None
         self._lt = None
         if L is not None:
             if L.params.head != d.name:
@@ -359,8 +360,10 @@ class FastTick:
             psi = heading_step(qp.heading, *args) if self.heading_is_reference else qp.heading(*args)
             qp._psi[0] = psi
             d.hzd.set_heading(psi, lazy=True)
-            if L is not None:
-                L.set_heading(psi, qp.heading.omega)
+            if L is not None:  # Leash.set_heading(psi, omega)
+                g = L._geo_in[4]
+                g[0] = psi
+                g[1] = qp.heading.omega
         d.hzd.apply_heading(dd)
         if prof is not None:
             t1 = time.perf_counter()
@@ -431,8 +434,11 @@ class FastTick:
         qp._status[0] = status
         ud = z[:m]
         F = E @ z[m:] if nF else np.zeros(3)
-        qp._u_change[0] = float(np.linalg.norm(ud - zb[:m] - G1E @ (z[m:] - Fb))) if nF else \
-            float(np.linalg.norm(ud - zb[:m]))
+        if z is zb:  # the reference's norm of (z_b - z_b, G1E (F_b - F_b)): exactly 0
+            qp._u_change[0] = 0.0
+        else:
+            qp._u_change[0] = float(np.linalg.norm(ud - zb[:m] - G1E @ (z[m:] - Fb))) if nF else \
+                float(np.linalg.norm(ud - zb[:m]))
         us = {d.name: ud}
         for n, law in qp.laws.items():
             if n != d.name:
@@ -510,6 +516,30 @@ class FastTick:
                     G[r0:r1, m:] = (A_blk[:, mh:] @ E)[:nv * Ph]
                     np.negative(b_blk[:nv * Ph], out=hv[r0:r1])
 
+    def _cost(self, dd: str, A, g0, G1E, Fb) -> tuple[np.ndarray, np.ndarray]:
+        """SafetyQP._cost with its constant matrices kept (the same operations on the same shapes)."""
+        qp = self.qp
+        m, nF = qp.m, qp.nF
+        cc = self._cc
+        if cc is None:
+            cc = self._cc = {"eps_eye": qp.p.epsilon * np.eye(m), "eye": np.eye(m),
+                             "S": np.hstack([np.eye(m), np.zeros((m, nF))]),
+                             "wF": 2.0 * qp.p.leash_weight * np.eye(nF), "w2": 2.0 * qp.p.leash_weight}
+        if qp.p.formulation == "paper":
+            M = cc["eye"]
+        else:
+            W = qp.W[dd]
+            M = A.T @ (W[:, None] * A) + cc["eps_eye"]
+        S = cc["S"]
+        if nF:
+            np.negative(G1E, out=S[:, m:])
+        P = 2.0 * (S.T @ M @ S)
+        c = -2.0 * (S.T @ (M @ g0))
+        if nF:
+            P[m:, m:] += cc["wF"]
+            c[m:] -= cc["w2"] * Fb
+        return P, c
+
     def _solve(self, t: float, dd: str, lay: _Layout, A, g0, G1E, Fb, zb):
         """SafetyQP._solve on the preallocated rows, the exact QP warm-started."""
         qp = self.qp
@@ -525,7 +555,7 @@ class FastTick:
             return zb, 0
         st["active_ticks"] += 1
         qp._active[0] = int(np.count_nonzero(viol < 0))
-        P, c = qp._cost(dd, A, g0, G1E, Fb)
+        P, c = self._cost(dd, A, g0, G1E, Fb)
         guess = None
         if self.last_W is not None and qp.p.exact:
             lw, W = self.last_W

@@ -197,6 +197,10 @@ class Simulator:
         values = getattr(self.controller, "values", None) or {}
         log = SimulationLog.allocate(n_ticks + 1, self.plants, meta, chan)
         channels = [(log.channels[c], values[c]) for c in chan]
+        chan_values = [np.asarray(values[c], dtype=float).reshape(-1) for c in chan]
+        chan_block = getattr(log, "channel_block", None)
+        fast_channels = bool(opt.fast and chan and chan_block is not None
+                             and all(v.size == chan[c] and np.shares_memory(v, values[c]) for v, c in zip(chan_values, chan)))
         log.meta.setdefault("control_period", dt)
         diag = log.diagnostics
         diag.update({"projections": {n: 0 for n in self.names}, "negative_normal_force": {},
@@ -219,8 +223,11 @@ class Simulator:
                 us, F = self._sample(t, domains, xs)
                 log.t[k] = t
                 log.F[k] = F
-                for arr, val in channels:
-                    arr[k:k + 1] = val
+                if fast_channels:
+                    np.concatenate(chan_values, out=chan_block[k])
+                else:
+                    for arr, val in channels:
+                        arr[k:k + 1] = val
                 for n in names:
                     a, st = agents[n], states[n]
                     a.domain[k] = dindex[n][st.domain]
