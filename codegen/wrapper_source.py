@@ -89,13 +89,12 @@ class CompiledFunction:
         self.input_shapes = [_user_shape(e) for e in info["inputs"]]
         self.output_shapes = [_user_shape(e) for e in info["outputs"]]
         try:
-            fn = getattr(lib, name)
+            fn = lib[name]  # a function object of our own: no argtypes, the arguments are ctypes objects
             work = getattr(lib, name + "_work")
         except AttributeError:
             raise GeneratedLibraryMissing(
                 f"function '{name}' is in the manifest but not in the library: run `make codegen`"
             ) from None
-        fn.argtypes = [_VOIDP, _VOIDP, _VOIDP, _VOIDP, ctypes.c_int]
         fn.restype = ctypes.c_int
         sz = [_INT() for _ in range(4)]
         work.argtypes = [ctypes.POINTER(_INT)] * 4
@@ -108,8 +107,9 @@ class CompiledFunction:
         self._arg = _ptr_array(self.inputs, n_arg)
         self._res = _ptr_array(self.outputs, n_res)
         self._call = fn
-        self._argv = (ctypes.addressof(self._arg), ctypes.addressof(self._res), self._iw.ctypes.data,
-                      self._w.ctypes.data, 0)
+        # prebuilt ctypes arguments: a call converts nothing (0.34 us per call here against 0.46 us with argtypes)
+        self._argv = (_VOIDP(ctypes.addressof(self._arg)), _VOIDP(ctypes.addressof(self._res)),
+                      _VOIDP(self._iw.ctypes.data), _VOIDP(self._w.ctypes.data), ctypes.c_int(0))
         self._single = len(self.outputs) == 1
         self._n_in = len(self.inputs)
 
@@ -238,6 +238,7 @@ class Model(Library):
         self.effort = _finite(lim["effort"])
         self.velocity_limit = _finite(lim["velocity"])
         self._fidx = {f: i for i, f in enumerate(self.frames)}
+        self._dt = None
 
     # -------------------------------------------------------------- lookup
     def frame_index(self, frame: str) -> int:
@@ -277,6 +278,22 @@ class Model(Library):
     def bias_forces(self, q, dq) -> np.ndarray:
         """H = C(q, dq) dq + G(q)."""
         return self.function("bias_forces")(q, dq)
+
+    def mass_matrix_and_bias(self, q, dq) -> tuple[np.ndarray, np.ndarray]:
+        """(D(q), H(q, dq)) in one generated call (`dynamics_terms`: the kinematics they share is
+        computed once); the same values as mass_matrix(q) and bias_forces(q, dq)."""
+        dt = self._dt
+        if dt is None:
+            f = self.function("dynamics_terms", private=True)
+            dt = self._dt = (f, f.inputs[0], f.inputs[1], f.outputs[0], f.outputs[1], f._call, f._argv, (self.n,))
+        f, i0, i1, o0, o1, call, argv, shape = dt
+        if getattr(q, "shape", None) != shape or getattr(dq, "shape", None) != shape:
+            return f(q, dq)  # the checked path: converts, or says which argument is wrong
+        i0[...] = q
+        i1[...] = dq
+        if call(*argv):
+            raise RuntimeError("generated function dynamics_terms returned an error")
+        return o0.copy(), o1.copy()
 
     def gravity_forces(self, q) -> np.ndarray:
         return self.function("gravity_forces")(q)

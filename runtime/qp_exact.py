@@ -27,6 +27,9 @@ from scipy.linalg.lapack import dgesv as _dgesv
 PRIMAL_TOL = 1e-9  # relative: a row holds when A_i z - b_i >= -PRIMAL_TOL (1 + |b_i| + |A_i| |z|_inf)
 DUAL_TOL = 1e-9  # relative to max(1, |y|_inf): a multiplier may be this negative (degenerate rows)
 ACTIVE_TOL = 1e-7  # relative slack below which a row of PIQP's point is taken as active
+CONDITION_LIMIT = 1e6  # a multiplier times its row's size beyond this times the cost gradient's size: the active
+#                        rows are (nearly) dependent -- a nearly infeasible QP, not an optimum (measured on 2166 QPs
+#                        of the obstacle field: at most 5.9; a primal-infeasible one: 7.9e9)
 
 
 class Rows:
@@ -96,14 +99,18 @@ def kkt_point(P: np.ndarray, c: np.ndarray, rows: Rows, W: list[int]) -> tuple[n
     return s[:n], s[n:]
 
 
-def verify(rows: Rows, W: list[int], z: np.ndarray, y: np.ndarray) -> tuple[bool, int, int]:
+def verify(rows: Rows, W: list[int], z: np.ndarray, y: np.ndarray, gscale: float = np.inf) -> tuple[bool, int, int]:
     """KKT check of (z, y): (optimal, index into W of the most negative multiplier or -1, most
-    violated row off W or -1)."""
+    violated row off W or -1).  gscale bounds |P z + c|: multipliers far beyond it (CONDITION_LIMIT)
+    mean dependent active rows, and the point is not accepted."""
     drop = -1
     if y.size:
+        ya = np.abs(y)
         j = int(y.argmin())
-        if y[j] < -DUAL_TOL * max(1.0, float(np.abs(y).max())):
+        if y[j] < -DUAL_TOL * max(1.0, float(ya.max())):
             drop = j
+        elif float((ya * rows.rowabs[W]).max()) > CONDITION_LIMIT * gscale:
+            return False, -1, -1
     v = rows.A @ z
     v -= rows.b
     tol = rows.rowabs * (PRIMAL_TOL * float(np.abs(z).max()))
@@ -122,14 +129,17 @@ def from_working_set(P, c, rows: Rows, W: list[int], max_iter: int = 4) -> tuple
     point of W, then at most max_iter changes (drop the most negative multiplier, else add the
     most violated row); None when that does not verify (the caller solves from scratch)."""
     W = sorted(W)
+    pmax, cmax = float(np.abs(P).max()), float(np.abs(c).max())
     for _ in range(max_iter + 1):
         sol = kkt_point(P, c, rows, W)
         if sol is None:
             return None
         z, y = sol
-        ok, drop, add = verify(rows, W, z, y)
+        ok, drop, add = verify(rows, W, z, y, pmax * c.size * float(np.abs(z).max()) + cmax)
         if ok:
             return z, W
+        if drop < 0 and add < 0:  # dependent active rows
+            return None
         if drop >= 0:
             W = W[:drop] + W[drop + 1:]
         else:
@@ -148,6 +158,11 @@ def dual_active_set(P: np.ndarray, c: np.ndarray, rows: Rows, start: list[int] |
     the unconstrained minimum, or from the optimum on the rows `start` (after dropping the rows
     whose multipliers are negative there, it is dual feasible), adding the most violated row each
     time; None if infeasible.  Only the set matters: the caller recomputes the point by `kkt_point`."""
+    with np.errstate(all="ignore"):
+        return _dual_active_set(P, c, rows, start, max_iter)
+
+
+def _dual_active_set(P, c, rows, start, max_iter):
     try:
         Pinv = np.linalg.inv(P)
     except np.linalg.LinAlgError:
@@ -204,7 +219,7 @@ def dual_active_set(P: np.ndarray, c: np.ndarray, rows: Rows, start: list[int] |
             if viol <= 0:
                 t2 = 0.0
             t = min(t1, t2)
-            if not np.isfinite(t):
+            if not np.isfinite(t) or not np.all(np.isfinite(u)):
                 return None  # infeasible
             if np.isfinite(t2):
                 z = z + t * d
@@ -224,18 +239,28 @@ def dual_active_set(P: np.ndarray, c: np.ndarray, rows: Rows, start: list[int] |
 
 def solve(P: np.ndarray, c: np.ndarray, rows: Rows, guess: list[int] | None, z_guess: np.ndarray | None = None) \
         -> tuple[np.ndarray, list[int]] | None:
-    """The exact optimum and its sorted active set: from the working-set guess (or PIQP's point
-    z_guess), else by the dual active-set method (started from the guess); None if the QP is
-    infeasible."""
-    if guess is None and z_guess is not None:
-        guess = active_rows(rows, z_guess)
+    """The exact optimum and its sorted active set: from the working-set guess, else from the
+    rows active at PIQP's point z_guess, else by the dual active-set method (started from the
+    guess, then from the unconstrained minimum); None if none verifies (an infeasible QP)."""
     if guess is not None:
-        res = from_working_set(P, c, rows, guess)
+        res = from_working_set(P, c, rows, guess, max_iter=8)
         if res is not None:
             return res
-    W = dual_active_set(P, c, rows, guess)
-    if W is None and guess:
-        W = dual_active_set(P, c, rows)
-    if W is None:
-        return None
-    return from_working_set(P, c, rows, W, max_iter=8)
+    return polish(P, c, rows, z_guess, guess)
+
+
+def polish(P: np.ndarray, c: np.ndarray, rows: Rows, z_piqp: np.ndarray | None, guess: list[int] | None = None) \
+        -> tuple[np.ndarray, list[int]] | None:
+    """After PIQP: its point's active rows, else the dual active-set method (from `guess`, then from
+    the unconstrained minimum)."""
+    if z_piqp is not None:
+        res = from_working_set(P, c, rows, active_rows(rows, z_piqp))
+        if res is not None:
+            return res
+    for start in ([guess] if guess else []) + [None]:
+        W = dual_active_set(P, c, rows, start)
+        if W is not None:
+            res = from_working_set(P, c, rows, W, max_iter=8)
+            if res is not None:
+                return res
+    return None

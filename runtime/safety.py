@@ -152,9 +152,13 @@ class SafetyQP:
                       "baseline": 0, "iterations": [], "solve_time": [], "first_fallbacks": [], "rows_max": 0,
                       "slack_used": {}, "warm": 0, "inexact": 0}
         self._rows_cache = {}  # qp_exact.Rows buffers per number of rows
+        self._warm = None  # (row keys, active set) of the last exact solution: the next one starts there
+        self._keys, self._key_index = {}, {}
+        self._dh = None  # the leashed agent's domain this tick (row names)
         self.active_set = []  # canonical rows active at the last exact solution (qp_exact)
         self.fast = False  # set_fast(True): runtime/safety_fast.py computes the same tick
         self._fast_tick = None
+        self._zb_last = np.zeros(self.nz)  # z_b of the last tick (the clipped-baseline fallback)
         # per tick, for the log
         self._status = np.zeros(1)
         self._active = np.zeros(1)
@@ -234,6 +238,7 @@ class SafetyQP:
             self.sync(domains, x)
         dd = domains[d.name]
         xd = x[d.name]
+        self._dh = domains[self.human.name] if self.human is not None else None
         if self.heading is not None:
             nd = d.model.n
             xh = x[hu.name] if hu is not None else None
@@ -374,6 +379,7 @@ class SafetyQP:
     def _solve(self, t, dd, A, g0, G1E, Fb, zb, rows, lo, kinds):
         st = self.stats
         st["ticks"] += 1
+        self._zb_last = zb
         nz = self.nz
         G = np.vstack(rows) if rows else np.zeros((0, nz))
         h_l = np.concatenate(lo) if lo else np.zeros(0)
@@ -387,7 +393,10 @@ class SafetyQP:
         st["active_ticks"] += 1
         self._active[0] = int(np.count_nonzero(viol < 0))
         P, c = self._cost(dd, A, g0, G1E, Fb)
-        return self._solve_active(t, P, c, G, h_l, [(len(r), kd) for r, kd in zip(rows, kinds)])
+        keys = self.row_keys(dd, self._dh) if dd in self.W else None
+        if keys is not None and len(keys) != G.shape[0] + int(np.isfinite(self.x_l).sum() + np.isfinite(self.x_u).sum()):
+            keys = None  # rows not built by __call__ (a test's QP): no warm start
+        return self._solve_active(t, P, c, G, h_l, [(len(r), kd) for r, kd in zip(rows, kinds)], keys)
 
     def _cost(self, dd, A, g0, G1E, Fb) -> tuple[np.ndarray, np.ndarray]:
         """(P, c) of the cost e^T M e + w_F |F - F_b|^2 (module docstring), e = S z - g0."""
@@ -405,27 +414,27 @@ class SafetyQP:
             c[m:] -= 2.0 * self.p.leash_weight * Fb
         return P, c
 
-    def _solve_active(self, t, P, c, G, h_l, blocks, guess: list[int] | None = None):
-        """The QP with a row active at z_b: (z, status).  `guess`: a working set to try first
-        (the fast path's previous active set); then PIQP (polished to the exact optimum), the
-        slack fallback and the clipped baseline.  blocks: (number of rows, kind) of G's blocks."""
+    def _solve_active(self, t, P, c, G, h_l, blocks, keys: list | None = None, fast: bool = False):
+        """The QP with a row active at z_b: (z, status).  The exact optimum (`exact`) is searched in
+        one order on both paths: from the previous exact solution's active set (`keys` name the rows
+        of G, so that the set carries over a domain change), else from PIQP's point, else by the
+        dual active-set method; the reference path runs PIQP on every such tick, the fast path only
+        when the previous set does not verify.  Then the slack fallback and the clipped baseline.
+        blocks: (number of rows, kind) of G's blocks."""
         st = self.stats
         nz = self.nz
         rows_x = qp_exact.rows_for(self._rows_cache, G, h_l, self.x_l, self.x_u) if self.p.exact else None
-        if guess is not None and rows_x is not None:
-            # the optimum does not depend on how its active set is found: the previous tick's set,
-            # else the dual active-set method (PIQP's point is only a guess of it)
-            res = qp_exact.solve(P, c, rows_x, guess)
-            if res is not None:
-                st["warm"] += 1
-                self.active_set = res[1]
-                return res[0], 1
+        guess = self._guess(keys) if rows_x is not None else None
+        res = qp_exact.from_working_set(P, c, rows_x, guess, max_iter=8) if guess is not None else None
+        if res is not None and fast:
+            st["warm"] += 1
+            return self._exact_found(res, keys)
         z, ok = self._piqp(P, c, G, h_l)
         if rows_x is not None:
-            res = qp_exact.solve(P, c, rows_x, None, z if ok else None)
+            if res is None:
+                res = qp_exact.polish(P, c, rows_x, z if ok else None, guess)
             if res is not None:
-                self.active_set = res[1]
-                return res[0], 1
+                return self._exact_found(res, keys)
             self.active_set = []
             if ok:
                 st["inexact"] += 1
@@ -458,6 +467,33 @@ class SafetyQP:
             return zs[:nz], 2
         st["baseline"] += 1
         return np.clip(self._zb_last, self.x_l, self.x_u), 3
+
+    def _exact_found(self, res, keys) -> tuple[np.ndarray, int]:
+        self.active_set = res[1]
+        self._warm = (keys, list(res[1]))
+        return res[0], 1
+
+    def _guess(self, keys: list | None) -> list[int] | None:
+        """The last exact solution's active set in the rows named by `keys` (None: no guess)."""
+        if self._warm is None or keys is None:
+            return None
+        k0, W = self._warm
+        if k0 is keys:
+            return list(W)
+        index = self._key_index.get(id(keys))
+        if index is None or index[0] is not keys:
+            index = self._key_index[id(keys)] = (keys, {k: i for i, k in enumerate(keys)})
+        return sorted(index[1][k0[i]] for i in W if k0[i] in index[1])
+
+    def row_keys(self, dd: str, dh: str | None) -> list:
+        """Names of the canonical rows (G, then the finite bounds) for a pair of domains."""
+        key = (dd, dh)
+        keys = self._keys.get(key)
+        if keys is None:
+            from .safety_fast import row_keys
+
+            keys = self._keys[key] = row_keys(self, dd, dh)
+        return keys
 
     def _piqp(self, P, c, G, h_l, x_l=None, x_u=None) -> tuple[np.ndarray, bool]:
         x_l = self.x_l if x_l is None else x_l

@@ -110,14 +110,24 @@ class _Terms:
         return worst
 
 
+def row_keys(qp, dd: str, dh: str | None) -> list:
+    """Names of the safety QP's canonical rows for a pair of domains (runtime/qp_exact.py: the rows
+    of G, then the finite lower and upper bounds), so that an active set carries over a domain
+    change: contact rows by (agent, row type, foot), ECBF rows by (agent, obstacle, point)."""
+    return _Layout(qp, dd, dh, keys_only=True).keys
+
+
 class _Layout:
     """Preallocated rows G z >= h of one (dog domain, person domain) pair, in the reference's
     order: dog contact, dog ECBF, person contact, person ECBF, leash-force octagon."""
 
-    def __init__(self, qp, kd: int, kh: int) -> None:
+    def __init__(self, qp, dd: str, dh: str | None, keys_only: bool = False) -> None:
+        d, hu = qp.dog, qp.human
+        cd = d.plant.graph.domains[dd].contacts
+        ch = hu.plant.graph.domains[dh].contacts if dh is not None else ()
+        kd, kh = len(cd), len(ch)
         p, nz, m = qp.p, qp.nz, qp.m
         K = len(qp.obstacles)
-        d, hu = qp.dog, qp.human
         blocks, keys = [], []
 
         def add(nr, kind, key_fn):
@@ -128,22 +138,24 @@ class _Layout:
         off = 0
         if p.dog_contact and kd:
             self.dc = off
-            add(5 * kd, "dog_contact", lambda i: ("dc", i // kd, i % kd))
+            add(5 * kd, "dog_contact", lambda i: ("dc", i // kd, cd[i % kd]))
             off += 5 * kd
         Pd = len(d.points)
         if K and d.ecbf is not None and p.dog_rows:
             self.de = off
-            add(K * Pd, "ecbf", lambda i: ("de", i))
+            for k in range(K):  # one block per obstacle, as the reference appends them
+                add(Pd, "ecbf", lambda i, k=k: ("de", k, i))
             off += K * Pd
         if hu is not None:
             if p.human_contact and kh:
                 self.hc = off
-                add(5 * kh, "human_contact", lambda i: ("hc", i // kh, i % kh))
+                add(5 * kh, "human_contact", lambda i: ("hc", i // kh, ch[i % kh]))
                 off += 5 * kh
             Ph = len(hu.points)
             if K and hu.ecbf is not None and p.human_rows:
                 self.he = off
-                add(K * Ph, "ecbf", lambda i: ("he", i))
+                for k in range(K):
+                    add(Ph, "ecbf", lambda i, k=k: ("he", k, i))
                 off += K * Ph
         if qp.nF:
             self.fr = off
@@ -151,15 +163,17 @@ class _Layout:
             off += 4
         self.R = off
         self.blocks = blocks
+        keys += [("lb", j) for j in np.flatnonzero(np.isfinite(qp.x_l))]
+        keys += [("ub", j) for j in np.flatnonzero(np.isfinite(qp.x_u))]
+        self.keys = keys
+        if keys_only:
+            return
+        self.keys = qp.row_keys(dd, dh)  # the SafetyQP's own list (the warm start compares it by identity)
         self.G = np.zeros((off, nz))  # C order, the shape of the reference's vstack
         self.h = np.zeros(off)
         if self.fr is not None:
             self.G[self.fr:self.fr + 4] = qp._F_rows
             self.h[self.fr:self.fr + 4] = qp._F_lo
-        keys += [("lb", j) for j in np.flatnonzero(np.isfinite(qp.x_l))]
-        keys += [("ub", j) for j in np.flatnonzero(np.isfinite(qp.x_u))]
-        self.keys = keys
-        self.index = {k: i for i, k in enumerate(keys)}
         self.Lz = np.zeros((3 * kd, nz))  # the reference's hstack([Lam[:, :m], Lam[:, m:] E])
         self.T = np.zeros((kd, nz))
         self.HB = np.zeros((5 * kh, nz))  # the person's contact block as its own array (its gemv with z_b)
@@ -291,7 +305,6 @@ class FastTick:
             if hu is not None else None
         self.layouts = {}
         self.heading_is_reference = type(qp.heading) is HeadingCBF
-        self.last_W = None  # (layout, canonical active set) of the last exact solve
         self.c8 = float(-qp._F_lo[0]) if qp.nF else 0.0
         self.cheap = 0  # ticks decided by the exact shortcut test without building the rows
         self._cc = None
@@ -317,10 +330,7 @@ class FastTick:
         key = (dd, dh)
         lay = self.layouts.get(key)
         if lay is None:
-            qp = self.qp
-            kd = len(qp.dog.plant.graph.domains[dd].contacts)
-            kh = len(qp.human.plant.graph.domains[dh].contacts) if dh is not None else 0
-            lay = self.layouts[key] = _Layout(qp, kd, kh)
+            lay = self.layouts[key] = _Layout(self.qp, dd, dh)
         return lay
 
     def _distances(self, t: float, agent, dist: np.ndarray, K: int, mind: float) -> float:
@@ -556,12 +566,4 @@ class FastTick:
         st["active_ticks"] += 1
         qp._active[0] = int(np.count_nonzero(viol < 0))
         P, c = self._cost(dd, A, g0, G1E, Fb)
-        guess = None
-        if self.last_W is not None and qp.p.exact:
-            lw, W = self.last_W
-            guess = W if lw is lay else sorted(lay.index[lw.keys[i]] for i in W if lw.keys[i] in lay.index)
-        qp.active_set = []
-        z, status = qp._solve_active(t, P, c, G, h_l, lay.blocks, guess)
-        if status == 1 and qp.p.exact:
-            self.last_W = (lay, list(qp.active_set))
-        return z, status
+        return qp._solve_active(t, P, c, G, h_l, lay.blocks, lay.keys, fast=True)

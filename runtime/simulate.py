@@ -1,6 +1,7 @@
 """`python -m runtime.simulate`: run a scenario, write its log, summary and plot.
 
     python -m runtime.simulate [--scenario NAME|file.toml] [--duration S] [--out DIR] [--quiet] [--no-animate]
+                               [--reference]
     python -m runtime.simulate --list
 
 Writes DIR/log.npz (time series), DIR/summary.json (status, events per edge, drift, wall time,
@@ -34,6 +35,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--animate", action=argparse.BooleanOptionalAction, default=True,
                     help="write DIR/animation.html, an offline browser animation of the run (default: on)")
     ap.add_argument("--list", action="store_true", help="list the built-in scenarios and exit")
+    ap.add_argument("--reference", action="store_true",
+                    help="run the reference path (SimOptions(fast=False)): slower, the same results (README 'Speed')")
     args = ap.parse_args(argv)
     if args.list:
         for n in builtin_names():
@@ -44,6 +47,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.duration is not None:
             sc.duration = check_value(args.duration, SCENARIO_SCHEMA.fields["duration"], "command line", "",
                                       "--duration")
+        if args.reference:
+            sc.options = {**sc.options, "fast": False}
         built = build(sc)
     except (ScenarioError, SchemaError, MissingModel, ValueError) as exc:
         print(f"simulate: error: {exc}", file=sys.stderr)
@@ -125,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"|F| max {L['F_max']:.1f} N, mean {L['F_mean']:.2f} N, mean theta {L['theta_mean_deg']:.2f} deg")
     if "qp" in s:
         Q, S = s["qp"], s["safety"]
-        print(f"  qp ({Q['formulation']}): {Q['solves']} solves, {Q['ticks_with_active_row']} ticks with an active row, "
+        print(f"  qp ({Q['formulation']}{', exact' if Q.get('exact') else ''}): {Q['ticks_with_active_row']} ticks with an "
+              f"active row ({Q.get('warm_started', 0)} solved from the previous active set), {Q['solves']} PIQP solves, "
               f"shortcut {100 * Q['shortcut_share']:.1f} % of ticks, infeasible {Q['infeasible']} "
               f"(fallbacks {Q['fallback']}), iterations median {Q['iterations_median']:g} max {Q['iterations_max']}, "
               f"solve median {Q['solve_time_median_us']:.0f} us p99 {Q['solve_time_p99_us']:.0f} us")

@@ -67,7 +67,7 @@ def test_obstacles_with_the_safety_layer_no_collision(obstacles):
     s = obstacles
     assert s["status"] == "ok", s["reason"]
     assert s["safety"]["violations"] == 0 and s["safety"]["min_distance"] >= s["safety"]["h_min"]
-    assert s["qp"]["solves"] > 0 and s["qp"]["fallback"]["baseline"] == 0
+    assert s["qp"]["ticks_with_active_row"] > 0 and s["qp"]["fallback"]["baseline"] == 0
     diag = s["diagnostics"]
     for key in ("negative_normal_force", "slipping"):
         assert not [k for k in diag.get(key, {}) if k.startswith("dog:")], diag[key]

@@ -161,7 +161,7 @@ def test_no_active_row_gives_the_baseline_exactly():
     b.simulator.opt.progress = False
     b.simulator.run(b.initial, 0.3)
     s = qp.summary()
-    assert s["shortcut_share"] > 0.3 and s["solves"] + round(s["shortcut_share"] * s["ticks"]) == s["ticks"]
+    assert s["shortcut_share"] > 0.3 and s["ticks_with_active_row"] + round(s["shortcut_share"] * s["ticks"]) == s["ticks"]
 
 
 def test_infeasible_qp_falls_back_and_is_counted():

@@ -1,0 +1,316 @@
+"""The fast path changes no result (issue 11).
+
+* codegen/cse.py: the exact common-subexpression elimination returns the same bits as the
+  function it rewrites (CasADi's own `cse` option does not: its on-the-fly simplifications fire
+  once nodes are merged);
+* codegen/fused.py: every fused function returns its parts' outputs bit for bit;
+* runtime/qp_exact.py: the exact QP optimum is the same point whichever way its active set is
+  found (PIQP's point, the previous tick's set, the dual active-set method), satisfies the KKT
+  conditions, and PIQP's point is off it;
+* the simulator and the safety QP on the fast path (SimOptions(fast=True), the default) against
+  the reference path (fast=False): the same states, inputs, leash forces, contact forces, logged
+  channels (QP status, active rows, distances, psi_ref, ...) and events, to 1e-9 (measured: 0).
+No wall-clock assertion anywhere.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from codegen.cse import exact_cse
+from runtime import qp_exact
+from runtime.safety import SafetyParams
+from runtime.scenario import build, load_scenario
+
+TOL = 1e-9  # the issue's equivalence tolerance (the paths agree bitwise; measured difference 0)
+
+
+# ---------------------------------------------------------------------------------- codegen
+def test_exact_cse_returns_the_same_bits_and_fewer_instructions(rng):
+    x = ca.SX.sym("x", 3)
+    a = x[0] * x[1]
+    b = x[1] * x[0]  # the same product, operands swapped: merged
+    e1 = (a / x[1]) + ca.sin(a) * b  # once a and b are one node, CasADi would rewrite (x0 x1) / x1 -> x0
+    e2 = (x[0] + x[2]) * (x[2] + x[0]) - b * 0.3 + ca.sqrt(ca.fabs(a - b + x[2]))
+    f = ca.Function("f", [x], [ca.vertcat(e1, e2), a - b])
+    g = exact_cse(f)
+    assert g.n_instructions() < f.n_instructions()
+    for _ in range(200):
+        v = rng.normal(size=3) * 10.0 ** rng.uniform(-3, 3, 3)
+        for o, p in zip(f(v), g(v)):
+            assert np.array_equal(np.array(o), np.array(p))
+
+
+def _fill(fn, rng, names_zero=()):
+    for k, nm in enumerate(fn.input_names):
+        fn.inputs[k][...] = 0.0 if nm in names_zero else rng.uniform(-0.5, 0.5, fn.inputs[k].shape)
+
+
+@pytest.mark.parametrize("which", ["vision60", "human"])
+def test_fused_functions_equal_their_parts(which, dog, human, rng):
+    import generated
+
+    model = {"vision60": dog, "human": human}[which]
+    sets = [nm[len("terms_"):] for nm in model.functions if nm.startswith("terms_")]
+    assert sets
+    lp = model.function("leash_point", private=True)
+    for cs in sets:
+        t = model.function("terms_" + cs, private=True)
+        c = model.function("control_" + cs, private=True)
+        a = model.function("affine_" + cs, private=True)
+        for trial in range(6):
+            _fill(t, rng, ("u0", "U1") if trial % 3 == 0 else ())
+            t.inputs[t.input_names.index("closed")][...] = float(trial % 2)
+            for k, nm in enumerate(c.input_names):
+                c.inputs[k][...] = t.inputs[t.input_names.index(nm)]
+            t.eval()
+            c.eval()
+            closed = t.inputs[t.input_names.index("closed")][0]
+            g0, g1 = c.outputs[c.output_names.index("Gamma0")], c.outputs[c.output_names.index("Gamma1")]
+            a.inputs[0][...], a.inputs[1][...] = t.inputs[0], t.inputs[1]
+            a.inputs[2][...] = closed * g0 + t.inputs[t.input_names.index("u0")]
+            a.inputs[3][...] = closed * g1 + t.inputs[t.input_names.index("U1")]
+            a.eval()
+            lp.inputs[0][...], lp.inputs[1][...] = t.inputs[0], t.inputs[1]
+            lp.eval()
+            parts = list(zip(c.output_names, c.outputs)) + list(zip(a.output_names, a.outputs)) + \
+                [("leash_p", lp.outputs[0]), ("leash_v", lp.outputs[1])]
+            for nm, v in parts:
+                assert np.array_equal(v, t.outputs[t.output_names.index(nm)]), (cs, nm)
+    # ecbf_block: one obstacle per column, rows obstacle-major; dist as runtime/safety.py computes it
+    e, eb = model.function("ecbf_rows", private=True), model.function("ecbf_block", private=True)
+    B = eb.input_shapes[eb.input_names.index("obstacles")][1]
+    P = len(model.info["critical_points"])
+    for _ in range(10):
+        _fill(eb, rng)
+        ix = {nm: i for i, nm in enumerate(eb.input_names)}
+        eb.inputs[ix["obstacles"]][2] = np.abs(eb.inputs[ix["obstacles"]][2])
+        eb.inputs[ix["params"]][...] = (0.25, 3.0, 4.0)
+        eb.eval()
+        for k in range(4):
+            e.inputs[k][...] = eb.inputs[k]
+        e.inputs[5][...] = eb.inputs[ix["params"]]
+        for j in range(B):
+            ob = eb.inputs[ix["obstacles"]][:, j]
+            e.inputs[4][...] = ob
+            e.eval()
+            assert np.array_equal(e.outputs[0], eb.outputs[0][:, j]) and np.array_equal(e.outputs[1], eb.outputs[1][:, j])
+            assert np.array_equal(e.outputs[2], eb.outputs[2][j * P:(j + 1) * P])
+            assert np.array_equal(e.outputs[3], eb.outputs[3][j * P:(j + 1) * P])
+            cR2 = eb.inputs[ix["cR2"]][j]
+            assert np.array_equal(np.sqrt(np.maximum(e.outputs[0] + cR2, 0.0)) - ob[2], eb.outputs[4][:, j])
+    # dynamics_terms and the API call on it
+    dt = model.function("dynamics_terms")
+    for _ in range(10):
+        q, dq = rng.normal(size=model.n), rng.normal(size=model.n)
+        D, H = dt(q, dq)
+        assert np.array_equal(D, model.mass_matrix(q)) and np.array_equal(H, model.bias_forces(q, dq))
+        D2, H2 = model.mass_matrix_and_bias(q, dq)
+        assert np.array_equal(D2, D) and np.array_equal(H2, H)
+    with pytest.raises(ValueError, match="input 'q' must have shape"):
+        model.mass_matrix_and_bias(np.zeros(3), np.zeros(model.n))
+    # leash_terms = leash_coordinates then leash_baseline
+    L = generated.load_library("leash")
+    lt, geo, base = (L.function(n, private=True) for n in ("leash_terms", "leash_coordinates", "leash_baseline"))
+    for _ in range(20):
+        _fill(lt, rng)
+        lt.inputs[5][...] = rng.uniform(0, 100, 4)
+        lt.inputs[6][...] = (1.25, 1.75, 0.02)
+        lt.inputs[7][...] = 20.0
+        for k in range(5):
+            geo.inputs[k][...] = lt.inputs[k]
+        for k in range(3):
+            base.inputs[2 + k][...] = lt.inputs[5 + k]
+        lt.eval()
+        geo.eval()
+        base.inputs[0][...], base.inputs[1][...] = geo.outputs
+        base.eval()
+        for x, y in zip(list(geo.outputs) + list(base.outputs), lt.outputs):
+            assert np.array_equal(x, y)
+
+
+def test_contact_check_margin_proves_the_rows(dog, rng):
+    """worst > 0 of contact_check implies every contact row of the reference's G z - h holds."""
+    from runtime.safety_fast import contact_rows
+
+    cs = "FL_FR_HL_HR"
+    a = dog.function("affine_" + cs)
+    chk = dog.function("contact_check_" + cs, private=True)
+    mu, f_min, m = 0.58 / np.sqrt(2.0), 1.0, dog.m
+    seen = {True: 0, False: 0}
+    for _ in range(200):
+        q, dq = rng.normal(size=dog.n) * 0.3, rng.normal(size=dog.n)
+        lam0, Lam, *_ = a(q, dq, np.zeros(m), np.zeros((m, 3)))
+        lam0 = lam0 + rng.uniform(50, 150, lam0.size) * np.tile([0.0, 0.0, 1.0], lam0.size // 3)
+        E = np.asfortranarray(rng.normal(size=(3, 2)))
+        zb = np.concatenate([rng.normal(size=m) * rng.uniform(0.1, 5), rng.normal(size=2) * 5])
+        for k, v in enumerate((lam0, Lam, zb[:m], E, zb[m:], (mu, f_min, 1e-12))):
+            chk.inputs[k][...] = v
+        chk.eval()
+        Lz = np.hstack([Lam[:, :m], Lam[:, m:] @ E])
+        k3 = lam0.size // 3
+        G, h = np.zeros((5 * k3, m + 2)), np.zeros(5 * k3)
+        contact_rows(mu, f_min, lam0, Lz, G, h, np.zeros((k3, m + 2)))
+        ok = chk.outputs[0][0] > 0
+        seen[bool(ok)] += 1
+        if ok:
+            assert np.all(G @ zb - h >= 0.0)
+    assert seen[True] and seen[False]
+
+
+# ---------------------------------------------------------------------------------- exact QP
+def _captured_qps(duration: float = 2.0):
+    """(P, c, G, h, x_l, x_u, PIQP's point) of the active ticks of an obstacle encounter (reference path)."""
+    sc = load_scenario("obstacles")
+    sc.safety.obstacles = [[1.6, 0.38], [2.6, -0.38]]
+    sc.options = {**sc.options, "fast": False}
+    b = build(sc)
+    qp = b.safety
+    out = []
+    orig = qp._piqp
+
+    def spy(P, c, G, h_l, x_l=None, x_u=None):
+        z, ok = orig(P, c, G, h_l, x_l, x_u)
+        if x_l is None and ok:
+            out.append((P.copy(), c.copy(), G.copy(), h_l.copy(), qp.x_l, qp.x_u, z.copy()))
+        return z, ok
+
+    qp._piqp = spy
+    b.simulator.opt.progress = False
+    b.simulator.run(b.initial, duration)
+    return out
+
+
+@pytest.fixture(scope="module")
+def qps():
+    return _captured_qps()
+
+
+def test_exact_optimum_is_the_same_whichever_way_it_is_found(qps):
+    assert len(qps) > 50
+    cache = {}
+    prev, off = None, []
+    for P, c, G, h, xl, xu, zp in qps:
+        rows = qp_exact.rows_for(cache, G, h, xl, xu)
+        a = qp_exact.solve(P, c, rows, None, zp)  # from PIQP's point (the reference path)
+        W = qp_exact.dual_active_set(P, c, rows)  # from the unconstrained minimum
+        b = qp_exact.from_working_set(P, c, rows, W, max_iter=8)
+        assert a is not None and b is not None
+        assert np.array_equal(a[0], b[0]) and a[1] == b[1]
+        if prev is not None and prev[0] == G.shape:  # from the previous QP's active set (the fast path)
+            w = qp_exact.solve(P, c, rows, prev[1])
+            assert np.array_equal(w[0], a[0])
+        prev = (G.shape, a[1])
+        # KKT: stationarity with y >= 0 on the active rows, every row feasible
+        z = a[0]
+        A = rows.A[a[1]]
+        y = np.linalg.lstsq(A.T, P @ z + c, rcond=None)[0] if a[1] else np.zeros(0)
+        g = P @ z + c
+        noise = (np.abs(P) @ np.abs(z) + np.abs(c)).max()  # P z + c is rounded at this scale (cond P ~ 1e10)
+        assert np.linalg.norm(g - A.T @ y) <= 1e-12 * noise
+        assert np.all(y >= -1e-7 * max(1.0, np.abs(y).max() if y.size else 1.0))
+        assert np.all(rows.slack(z) >= -1e-8 * rows.scale * (1.0 + np.abs(z).max()))
+        cost = lambda x: 0.5 * x @ P @ x + c @ x  # noqa: E731
+        assert cost(z) <= cost(zp) + 1e-9 * abs(cost(zp))
+        off.append(np.abs(zp - z).max())
+    assert max(off) > 1e-6  # PIQP stops off the optimum (README: measured up to 17 N m)
+
+
+def test_infeasible_qp_has_no_exact_optimum():
+    nz = 3
+    P, c = np.eye(nz), np.zeros(nz)
+    G = np.array([[1.0, 0, 0], [-1.0, 0, 0]])
+    h = np.array([1.0, 1.0])  # z0 >= 1 and z0 <= -1
+    rows = qp_exact.Rows(G, h, np.full(nz, -5.0), np.full(nz, 5.0))
+    assert qp_exact.solve(P, c, rows, None) is None
+    assert qp_exact.solve(P, c, rows, [0]) is None
+
+
+# ---------------------------------------------------------------------------------- closed loop
+def _run(name: str, duration: float, fast: bool, mutate=None):
+    sc = load_scenario(name)
+    if mutate is not None:
+        mutate(sc)
+    sc.options = {**sc.options, "fast": fast}
+    b = build(sc)
+    b.simulator.opt.progress = False
+    log = b.simulator.run(b.initial, duration)
+    return b, log
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    if a.shape != b.shape:
+        return False
+    fa, fb = np.isfinite(a), np.isfinite(b)
+    return bool(np.array_equal(fa, fb) and np.array_equal(a[~fa], b[~fb], equal_nan=True)
+                and (not fa.any() or np.max(np.abs(a[fa] - b[fb])) <= TOL))
+
+
+def _assert_equivalent(ref, fast) -> None:
+    (bf, lf), (br, lr) = fast, ref
+    assert lr.status == lf.status and lr.reason == lf.reason
+    assert _same(lr.t, lf.t) and _same(lr.F, lf.F)
+    for n, ar in lr.agents.items():
+        af = lf.agents[n]
+        assert np.array_equal(ar.domain, af.domain), n
+        for k in ("x", "u", "lam", "drift"):
+            assert _same(getattr(ar, k), getattr(af, k)), (n, k)
+    assert sorted(lr.channels) == sorted(lf.channels)
+    for c in lr.channels:
+        assert _same(lr.channels[c], lf.channels[c]), c
+    assert [(e["time"], e["agent"], e["edge"], e["complex_edge"]) for e in lr.events] == \
+        [(e["time"], e["agent"], e["edge"], e["complex_edge"]) for e in lf.events]
+    for er, ef in zip(lr.events, lf.events):
+        assert _same(np.array(er["x_plus"]), np.array(ef["x_plus"]))
+    assert lr.diagnostics == lf.diagnostics
+    if br.safety is not None:
+        sr, sf = br.safety.summary(), bf.safety.summary()
+        for k in ("ticks", "ticks_with_active_row", "shortcut_share", "infeasible", "fallback", "slack_used", "rows_max",
+                  "inexact"):
+            assert sr[k] == sf[k], k
+        assert br.safety.closest == bf.safety.closest
+        hr, hf = br.safety.heading, bf.safety.heading
+        if hr is not None:
+            assert (hr.psi, hr.omega, hr.conflicts) == (hf.psi, hf.omega, hf.conflicts)
+    for n, c in br.controllers.items():
+        assert (c.stats.saturated_ticks, c.stats.saturated_joints) == \
+            (bf.controllers[n].stats.saturated_ticks, bf.controllers[n].stats.saturated_joints)
+
+
+def _near_obstacles(sc):
+    """The obstacles scenario with its field moved close to the start (an encounter within 3 s)."""
+    sc.safety.obstacles = [[1.6, 0.38], [2.6, -0.38], [3.4, 0.45, 0.05], [5.0, 0.0, 0.1, -0.2, 0.05]]
+
+
+def _near_obstacles_person_rows(sc):
+    _near_obstacles(sc)
+    sc.safety.human_rows = True
+
+
+def _near_obstacles_piqp(sc):
+    _near_obstacles(sc)
+    sc.safety.exact = False
+
+
+def _dog_with_qp(sc):
+    sc.safety = SafetyParams(obstacles=[[1.5, 0.36], [2.6, -0.3, 0.05]])
+
+
+@pytest.mark.parametrize("name, duration, mutate", [
+    ("dog", 1.5, None),
+    ("unleashed", 1.0, None),
+    ("leashed", 2.5, None),
+    ("obstacles", 3.0, _near_obstacles),
+    ("obstacles", 2.0, _near_obstacles_person_rows),
+    ("obstacles", 1.5, _near_obstacles_piqp),
+    ("dog", 2.0, _dog_with_qp),
+])
+def test_fast_path_equals_reference_path(name, duration, mutate):
+    ref = _run(name, duration, False, mutate)
+    fast = _run(name, duration, True, mutate)
+    _assert_equivalent(ref, fast)
+    log = fast[1]
+    assert len(log.events) > 0
+    if fast[0].safety is not None and mutate is not None:
+        assert fast[0].safety.summary()["ticks_with_active_row"] > 0  # the QP acted in the window
