@@ -438,7 +438,14 @@ class FastTick:
             z, status = zb, 0
         else:
             self._assemble(lay, dd, dh, od, ix, oh if hu is not None else None, ih if hu is not None else None, E, zb)
+            if prof is not None:
+                ta = time.perf_counter()
+                prof["QP: rows assembly (active ticks)"] = prof.get("QP: rows assembly (active ticks)", 0.0) + ta - t3
             z, status = self._solve(t, dd, lay, A, g0, G1E, Fb, zb)
+            if prof is not None:
+                prof["QP: cost + exact solve (active ticks)"] = \
+                    prof.get("QP: cost + exact solve (active ticks)", 0.0) + time.perf_counter() - ta
+                t3 = time.perf_counter()  # (the QP's share is booked above)
         if prof is not None:
             t4 = time.perf_counter()
         qp._status[0] = status
@@ -458,9 +465,10 @@ class FastTick:
                     us[n] = law(domains[n], x[n], F)
         if prof is not None:
             t5 = time.perf_counter()
-            for k, v in (("sync + heading layer", t1 - t0), ("terms + leash (generated) + z_b", t2 - t1),
-                         ("ECBF rows, distances, shortcut test", t3 - t2), ("QP (assembly + solve)", t4 - t3),
-                         ("laws, output", t5 - t4)):
+            for k, v in (("controller: sync + heading layer", t1 - t0),
+                         ("controller: HZD/affine terms + leash (generated) + z_b", t2 - t1),
+                         ("ECBF rows + distances + exact shortcut test", t3 - t2), ("QP: shortcut bookkeeping", t4 - t3),
+                         ("controller: person's law, output", t5 - t4)):
                 prof[k] = prof.get(k, 0.0) + v
             prof["calls"] = prof.get("calls", 0) + 1
         return us, F

@@ -11,6 +11,8 @@ time of one step); the accepted steps go through the reference `_accept`.
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 
@@ -45,6 +47,15 @@ class FastLoop:
         self.table = {n: {v: _Domain(p, v) for v in p.graph.vertices} for n, p in sim.plants.items()}
 
     def tick(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log, k: int) -> None:
+        prof = self.sim.profile
+        if prof is None:
+            return self._tick(t, dt, states, us, F, log, k)
+        t0 = time.perf_counter()
+        ev = self._tick(t, dt, states, us, F, log, k, prof)
+        key = "simulator: events (ticks redone by the reference tick)" if ev else "simulator: acceptance (drift, checks)"
+        prof[key] = prof.get(key, 0.0) + time.perf_counter() - t0 - prof.pop("_steps", 0.0)
+
+    def _tick(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log, k: int, prof=None):
         sim = self.sim
         results = []
         tau_end = t + dt
@@ -56,7 +67,15 @@ class FastLoop:
             dm.F[...] = F
             dm.h[...] = dt
             dm.anchors[...] = st.anchors
-            dm.fn.eval()
+            if prof is None:
+                dm.fn.eval()
+            else:
+                t1 = time.perf_counter()
+                dm.fn.eval()
+                t2 = time.perf_counter() - t1
+                prof["simulator: integration (RK4 steps, generated)"] = \
+                    prof.get("simulator: integration (RK4 steps, generated)", 0.0) + t2
+                prof["_steps"] = prof.get("_steps", 0.0) + t2
             res = dm.res
             lam0 = res.lam_start
             log.agents[n].lam[k, :lam0.size] = lam0
@@ -75,8 +94,9 @@ class FastLoop:
                     continue
                 sim._last_inputs = (us, F, t)
                 sim._tick(t, dt, states, us, F, log, k)  # a guard may fire: the reference locates the event
-                return
+                return True
             results.append((n, st, res))
         sim._last_inputs = (us, F, t)
         for n, st, res in results:
             sim._accept(n, st, res, tau_end, log, k)
+        return False

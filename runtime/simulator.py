@@ -109,6 +109,7 @@ class Simulator:
         self.opt = options or SimOptions()
         self.product: ProductGraph = product_of([p.graph for p in plants.values()])
         self._stop_on = None
+        self.profile = None  # set to {} to accumulate the fast path's time per part of a tick (make bench)
 
     # ------------------------------------------------------------------ helpers
     def initial_state(self, name: str, domain: str, x0: np.ndarray) -> AgentState:

@@ -75,6 +75,9 @@ def bench_dynamics(quick: bool) -> None:
         row(name, "generated mass_matrix", t_D, baseline=t_crba)
         row(name, "generated bias_forces", t_H, baseline=t_nle)
         row(name, "generated mass_matrix + bias_forces", t_D + t_H, baseline=t_crba + t_nle)
+        t_DH = median_us(lambda: model.mass_matrix_and_bias(q, dq), n_call)
+        row(name, "generated mass_matrix_and_bias (D and H, one call)", t_DH, baseline=t_crba + t_nle,
+            note="target <= 0.5x (issue 11)")
         fl = model.function("dynamics_flight")
         row(name, "generated dynamics_flight (vs aba)", median_us(lambda: fl(q, dq, u, F), n_call), baseline=t_aba)
         # constrained dynamics against Pinocchio's KKT forwardDynamics on the same contacts
@@ -240,76 +243,105 @@ def bench_simulation(quick: bool) -> None:
     row("simulation", "real-time factor (simulated s per wall s)", 1e3 / t_tick, "x", note="baseline: real time = 1x")
 
 
-def bench_closed_loop(quick: bool) -> None:
-    from runtime.scenario import build, load_scenario
-
-    print("\n[closed loop] HZD controller + dynamics, per 1 ms tick from Python (scenarios dog, human)")
-    for name in ("dog", "human"):
-        per_tick, ctl_us = [], None
-        for _ in range(2 if quick else 5):
-            b = build(load_scenario(name))
-            b.simulator.opt.progress = False
-            log = b.simulator.run(b.initial, 0.3 if quick else 1.0)
-            per_tick.append(log.wall_time / max(len(log.t) - 1, 1) * 1e6)
-        c = next(iter(b.controllers.values()))
-        dom = next(iter(c.params))
-        fn = c._fn[dom]
-        ctl_us = median_us(fn.eval, 500)
-        t = statistics.median(per_tick)
-        row("closed_loop", f"{name}: compiled control_{c.params[dom].contact_set}, raw eval()", ctl_us)
-        row("closed_loop", f"{name}: one closed-loop tick (controller + RK4 step + events)", t,
-            note=f"{log.status}, {len(log.events)} events in {log.t[-1]:.1f} s")
-        row("closed_loop", f"{name}: real-time factor", 1e3 / t, "x", note="baseline: real time = 1x")
-
-
-def _scenario_run(name: str, duration: float, profile: bool = False, mutate=None):
+def _timed_run(name: str, duration: float, fast: bool, mutate=None, profile: bool = False):
+    """One run of a scenario on the fast or the reference path: (built, log, us per tick)."""
     from runtime.scenario import build, load_scenario
 
     sc = load_scenario(name)
     if mutate:
         mutate(sc)
+    sc.options = {**sc.options, "fast": fast}
     b = build(sc)
     b.simulator.opt.progress = False
-    if profile and b.safety is not None:
-        b.safety.profile = {}
+    if profile:
+        b.simulator.profile = {}
+        if b.safety is not None:
+            b.safety.profile = {}
     log = b.simulator.run(b.initial, duration)
-    return b, log
+    return b, log, log.wall_time / max(len(log.t) - 1, 1) * 1e6
+
+
+def _compare(section: str, label: str, name: str, duration: float, repeats: int, mutate=None) -> dict:
+    """Reference and fast path of one scenario in the same run (interleaved, medians); the same
+    results are checked by tests/test_fast_path.py."""
+    ref, fast = [], []
+    for _ in range(repeats):
+        b, log, t = _timed_run(name, duration, False, mutate)
+        ref.append(t)
+        b, log, t = _timed_run(name, duration, True, mutate)
+        fast.append(t)
+    tr, tf = statistics.median(ref), statistics.median(fast)
+    note = f"{log.status}, {duration:g} s simulated, {len(log.events)} events, median of {repeats}"
+    row(section, f"{label}: one tick, reference path", tr, note=note)
+    row(section, f"{label}: one tick, fast path", tf, baseline=tr, note="ratio = fast / reference")
+    row(section, f"{label}: real-time factor, reference path", 1e3 / tr, "x")
+    row(section, f"{label}: real-time factor, fast path", 1e3 / tf, "x")
+    return {"reference_us": tr, "fast_us": tf, "built": b, "log": log}
+
+
+def bench_closed_loop(quick: bool) -> None:
+    print("\n[closed loop] HZD controller + dynamics, per 1 ms tick from Python (scenarios dog, human)")
+    for name in ("dog", "human"):
+        r = _compare("closed_loop", name, name, 0.5 if quick else 2.0, 2 if quick else 5)
+        c = next(iter(r["built"].controllers.values()))
+        dom = next(iter(c.params))
+        row("closed_loop", f"{name}: compiled control_{c.params[dom].contact_set}, raw eval()", median_us(c._fn[dom].eval, 500))
+        p = r["built"].plants[name]
+        st = p._step[c.params[dom].contact_set]
+        row("closed_loop", f"{name}: compiled step_{c.params[dom].contact_set} (RK4), raw eval()", median_us(st.eval, 500))
+    row("closed_loop", "dog: target", 60.0, "x", note="issue 11: the dog-only closed loop >= 60x real time")
 
 
 def bench_cooperative(quick: bool) -> None:
     print("\n[cooperative] the leashed pair per 1 ms tick from Python (both HZD controllers, leash, dynamics)")
-    dur = 2.0 if quick else 6.0
+    dur = 1.5 if quick else 6.0
 
     def no_safety(sc):
         sc.safety = None
 
-    for label, mut in (("leash baseline only (no QP)", no_safety), ("scenario leashed (contact-feasibility QP)", None)):
-        b, log = _scenario_run("leashed", dur, mutate=mut)
-        t = log.wall_time / (len(log.t) - 1) * 1e6
-        row("cooperative", f"{label}: one tick", t, note=f"{log.status}, {dur:g} s simulated")
-        row("cooperative", f"{label}: real-time factor", 1e3 / t, "x", note="baseline: real time = 1x")
+    _compare("cooperative", "leashed, leash baseline only (no QP)", "leashed", dur, 1 if quick else 3, no_safety)
+    _compare("cooperative", "scenario leashed (contact-feasibility QP)", "leashed", dur, 1 if quick else 3)
 
 
 def bench_safety(quick: bool) -> None:
     print("\n[safety] scenario obstacles (dog + human + leash + heading layer + 11-obstacle QP at 1 kHz)")
     dur = 8.0 if quick else 25.0
-    b, log = _scenario_run("obstacles", dur, profile=True)
-    q = b.safety
-    s = q.summary()
-    n = len(log.t) - 1
-    t = log.wall_time / n * 1e6
-    prof = q.profile
-    calls = max(prof.get("calls", 1), 1)
-    row("safety", "one tick, end to end", t, note=f"{log.status}, {dur:g} s of the scenario simulated")
-    row("safety", "real-time factor", 1e3 / t, "x", note="baseline: real time = 1x; goal >= 10x (issue 10)")
-    row("safety", "  controllers (HZD terms, leash, heading, sync), per call", 1e6 * prof["controllers"] / calls)
-    row("safety", "  ECBF + contact rows (generated terms + assembly), per call", 1e6 * prof["rows"] / calls)
-    row("safety", "  QP (shortcut check, PIQP, fallbacks), per call", 1e6 * prof["qp"] / calls)
-    rest = t - 1e6 * (prof["controllers"] + prof["rows"] + prof["qp"]) / n
-    row("safety", "  integration (RK4 steps) + events + logging, per tick", rest)
-    row("safety", "PIQP solve median", s["solve_time_median_us"], note=f"p99 {s['solve_time_p99_us']:.0f} us")
-    row("safety", "PIQP iterations median", s["iterations_median"], "it", note=f"max {s['iterations_max']}")
+    per = {}
+    for fast in (False, True):
+        b, log, t = _timed_run("obstacles", dur, fast, profile=True)
+        per[fast] = (b, log, t)
+    (br, lr, tr), (bf, lf, tf) = per[False], per[True]
+    n = len(lf.t) - 1
+    row("safety", "one tick, end to end, reference path", tr, note=f"{lr.status}, {dur:g} s of the scenario simulated")
+    row("safety", "one tick, end to end, fast path", tf, baseline=tr, note=f"{lf.status}; ratio = fast / reference")
+    row("safety", "real-time factor, reference path", 1e3 / tr, "x")
+    row("safety", "real-time factor, fast path", 1e3 / tf, "x", note="issue 11: >= 25x (stretch 50x)")
+    same = bool(np.array_equal(lr.agents["dog"].x, lf.agents["dog"].x) and np.array_equal(lr.F, lf.F)
+                and [e["time"] for e in lr.events] == [e["time"] for e in lf.events])
+    print(f"  the two runs' states, leash forces and events are {'identical' if same else 'DIFFERENT'}")
+    # reference per-tick split (its profile: controllers, rows, qp; the rest is the simulator)
+    prof = dict(br.safety.profile)
+    calls = max(prof.pop("calls", 1), 1)
+    print("  per-tick split, reference path (us per tick):")
+    for k, v in prof.items():
+        row("safety", f"  reference: {k}", 1e6 * v / n)
+    row("safety", "  reference: simulator (RK4 steps, events, logging)", tr - 1e6 * sum(prof.values()) / n)
+    # fast per-tick split: controller / QP parts (SafetyQP.profile) and simulator parts (Simulator.profile)
+    print("  per-tick split, fast path (us per tick; every part from the same run):")
+    parts = {**{k: v for k, v in bf.safety.profile.items() if k != "calls"}, **bf.simulator.profile}
+    for k, v in sorted(parts.items(), key=lambda kv: kv[0]):
+        row("safety", f"  fast: {k}", 1e6 * v / n)
+    row("safety", "  fast: simulator: sampling, logging, loop (the rest)", tf - 1e6 * sum(parts.values()) / n)
+    s = bf.safety.summary()
+    sr = br.safety.summary()
     row("safety", "share of ticks solved exactly by the shortcut", 100 * s["shortcut_share"], "%")
+    row("safety", "  of which decided by the exact shortcut test (rows not built)",
+        100 * bf.safety._fast_tick.cheap / max(s["ticks"], 1), "%")
+    row("safety", "active ticks solved from the previous active set (no PIQP)",
+        100 * s["warm_started"] / max(s["ticks_with_active_row"], 1), "%")
+    row("safety", "PIQP solves, fast path", s["solves"], "", note=f"reference path: {sr['solves']}")
+    row("safety", "PIQP solve median (reference path)", sr["solve_time_median_us"],
+        note=f"p99 {sr['solve_time_p99_us']:.0f} us, iterations median {sr['iterations_median']:g}")
 
 
 SECTIONS = {"dynamics": bench_dynamics, "simulation": bench_simulation, "closed_loop": bench_closed_loop,
