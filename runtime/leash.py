@@ -1,7 +1,7 @@
 """The leash at run time: its measured coordinates (r, theta, z, dr, dtheta) and the leash
 baseline controller F_b (paper section "Leash Baseline Controller", Assumption 3).
 
-The equations are in codegen/leash.py and run as the generated `leash` library; each agent's
+The equations are in codegen/control/leash.py and run as the generated `leash` library; each agent's
 leash point (position, velocity) comes from its model's generated `leash_point(q, dq)`.  F is
 the force on the hand (`hand` agent); the head (`head` agent) feels -F through its generated
 dynamics (eq. coupled_dyn), so one F goes to both plants and both HZD controllers.
@@ -106,6 +106,13 @@ class Leash:
         b[1][...] = self.E
         self._base.eval()
         return self.F_b
+
+    def attach(self, head_model, hand_model) -> None:
+        """Measure at these models' leash points from now on (plant variants whose attachment
+        moved, runtime/model_variants.py: the leash's sensors see the real geometry)."""
+        self._head = head_model.function("leash_point", private=True)
+        self._hand = hand_model.function("leash_point", private=True)
+        self._head_out, self._hand_out = self._head.outputs, self._hand.outputs
 
     def set_heading(self, psi: float, dpsi: float = 0.0) -> None:
         """Measure theta from the reference heading psi (rate dpsi)."""

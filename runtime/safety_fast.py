@@ -4,7 +4,7 @@ the reference path) computed with the same numbers, bit for bit, and a fraction 
 What changes (each checked bitwise by tests/test_fast_path.py):
   * one generated call per agent instead of three: `terms_<set>` returns the HZD terms
     (eq. HZD_controllers), the affine contact / critical-point terms (eqs. ECBFs_01ver3,
-    ECBFs_02ver3) and the leash point, sharing D(q) and its factorisation (codegen/fused.py);
+    ECBFs_02ver3) and the leash point, sharing D(q) and its factorisation (codegen/library/fused.py);
     its parameter inputs are the HZD controller's own buffers (bound, not copied), so the
     stride synchronisation and the heading layer act on it as on the reference;
   * the ECBF rows of ECBF_BLOCK obstacles per call (`ecbf_block`, reading the terms' outputs in
@@ -28,7 +28,7 @@ from . import qp_exact
 from .hzd import HZDController
 
 
-TOL = 1e-12  # relative rounding margin of the exact shortcut test (codegen/fused.py: ecbf_block, contact_check)
+TOL = 1e-12  # relative rounding margin of the exact shortcut test (codegen/library/fused.py: ecbf_block, contact_check)
 
 
 class _Terms:

@@ -1,9 +1,9 @@
 """The fast path changes no result (issue 11).
 
-* codegen/cse.py: the exact common-subexpression elimination returns the same bits as the
+* codegen/model/cse.py: the exact common-subexpression elimination returns the same bits as the
   function it rewrites (CasADi's own `cse` option does not: its on-the-fly simplifications fire
   once nodes are merged);
-* codegen/fused.py: every fused function returns its parts' outputs bit for bit;
+* codegen/library/fused.py: every fused function returns its parts' outputs bit for bit;
 * runtime/qp_exact.py: the exact QP optimum is the same point whichever way its active set is
   found (PIQP's point, the previous tick's set, the dual active-set method), satisfies the KKT
   conditions, and PIQP's point is off it;
@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from codegen.cse import exact_cse
+from codegen.model.cse import exact_cse
 from runtime import qp_exact
 from runtime.safety import SafetyParams
 from runtime.scenario import build, load_scenario

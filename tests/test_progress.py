@@ -1,4 +1,4 @@
-"""Progress output (codegen/progress.py): a tqdm bar on a terminal, a few plain lines elsewhere,
+"""Progress output (common/progress.py): a tqdm bar on a terminal, a few plain lines elsewhere,
 nothing when disabled; `python -m runtime.simulate` under a real pseudo-terminal and piped."""
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import sys
 import pytest
 from conftest import REPO
 
-from codegen.progress import Progress, mode
+from common.progress import Progress, mode
 
 
 class Terminal(io.StringIO):

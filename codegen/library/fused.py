@@ -1,5 +1,5 @@
 """Fused functions for the runtime's fast path (issue 11): one compiled call returns what a
-control tick needs, with the work the parts share done once (codegen/cse.py).
+control tick needs, with the work the parts share done once (codegen/model/cse.py).
 
   terms_<set>(q, dq, <control_<set> parameters>, closed, u0, U1)
       -> control_<set> outputs (tau, ..., Gamma0, Gamma1), affine_<set> outputs (lambda0, ...,
@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .cse import compose, exact_symbolics
+from ..model.cse import compose, exact_symbolics
 
 ECBF_BLOCK = 4  # obstacles per ecbf_block call (a field of K obstacles takes ceil(K / 4) calls)
 

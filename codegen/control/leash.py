@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .cse import compose, exact_symbolics
+from ..model.cse import compose, exact_symbolics
 
 COORDINATES = ("r", "theta", "z", "dr", "dtheta")
 GAINS = ("k_r", "c_r", "k_theta", "c_theta")
@@ -94,7 +94,7 @@ def leash_functions() -> list[tuple[str, ca.Function, str]]:
     F_pol_sat = g * F_pol
     force = ca.Function("leash_baseline", [cs, Es, kappa, band, F_max], [Es @ F_pol_sat, F_pol_sat, F_pol],
                         ["c", "E", "kappa", "band", "F_max"], ["F_b", "F_polar", "F_polar_raw"])
-    with exact_symbolics():  # the two in one call, bitwise equal to them (codegen/cse.py)
+    with exact_symbolics():  # the two in one call, bitwise equal to them (codegen/model/cse.py)
         cc, EE = geometry.call([ph, vh, pa, va, psi])
         Fo = force.call([cc, EE, kappa, band, F_max])
     both = compose("leash_terms", [("p_head", ph), ("v_head", vh), ("p_hand", pa), ("v_hand", va), ("psi_ref", psi),

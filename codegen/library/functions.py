@@ -14,11 +14,11 @@ manifest records names and shapes so that nobody relies on an implicit order.
   step_<set>(x, u, F, h, anchors) -> (x_next, lambda_start, lambda_end, feet_p, feet_v, stats)   RK4
   control_<set>(q, dq, H0, H1, alpha, alpha_v, alpha_u, theta_limits, gains)
                                               -> (tau, dtau, y, dy, A, b0, b1, Gamma0, Gamma1)
-                                                 virtual constraints + HZD controller (virtual_constraints.py)
+                                                 virtual constraints + HZD controller (control/virtual_constraints.py)
   affine_<set>(q, dq, u0, U1) -> (lambda0, Lambda, r, dr, ddr0, Ddr)
                                               contact forces and critical-point accelerations, affine in
-                                                 z = (v, F) with u = u0 + U1 F + v (cbf.py; safety QP)
-  ecbf_rows(r, dr, ddr0, Ddr, obstacle, params) -> (h, dh, A, b)   one obstacle, all critical points (cbf.py)
+                                                 z = (v, F) with u = u0 + U1 F + v (control/cbf.py; safety QP)
+  ecbf_rows(r, dr, ddr0, Ddr, obstacle, params) -> (h, dh, A, b)   one obstacle, all critical points (control/cbf.py)
   feet_kinematics(q, dq) -> (p, v)               feet positions / velocities (3 x #feet)
   leash_point(q, dq) -> (p, v)                   the leash frame's position / velocity (models with a [leash])
 """
@@ -28,15 +28,15 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from .cbf import affine_function, ecbf_rows_function
-from .contact import ConstrainedSolver
-from .cse import exact_cse
-from .dynamics import PointFrame, SymbolicModel
-from .errors import ModelError
+from ..control.cbf import affine_function, ecbf_rows_function
+from ..control.virtual_constraints import PHASE_DEFINITION, controller_function, phase
+from ..model.contact import ConstrainedSolver
+from ..model.cse import exact_cse
+from ..model.dynamics import PointFrame, SymbolicModel
+from ..model.errors import ModelError
+from ..model.spec import RobotSpec, contact_set_name
+from ..model.tree import KinematicTree
 from .fused import ECBF_BLOCK, contact_check_function, dynamics_terms_function, ecbf_block_function, terms_function
-from .spec import RobotSpec, contact_set_name
-from .tree import KinematicTree
-from .virtual_constraints import PHASE_DEFINITION, controller_function, phase
 
 
 @dataclass
@@ -285,7 +285,7 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
 
 
 def fused_functions(parts: list[Generated]) -> list[Generated]:
-    """The runtime fast path's fused functions (codegen/fused.py) from the functions above."""
+    """The runtime fast path's fused functions (codegen/library/fused.py) from the functions above."""
     by = {g.name: g.function for g in parts}
     out = [Generated("dynamics_terms", "dynamics", dynamics_terms_function(by["mass_matrix"], by["bias_forces"]),
                      "D(q) and H = C(q,dq) dq + G(q) in one call (eq. EL_equations)", ("D",))]
