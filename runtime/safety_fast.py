@@ -319,13 +319,40 @@ class FastTick:
             for k, buf in enumerate((L.c, L.E, L.F_b, L.F_polar, L._base.outputs[2])):
                 lt.bind_output(k, buf)
             self._lt = lt
-            self._lt_doms = None
+            self._lt_src = None
+            # the controllers' models: a leash attached to other ones (plant variants) is measured by its own calls
+            self._head_lib = d.model._lib
+            self._hand_lib = hu.model._lib if hu is not None else None
             self._hand_lp = hu is None or L.params.hand != hu.name  # the hand agent has no terms: its leash_point
-            if self._hand_lp:
-                lt.bind_input(2, L._hand.outputs[0])
-                lt.bind_input(3, L._hand.outputs[1])
 
     # ------------------------------------------------------------------ helpers
+    def _leash(self, L, x: dict, head_p, head_v, hand) -> None:
+        """Leash.measure + Leash.baseline in one call (leash_terms), the points read in place:
+        the agents' terms outputs, or the leash's own leash_point calls when it measures other
+        models than the controllers' (Leash.attach: plant variants) or the hand has no terms."""
+        lt = self._lt
+        if L._head.library is not self._head_lib:
+            h = L._head
+            xh = x[L.params.head]
+            h.inputs[0][...] = xh[:L.n_head]
+            h.inputs[1][...] = xh[L.n_head:]
+            h.eval()
+            head_p, head_v = h.outputs
+        if hand is None or L._hand.library is not self._hand_lib:
+            a = L._hand
+            xa = x[L.params.hand]
+            a.inputs[0][...] = xa[:L.n_hand]
+            a.inputs[1][...] = xa[L.n_hand:]
+            a.eval()
+            hand = a.outputs
+        src = (head_p, head_v, hand[0], hand[1])
+        if self._lt_src is None or any(a is not b for a, b in zip(src, self._lt_src)):
+            for k, arr in enumerate(src):
+                lt.bind_input(k, arr)
+            self._lt_src = src
+        lt.eval()
+
+
     def _layout(self, dd: str, dh: str | None) -> _Layout:
         key = (dd, dh)
         lay = self.layouts.get(key)
@@ -385,21 +412,13 @@ class FastTick:
             oh = self.hum.eval(dh, xh)
             ih = self.hum.idx
         if L is not None:
-            lt = self._lt
-            if self._hand_lp:
-                xa = x[L.params.hand]
-                L._hand.inputs[0][...] = xa[:L.n_hand]
-                L._hand.inputs[1][...] = xa[L.n_hand:]
-                L._hand.eval()
-            doms = (dd, dh)
-            if doms != self._lt_doms:
-                lt.bind_input(0, od[ix["leash_p"]])
-                lt.bind_input(1, od[ix["leash_v"]])
-                if not self._hand_lp:
-                    lt.bind_input(2, oh[ih["leash_p"]])
-                    lt.bind_input(3, oh[ih["leash_v"]])
-                self._lt_doms = doms
-            lt.eval()
+            if "measure" in L.__dict__ or "baseline" in L.__dict__:
+                # a wrapped measurement (runtime/variations.py: sensor noise): the reference's calls
+                L.measure(x[L.params.head], x[L.params.hand])
+                L.baseline()
+            else:
+                self._leash(L, x, od[ix["leash_p"]], od[ix["leash_v"]],
+                            (oh[ih["leash_p"]], oh[ih["leash_v"]]) if not self._hand_lp else None)
             E = L.E
             Fb = L.F_polar.copy()
             G1E = g1 @ E

@@ -15,16 +15,22 @@ import time
 
 import numpy as np
 
+from .plant import Plant
+
 
 class _Domain:
-    __slots__ = ("fn", "x", "u", "F", "h", "anchors", "res", "guards")
+    __slots__ = ("fn", "x", "u", "F", "h", "anchors", "res", "guards", "plant", "domain")
 
     def __init__(self, plant, domain: str) -> None:
-        cs = plant.graph.domains[domain].contact_set
-        fn = plant._step[cs]
-        self.fn = fn
-        self.x, self.u, self.F, self.h = fn.inputs[0], fn.inputs[1], fn.inputs[2], fn.inputs[3]
-        self.anchors, self.res = plant._views[fn.name]
+        self.plant, self.domain = plant, domain
+        if type(plant).step is Plant.step:  # its buffers are written directly
+            cs = plant.graph.domains[domain].contact_set
+            fn = plant._step[cs]
+            self.fn = fn
+            self.x, self.u, self.F, self.h = fn.inputs[0], fn.inputs[1], fn.inputs[2], fn.inputs[3]
+            self.anchors, self.res = plant._views[fn.name]
+        else:  # a plant that overrides step (runtime/variations.py: scaled, pushed): its own step
+            self.fn = None
         contacts = plant.graph.domains[domain].contacts
         guards = []
         for e in plant.graph.out_edges(domain):
@@ -62,21 +68,23 @@ class FastLoop:
         for n in sim.names:
             st = states[n]
             dm = self.table[n][st.domain]
-            dm.x[...] = st.x
-            dm.u[...] = us[n]
-            dm.F[...] = F
-            dm.h[...] = dt
-            dm.anchors[...] = st.anchors
-            if prof is None:
-                dm.fn.eval()
-            else:
+            if prof is not None:
                 t1 = time.perf_counter()
+            if dm.fn is None:
+                res = dm.plant.step(st.domain, st.x, us[n], F, dt, st.anchors)
+            else:
+                dm.x[...] = st.x
+                dm.u[...] = us[n]
+                dm.F[...] = F
+                dm.h[...] = dt
+                dm.anchors[...] = st.anchors
                 dm.fn.eval()
+                res = dm.res
+            if prof is not None:
                 t2 = time.perf_counter() - t1
                 prof["simulator: integration (RK4 steps, generated)"] = \
                     prof.get("simulator: integration (RK4 steps, generated)", 0.0) + t2
                 prof["_steps"] = prof.get("_steps", 0.0) + t2
-            res = dm.res
             lam0 = res.lam_start
             log.agents[n].lam[k, :lam0.size] = lam0
             for kind, idx, val in dm.guards:

@@ -251,6 +251,12 @@ class Disturbed:
         self.values = {**(getattr(inner, "values", None) or {}), "push/force": self._f}
         self.leash = getattr(inner, "leash", None)
 
+    def set_fast(self, on: bool) -> None:
+        """The wrapped controller's fast path switch (runtime/simulator.py: SimOptions.fast)."""
+        f = getattr(self.inner, "set_fast", None)
+        if f is not None:
+            f(on)
+
     def __call__(self, t, domains, x):
         on = self.t0 - 1e-9 <= t < self.t1 - 1e-9  # samples on the 1 ms grid: exactly duration / dt ticks
         self._f[...] = self.vector if on else 0.0

@@ -314,3 +314,31 @@ def test_fast_path_equals_reference_path(name, duration, mutate):
     assert len(log.events) > 0
     if fast[0].safety is not None and mutate is not None:
         assert fast[0].safety.summary()["ticks_with_active_row"] > 0  # the QP acted in the window
+
+
+def test_fast_path_equals_reference_path_with_campaign_variations():
+    """runtime/variations.py wraps the plants (mass scale, push) and the leash measurement (noise):
+    the fast path takes the wrapped calls, with the same results."""
+    from runtime import variations as V
+
+    params = {"mass": {"dog": 1.04, "human": 0.97},
+              "noise": {"seed": 3, "bias_r": 0.01, "bias_theta": -0.005, "sigma_r": 0.005, "sigma_theta": 0.002},
+              "push": {"agent": "human", "time": 0.8, "angle_deg": 80.0, "force": 40.0, "duration": 0.1}}
+    runs = []
+    for fast in (False, True):
+        sc = load_scenario("obstacles")
+        _near_obstacles(sc)
+        sc.options = {**sc.options, "fast": fast}
+        b = build(sc)
+        b.simulator.opt.progress = False
+        qp = b.safety
+        V.install(b, params, None)
+        runs.append((b, b.simulator.run(b.initial, 2.0), qp))
+    (b0, l0, q0), (b1, l1, q1) = runs
+    _assert_equivalent((b0, l0), (b1, l1))
+    assert q1._fast_tick is not None and q0._fast_tick is None  # both paths ran
+    assert q0.summary() | {"solves": 0, "iterations_median": 0, "iterations_max": 0, "solve_time_median_us": 0,
+                           "solve_time_p99_us": 0, "warm_started": 0} == \
+        q1.summary() | {"solves": 0, "iterations_median": 0, "iterations_max": 0, "solve_time_median_us": 0,
+                        "solve_time_p99_us": 0, "warm_started": 0}
+    assert np.count_nonzero(np.linalg.norm(l1.channels["push/force"], axis=1)) == 100

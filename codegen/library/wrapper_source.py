@@ -107,6 +107,7 @@ class CompiledFunction:
         self._arg = _ptr_array(self.inputs, n_arg)
         self._res = _ptr_array(self.outputs, n_res)
         self._call = fn
+        self.library = lib  # the shared library it is from (which model: Library._lib)
         # prebuilt ctypes arguments: a call converts nothing (0.34 us per call here against 0.46 us with argtypes)
         self._argv = (_VOIDP(ctypes.addressof(self._arg)), _VOIDP(ctypes.addressof(self._res)),
                       _VOIDP(self._iw.ctypes.data), _VOIDP(self._w.ctypes.data), ctypes.c_int(0))
