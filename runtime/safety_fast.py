@@ -440,7 +440,7 @@ class FastTick:
             mind = self._distances(t, hu, self.hum.dist, K, mind)
         qp._min_dist[0] = mind
         if prof is not None:
-            t3 = time.perf_counter()
+            t3 = tq = time.perf_counter()
         qp._zb_last = zb
         lay = self._layout(dd, dh)
         if not p.qp:
@@ -462,9 +462,9 @@ class FastTick:
                 prof["QP: rows assembly (active ticks)"] = prof.get("QP: rows assembly (active ticks)", 0.0) + ta - t3
             z, status = self._solve(t, dd, lay, A, g0, G1E, Fb, zb)
             if prof is not None:
-                prof["QP: cost + exact solve (active ticks)"] = \
-                    prof.get("QP: cost + exact solve (active ticks)", 0.0) + time.perf_counter() - ta
-                t3 = time.perf_counter()  # (the QP's share is booked above)
+                tq = time.perf_counter()
+                prof["QP: cost + exact solve (active ticks)"] = prof.get("QP: cost + exact solve (active ticks)", 0.0) \
+                    + tq - ta
         if prof is not None:
             t4 = time.perf_counter()
         qp._status[0] = status
@@ -486,10 +486,11 @@ class FastTick:
             t5 = time.perf_counter()
             for k, v in (("controller: sync + heading layer", t1 - t0),
                          ("controller: HZD/affine terms + leash (generated) + z_b", t2 - t1),
-                         ("ECBF rows + distances + exact shortcut test", t3 - t2), ("QP: shortcut bookkeeping", t4 - t3),
+                         ("ECBF rows + distances + exact shortcut test", t3 - t2), ("QP: shortcut bookkeeping", t4 - tq),
                          ("controller: person's law, output", t5 - t4)):
                 prof[k] = prof.get(k, 0.0) + v
             prof["calls"] = prof.get("calls", 0) + 1
+            prof["_controller"] = prof.get("_controller", 0.0) + t5 - t0
         return us, F
 
     def _inside(self, zb: np.ndarray) -> bool:

@@ -57,9 +57,13 @@ class FastLoop:
         if prof is None:
             return self._tick(t, dt, states, us, F, log, k)
         t0 = time.perf_counter()
+        c0 = prof.get("_controller", 0.0)
         ev = self._tick(t, dt, states, us, F, log, k, prof)
         key = "simulator: events (ticks redone by the reference tick)" if ev else "simulator: acceptance (drift, checks)"
-        prof[key] = prof.get(key, 0.0) + time.perf_counter() - t0 - prof.pop("_steps", 0.0)
+        # less the RK4 steps and the controller samples after an event, booked by themselves (when the
+        # controller shares this profile dict)
+        prof[key] = prof.get(key, 0.0) + time.perf_counter() - t0 - prof.pop("_steps", 0.0) \
+            - (prof.get("_controller", 0.0) - c0)
 
     def _tick(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log, k: int, prof=None):
         sim = self.sim

@@ -256,24 +256,30 @@ def _timed_run(name: str, duration: float, fast: bool, mutate=None, profile: boo
     if profile:
         b.simulator.profile = {}
         if b.safety is not None:
-            b.safety.profile = {}
+            b.safety.profile = b.simulator.profile if fast else {}  # one dict: the split adds up
+    c0 = time.process_time()
     log = b.simulator.run(b.initial, duration)
-    return b, log, log.wall_time / max(len(log.t) - 1, 1) * 1e6
+    b.cpu_us = (time.process_time() - c0) / max(len(log.t) - 1, 1) * 1e6  # CPU time per tick (less sensitive to
+    return b, log, log.wall_time / max(len(log.t) - 1, 1) * 1e6          # other users of the machine)
 
 
 def _compare(section: str, label: str, name: str, duration: float, repeats: int, mutate=None) -> dict:
     """Reference and fast path of one scenario in the same run (interleaved, medians); the same
     results are checked by tests/test_fast_path.py."""
-    ref, fast = [], []
+    ref, fast, cref, cfast = [], [], [], []
     for _ in range(repeats):
         b, log, t = _timed_run(name, duration, False, mutate)
         ref.append(t)
+        cref.append(b.cpu_us)
         b, log, t = _timed_run(name, duration, True, mutate)
         fast.append(t)
+        cfast.append(b.cpu_us)
     tr, tf = statistics.median(ref), statistics.median(fast)
     note = f"{log.status}, {duration:g} s simulated, {len(log.events)} events, median of {repeats}"
     row(section, f"{label}: one tick, reference path", tr, note=note)
     row(section, f"{label}: one tick, fast path", tf, baseline=tr, note="ratio = fast / reference")
+    row(section, f"{label}: CPU time per tick, reference / fast", statistics.median(cref),
+        note=f"fast path {statistics.median(cfast):.1f} us")
     row(section, f"{label}: real-time factor, reference path", 1e3 / tr, "x")
     row(section, f"{label}: real-time factor, fast path", 1e3 / tf, "x")
     return {"reference_us": tr, "fast_us": tf, "built": b, "log": log}
@@ -316,6 +322,7 @@ def bench_safety(quick: bool) -> None:
     row("safety", "one tick, end to end, fast path", tf, baseline=tr, note=f"{lf.status}; ratio = fast / reference")
     row("safety", "real-time factor, reference path", 1e3 / tr, "x")
     row("safety", "real-time factor, fast path", 1e3 / tf, "x", note="issue 11: >= 25x (stretch 50x)")
+    row("safety", "CPU time per tick, reference / fast", br.cpu_us, note=f"fast path {bf.cpu_us:.1f} us")
     same = bool(np.array_equal(lr.agents["dog"].x, lf.agents["dog"].x) and np.array_equal(lr.F, lf.F)
                 and [e["time"] for e in lr.events] == [e["time"] for e in lf.events])
     print(f"  the two runs' states, leash forces and events are {'identical' if same else 'DIFFERENT'}")
@@ -328,7 +335,7 @@ def bench_safety(quick: bool) -> None:
     row("safety", "  reference: simulator (RK4 steps, events, logging)", tr - 1e6 * sum(prof.values()) / n)
     # fast per-tick split: controller / QP parts (SafetyQP.profile) and simulator parts (Simulator.profile)
     print("  per-tick split, fast path (us per tick; every part from the same run):")
-    parts = {**{k: v for k, v in bf.safety.profile.items() if k != "calls"}, **bf.simulator.profile}
+    parts = {k: v for k, v in bf.simulator.profile.items() if not k.startswith("_") and k != "calls"}
     for k, v in sorted(parts.items(), key=lambda kv: kv[0]):
         row("safety", f"  fast: {k}", 1e6 * v / n)
     row("safety", "  fast: simulator: sampling, logging, loop (the rest)", tf - 1e6 * sum(parts.values()) / n)
