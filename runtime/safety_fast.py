@@ -201,14 +201,31 @@ def contact_rows(mu: float, f_min: float, lam0: np.ndarray, Lz: np.ndarray, G: n
         np.negative(seg, out=seg)
 
 
-def _heading_bounds(hc, p: np.ndarray, e: np.ndarray, ep: np.ndarray, R: np.ndarray, v: float, L: float | None,
+HEADING_SOURCE = "40f2c6f1d8f3939c"  # sha256 (16 hex) of HeadingCBF.__call__ + _rows that heading_step reproduces
+
+
+def heading_is_reproduced(hc) -> bool:
+    """heading_step reproduces this HeadingCBF's code (else the fast path calls it: a changed
+    runtime/heading.py stays correct, only slower, until heading_step follows it)."""
+    import hashlib
+    import inspect
+
+    from .heading import HeadingCBF
+
+    if type(hc) is not HeadingCBF:
+        return False
+    src = inspect.getsource(HeadingCBF.__call__) + inspect.getsource(HeadingCBF._rows)
+    return hashlib.sha256(src.encode()).hexdigest()[:16] == HEADING_SOURCE
+
+
+def _heading_bounds(hc, p: np.ndarray, e: np.ndarray, ep: np.ndarray, R: np.ndarray, v: float, delta: float,
                     lo: float, hi: float, worst: list) -> tuple[float, float]:
     """HeadingCBF._rows and the bounds loop of HeadingCBF.__call__ in Python floats on the
     obstacles near enough to count (usually none or one): the same IEEE operations (numpy's
     x ** 2 on arrays is x * x)."""
     P = hc.p
     d = hc.ob[:, :2] - p
-    aa, ll = (d @ e).tolist(), (d @ ep).tolist()
+    aa, ll = (d @ e).tolist(), (d @ ep - delta).tolist()
     s_ref = None
     a_min, ahead = -P.a_min, P.lookahead
     for j, R1 in enumerate(_plus_one(R)):
@@ -223,8 +240,7 @@ def _heading_bounds(hc, p: np.ndarray, e: np.ndarray, ep: np.ndarray, R: np.ndar
         else:
             side = l
         h = side * side - Rj * Rj
-        rate = -a if L is None else (L - a)
-        ci = 2 * side * rate
+        ci = -2 * side * a
         bi = -P.k * v / max(a, P.a_min) * h
         worst.append((ci, bi))
         if abs(ci) < 1e-12:
@@ -255,8 +271,8 @@ def _clip(a: float, lo: float, hi: float) -> float:
 
 def heading_step(hc, t: float, p: np.ndarray, v_xy: np.ndarray, p_person: np.ndarray | None) -> float:
     """HeadingCBF.__call__ (runtime/heading.py), the same result with a few numpy calls."""
-    if hc.t is not None:
-        hc.psi += hc.omega * (t - hc.t)
+    dt = t - hc.t if hc.t is not None else 0.0
+    hc.psi += hc.omega * dt
     hc.t = t
     P = hc.p
     e = np.array([np.cos(hc.psi), np.sin(hc.psi)])
@@ -266,10 +282,11 @@ def heading_step(hc, t: float, p: np.ndarray, v_xy: np.ndarray, p_person: np.nda
     hi = min(P.omega_max, 2.0 * (P.psi_max - hc.psi))
     worst: list = []
     if len(hc.ob):
-        lo, hi = _heading_bounds(hc, p, e, ep, hc.R_d, v, None, lo, hi, worst)
+        lo, hi = _heading_bounds(hc, p, e, ep, hc.R_d, v, 0.0, lo, hi, worst)
         if P.person_rows and p_person is not None:
-            L = float(np.linalg.norm(p - p_person))
-            lo, hi = _heading_bounds(hc, p - L * e, e, ep, hc.R_h, v, L, lo, hi, worst)
+            off = float((p_person - p) @ ep)
+            hc.delta = off if hc.delta is None else hc.delta + min(dt / 1.0, 1.0) * (off - hc.delta)
+            lo, hi = _heading_bounds(hc, p, e, ep, hc.R_h, v, hc.delta, lo, hi, worst)
     psi_goal = float(-np.arctan(P.k_y * (p[1] - P.y_ref)))
     nom = _clip(P.k_psi * (_clip(psi_goal, -P.psi_max, P.psi_max) - hc.psi), -P.omega_max, P.omega_max)
     if lo <= hi:
@@ -289,8 +306,6 @@ class FastTick:
     """SafetyQP.__call__ on the fast path (module docstring)."""
 
     def __init__(self, qp) -> None:
-        from .heading import HeadingCBF
-
         self.qp = qp
         p = qp.p
         d, hu = qp.dog, qp.human
@@ -304,7 +319,7 @@ class FastTick:
         self.hum = _Terms(hu, True, ob, np.zeros(hu.m), self.E, self.Fp, cR2, (qp.mu_p, p.f_min)) \
             if hu is not None else None
         self.layouts = {}
-        self.heading_is_reference = type(qp.heading) is HeadingCBF
+        self.heading_is_reference = qp.heading is not None and heading_is_reproduced(qp.heading)
         self.c8 = float(-qp._F_lo[0]) if qp.nF else 0.0
         self.cheap = 0  # ticks decided by the exact shortcut test without building the rows
         self._cc = None
