@@ -72,19 +72,35 @@ class HZDController:
             rows = [i for i, r in enumerate(p.H0) if iyaw is not None and r[iyaw] == 1.0 and np.count_nonzero(r) == 1
                     and (p.H1 is None or not np.any(p.H1[i]))]
             if rows:
-                self._yaw_rows[dom] = (fn.inputs[fn.input_names.index("alpha")], rows, p.alpha[rows].copy())
+                ix = slice(rows[0], rows[-1] + 1) if rows == list(range(rows[0], rows[-1] + 1)) else rows
+                self._yaw_rows[dom] = (fn.inputs[fn.input_names.index("alpha")], ix, p.alpha[rows].copy())
         self.psi_ref = 0.0
+        self._applied = {dom: 0.0 for dom in self._yaw_rows}  # psi_ref each domain's yaw rows hold
 
-    def set_heading(self, psi: float) -> None:
-        """Shift the yaw outputs' reference to psi (rad; 0 = the gait's own heading)."""
+    def set_heading(self, psi: float, lazy: bool = False) -> None:
+        """Shift the yaw outputs' reference to psi (rad; 0 = the gait's own heading).  `lazy`:
+        only record it; `apply_heading(domain)` writes it into that domain's buffer before use
+        (the fast path: one domain per tick instead of all of them, same values)."""
         if psi == self.psi_ref:
             return
         self.psi_ref = psi
-        for buf, rows, a0 in self._yaw_rows.values():
+        if lazy:
+            return
+        for dom, (buf, rows, a0) in self._yaw_rows.items():
             buf[rows, :] = a0 + psi
+            self._applied[dom] = psi
+
+    def apply_heading(self, domain: str) -> None:
+        """Write the current psi_ref into `domain`'s yaw rows if a lazy set_heading left them behind."""
+        e = self._yaw_rows.get(domain)
+        if e is not None and self._applied[domain] != self.psi_ref:
+            buf, rows, a0 = e
+            buf[rows, :] = a0 + self.psi_ref
+            self._applied[domain] = self.psi_ref
 
     def terms(self, domain: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(A_v, Gamma0, Gamma1) views at x (valid until the next call for this domain)."""
+        self.apply_heading(domain)
         fn = self._fn[domain]
         fn.inputs[0][...] = x[:self.n]
         fn.inputs[1][...] = x[self.n:]
@@ -111,6 +127,7 @@ class HZDController:
 
     def evaluate(self, domain: str, x: np.ndarray) -> dict[str, np.ndarray]:
         """All outputs of the generated function (copies), e.g. for analysis and tests."""
+        self.apply_heading(domain)
         fn = self._fn[domain]
         fn.inputs[0][...] = x[:self.n]
         fn.inputs[1][...] = x[self.n:]
@@ -119,6 +136,7 @@ class HZDController:
 
     def gamma(self, domain: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(Gamma0, Gamma1) views at x (valid until the next call for this domain)."""
+        self.apply_heading(domain)
         fn = self._fn[domain]
         fn.inputs[0][...] = x[:self.n]
         fn.inputs[1][...] = x[self.n:]
@@ -127,6 +145,10 @@ class HZDController:
 
     def __call__(self, domain: str, x: np.ndarray, F: np.ndarray | None = None) -> np.ndarray:
         g0, g1 = self.gamma(domain, x)
+        return self.law(g0, g1, F)
+
+    def law(self, g0: np.ndarray, g1: np.ndarray, F: np.ndarray | None) -> np.ndarray:
+        """u = sat(Gamma0 + Gamma1 F) from the generated terms (eq. HZD_controllers), saturations counted."""
         u = self._u
         if F is None:
             u[...] = g0

@@ -25,7 +25,12 @@ Constraints (all affine in z, generated: codegen/control/cbf.py), each optional:
     the pyramid inside the friction cone mu) and the person's stance foot in F;
   * bounds: URDF torque limits, |F_r|, |F_theta| <= F_max (the leash force bound).
 Exact shortcut: z_b = (Gamma^d(F_b), F_b) makes the cost 0, so when z_b satisfies every row and
-bound it is the QP's solution and PIQP is not called.  When PIQP fails (infeasible, numerics,
+bound it is the QP's solution and PIQP is not called.  Otherwise the result is the QP's exact
+optimum (`exact`, default): PIQP's point stops within its tolerances, which on this badly scaled
+cost (curvature 2e-3 .. 1e9) leaves it up to 17 N m off the optimum in the torque directions the
+outputs do not see, so it is polished to the KKT point of its active set (runtime/qp_exact.py);
+the fast path (`set_fast`, runtime/safety_fast.py) reaches the same point from the previous
+tick's active set without PIQP when that verifies.  When PIQP fails (infeasible, numerics,
 max iterations) the ECBF rows get one slack each (penalty w_s s^2, s >= 0) and the QP is solved
 again ("slack" fallback); if that fails too, z_b clipped to the bounds is applied ("baseline"
 fallback).  Every fallback is counted and its first times logged; every entry handed to PIQP
@@ -39,7 +44,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import piqp
 
-from .heading import HeadingCBF, HeadingParams
+from . import qp_exact
+from .heading import HeadingCBF, HeadingParams, TrackHeadingCBF
 from .obstacles import MovingObstacle, ObstacleTrack
 
 STATUS = ("shortcut", "solved", "slack", "baseline")  # logged per tick as qp/status = index
@@ -55,9 +61,10 @@ class SafetyParams:
     formulation: str = "output"  # "output" | "paper" (module docstring)
     obstacles: list = field(default_factory=list)  # [[x, y], [x, y, radius], [x, y, radius, vx, vy]] (m, m/s)
     moving: list = field(default_factory=list)  # [[safety.moving]] waypoint-path obstacles (runtime/obstacles.py)
-    reach: float = 3.0  # m: obstacles whose edge is farther than this from every critical point of an agent get no
-    #                     ECBF rows for it (inactive there: with lambda = omega = 10 a row 3 m away binds only for a
-    #                     hip acceleration of ~100 m/s^2 toward it); their distance is still monitored; 0: all rows
+    reach: float = 0.0  # m (> 0): obstacles whose edge is farther than this from every critical point of an agent
+    #                     get no ECBF rows for it (inactive there: with lambda = omega = 10 a row 3 m away binds only
+    #                     for a hip acceleration of ~100 m/s^2 toward it); their distance is still monitored; 0: all
+    #                     rows (the default; the fast path, runtime/safety_fast.py, builds every row)
     h_min: float = 0.25  # m, safety distance from a critical point to an obstacle's edge
     lam: float = 10.0  # 1/s, ECBF lambda of the controlled agent's rows (TOML key "lambda")
     omega: float = 10.0  # 1/s, ECBF omega
@@ -76,6 +83,7 @@ class SafetyParams:
     slack_weight: float = 1e6  # w_s of the slack fallback
     eps_abs: float = 1e-8  # PIQP tolerances
     eps_rel: float = 1e-9
+    exact: bool = True  # the QP's exact optimum (runtime/qp_exact.py: PIQP's point polished); false: PIQP's point
     heading: HeadingParams = field(default_factory=HeadingParams)  # the heading layer (runtime/heading.py)
 
     def as_dict(self) -> dict:
@@ -155,7 +163,15 @@ class SafetyQP:
         self.E = np.zeros((3, 2))
         self.stats = {"ticks": 0, "solves": 0, "shortcut": 0, "active_ticks": 0, "infeasible": 0, "slack": 0,
                       "baseline": 0, "iterations": [], "solve_time": [], "first_fallbacks": [], "rows_max": 0,
-                      "slack_used": {}}
+                      "slack_used": {}, "warm": 0, "inexact": 0}
+        self._rows_cache = {}  # qp_exact.Rows buffers per number of rows
+        self._warm = None  # (row keys, active set) of the last exact solution: the next one starts there
+        self._keys, self._key_index = {}, {}
+        self._dh = None  # the leashed agent's domain this tick (row names)
+        self.active_set = []  # canonical rows active at the last exact solution (qp_exact)
+        self.fast = False  # set_fast(True): runtime/safety_fast.py computes the same tick
+        self._fast_tick = None
+        self._zb_last = np.zeros(self.nz)  # z_b of the last tick (the clipped-baseline fallback)
         # per tick, for the log
         self._status = np.zeros(1)
         self._active = np.zeros(1)
@@ -167,10 +183,16 @@ class SafetyQP:
         self.closest = {"distance": np.inf}
         self.profile = None  # set to {} to accumulate the time per part of the tick (make bench)
         self.heading = None
+        self._track_heading = bool(self.track.moves or params.heading.route)  # moving obstacles, a route
         if params.heading.enabled and ((params.qp and len(self.track)) or params.heading.route):
-            self.heading = HeadingCBF(params.heading, self.obstacles, params.h_min, self._rho(self.dog),
-                                      self._rho(self.human) if self.human is not None else np.zeros((1, 2)),
-                                      rows=params.qp)
+            off_d = self._rho(self.dog)
+            off_h = self._rho(self.human) if self.human is not None else np.zeros((1, 2))
+            if self._track_heading:
+                self.heading = TrackHeadingCBF(params.heading, self.obstacles, params.h_min, off_d, off_h,
+                                               rows=params.qp)
+            else:  # fixed obstacles along y = y_ref: the layer the fast path reproduces (largest lateral offsets)
+                self.heading = HeadingCBF(params.heading, self.obstacles, params.h_min,
+                                          float(np.max(np.abs(off_d[:, 1]))), float(np.max(np.abs(off_h[:, 1]))))
             self.channels["safety/psi_ref"] = 1
             self._psi = np.zeros(1)
             self.values["safety/psi_ref"] = self._psi
@@ -211,8 +233,26 @@ class SafetyQP:
                  for j in leg_joints(self.dog.model, f)}
         return float(w["swing"] if name in swing else w["stance"])
 
+    def set_fast(self, on: bool) -> None:
+        """Use the fast path (runtime/safety_fast.py: fused generated terms, no per-tick allocation,
+        warm-started exact QP) or this module's reference path; both give the same bits.  What the
+        fast path does not reproduce (`fast_supported`) runs on the reference path."""
+        self.fast = bool(on) and self.fast_supported()
+
+    def fast_supported(self) -> bool:
+        """runtime/safety_fast.py reproduces every ECBF row (reach = 0; moving obstacles where they are
+        at t, a route's heading layer by its own call) and the rigid leash; a cable leash and the row
+        prefilter (issue 13) run on this module's reference path."""
+        return self.nF != 1 and not (self.p.reach > 0 and len(self.track))
+
     # ------------------------------------------------------------------ one tick
     def __call__(self, t: float, domains: dict, x: dict):
+        if self.fast:
+            if self._fast_tick is None:
+                from .safety_fast import FastTick
+
+                self._fast_tick = FastTick(self)
+            return self._fast_tick(t, domains, x)
         p = self.p
         d, hu = self.dog, self.human
         m, nF, nz = self.m, self.nF, self.nz
@@ -223,11 +263,13 @@ class SafetyQP:
             self.sync(domains, x)
         dd = domains[d.name]
         xd = x[d.name]
+        self._dh = domains[self.human.name] if self.human is not None else None
         obs = self.track.at(t) if self.track.moves else self.obstacles
         if self.heading is not None:
             nd = d.model.n
             xh = x[hu.name] if hu is not None else None
-            psi = self.heading(t, xd[:2], xd[nd:nd + 2], xh[:2] if xh is not None else None, obs)
+            args = (t, xd[:2], xd[nd:nd + 2], xh[:2] if xh is not None else None)
+            psi = self.heading(*args, obs) if self._track_heading else self.heading(*args)
             self._psi[0] = psi
             if self.heading.route is not None:
                 self._psi_route[0] = self.heading.psi_route
@@ -327,6 +369,7 @@ class SafetyQP:
             kinds.append("bound")
         if prof is not None:
             t2 = time.perf_counter()
+        self._zb_last = zb
         z, status = self._solve(t, dd, A, g0, G1E, Fb, zb, rows, lo, kinds) if p.qp else (zb, 0)
         if prof is not None:
             t3 = time.perf_counter()
@@ -373,7 +416,8 @@ class SafetyQP:
     def _solve(self, t, dd, A, g0, G1E, Fb, zb, rows, lo, kinds):
         st = self.stats
         st["ticks"] += 1
-        m, nF, nz = self.m, self.nF, self.nz
+        self._zb_last = zb
+        nz = self.nz
         G = np.vstack(rows) if rows else np.zeros((0, nz))
         h_l = np.concatenate(lo) if lo else np.zeros(0)
         st["rows_max"] = max(st["rows_max"], G.shape[0])
@@ -385,7 +429,15 @@ class SafetyQP:
             return zb, 0
         st["active_ticks"] += 1
         self._active[0] = int(np.count_nonzero(viol < 0))
-        # cost: e^T M e + w_F |F - F_b|^2,  e = S z - g0
+        P, c = self._cost(dd, A, g0, G1E, Fb)
+        keys = self.row_keys(dd, self._dh) if dd in self.W else None
+        if keys is not None and len(keys) != G.shape[0] + int(np.isfinite(self.x_l).sum() + np.isfinite(self.x_u).sum()):
+            keys = None  # rows not built by __call__ (a test's QP): no warm start
+        return self._solve_active(t, P, c, G, h_l, [(len(r), kd) for r, kd in zip(rows, kinds)], keys)
+
+    def _cost(self, dd, A, g0, G1E, Fb) -> tuple[np.ndarray, np.ndarray]:
+        """(P, c) of the cost e^T M e + w_F |F - F_b|^2 (module docstring), e = S z - g0."""
+        m, nF = self.m, self.nF
         if self.p.formulation == "paper":
             M = np.eye(m)
         else:
@@ -397,7 +449,32 @@ class SafetyQP:
         if nF:
             P[m:, m:] += 2.0 * self.p.leash_weight * np.eye(nF)
             c[m:] -= 2.0 * self.p.leash_weight * Fb
+        return P, c
+
+    def _solve_active(self, t, P, c, G, h_l, blocks, keys: list | None = None, fast: bool = False):
+        """The QP with a row active at z_b: (z, status).  The exact optimum (`exact`) is searched in
+        one order on both paths: from the previous exact solution's active set (`keys` name the rows
+        of G, so that the set carries over a domain change), else from PIQP's point, else by the
+        dual active-set method; the reference path runs PIQP on every such tick, the fast path only
+        when the previous set does not verify.  Then the slack fallback and the clipped baseline.
+        blocks: (number of rows, kind) of G's blocks."""
+        st = self.stats
+        nz = self.nz
+        rows_x = qp_exact.rows_for(self._rows_cache, G, h_l, self.x_l, self.x_u) if self.p.exact else None
+        guess = self._guess(keys) if rows_x is not None else None
+        res = qp_exact.from_working_set(P, c, rows_x, guess, max_iter=8) if guess is not None else None
+        if res is not None and fast:
+            st["warm"] += 1
+            return self._exact_found(res, keys)
         z, ok = self._piqp(P, c, G, h_l)
+        if rows_x is not None:
+            if res is None:
+                res = qp_exact.polish(P, c, rows_x, z if ok else None, guess)
+            if res is not None:
+                return self._exact_found(res, keys)
+            self.active_set = []
+            if ok:
+                st["inexact"] += 1
         if ok:
             return z, 1
         st["infeasible"] += 1
@@ -405,7 +482,7 @@ class SafetyQP:
         # contacts, then the person's, which the leash force alone often cannot fix)
         wk = {"ecbf": self.p.slack_weight, "dog_contact": 1e-2 * self.p.slack_weight,
               "human_contact": 1e-3 * self.p.slack_weight, "bound": 1e2 * self.p.slack_weight}
-        ws = np.concatenate([np.full(len(r), wk[kd]) for r, kd in zip(rows, kinds)])
+        ws = np.concatenate([np.full(nr, wk[kd]) for nr, kd in blocks])
         k = ws.size
         Ps = np.zeros((nz + k, nz + k))
         Ps[:nz, :nz] = P
@@ -420,13 +497,40 @@ class SafetyQP:
         if ok:
             st["slack"] += 1
             off = 0
-            for r, kd in zip(rows, kinds):
-                if np.any(zs[nz + off:nz + off + len(r)] > 1e-6):
+            for nr, kd in blocks:
+                if np.any(zs[nz + off:nz + off + nr] > 1e-6):
                     st["slack_used"][kd] = st["slack_used"].get(kd, 0) + 1
-                off += len(r)
+                off += nr
             return zs[:nz], 2
         st["baseline"] += 1
-        return np.clip(zb, self.x_l, self.x_u), 3
+        return np.clip(self._zb_last, self.x_l, self.x_u), 3
+
+    def _exact_found(self, res, keys) -> tuple[np.ndarray, int]:
+        self.active_set = res[1]
+        self._warm = (keys, list(res[1]))
+        return res[0], 1
+
+    def _guess(self, keys: list | None) -> list[int] | None:
+        """The last exact solution's active set in the rows named by `keys` (None: no guess)."""
+        if self._warm is None or keys is None:
+            return None
+        k0, W = self._warm
+        if k0 is keys:
+            return list(W)
+        index = self._key_index.get(id(keys))
+        if index is None or index[0] is not keys:
+            index = self._key_index[id(keys)] = (keys, {k: i for i, k in enumerate(keys)})
+        return sorted(index[1][k0[i]] for i in W if k0[i] in index[1])
+
+    def row_keys(self, dd: str, dh: str | None) -> list:
+        """Names of the canonical rows (G, then the finite bounds) for a pair of domains."""
+        key = (dd, dh)
+        keys = self._keys.get(key)
+        if keys is None:
+            from .safety_fast import row_keys
+
+            keys = self._keys[key] = row_keys(self, dd, dh)
+        return keys
 
     def _piqp(self, P, c, G, h_l, x_l=None, x_u=None) -> tuple[np.ndarray, bool]:
         x_l = self.x_l if x_l is None else x_l
@@ -457,5 +561,6 @@ class SafetyQP:
                 "first_fallbacks": st["first_fallbacks"],
                 "iterations_median": float(np.median(it)), "iterations_max": int(it.max()),
                 "solve_time_median_us": float(1e6 * np.median(tt)), "solve_time_p99_us": float(1e6 * np.percentile(tt, 99)),
-                "shortcut_share": st["shortcut"] / n, "rows_max": st["rows_max"],
+                "shortcut_share": st["shortcut"] / n, "rows_max": st["rows_max"], "exact": self.p.exact,
+                "warm_started": st["warm"], "inexact": st["inexact"],
                 "heading": None if self.heading is None else {"conflicts": self.heading.conflicts}}

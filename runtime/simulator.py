@@ -97,6 +97,7 @@ class SimOptions:
     resample_at_events: bool = True  # re-evaluate the controller right after an event (see Simulator._tick)
     fall_height: dict = field(default_factory=dict)  # agent -> minimum base height
     progress: bool = True
+    fast: bool = True  # the fast path (same results, tests/test_fast_path.py); False: the reference path
 
 
 class Simulator:
@@ -108,6 +109,7 @@ class Simulator:
         self.opt = options or SimOptions()
         self.product: ProductGraph = product_of([p.graph for p in plants.values()])
         self._stop_on = None
+        self.profile = None  # set to {} to accumulate the fast path's time per part of a tick (make bench)
 
     # ------------------------------------------------------------------ helpers
     def initial_state(self, name: str, domain: str, x0: np.ndarray) -> AgentState:
@@ -181,12 +183,25 @@ class Simulator:
         to keep the designed section event away from a sample instant (runtime/poincare.py)."""
         opt = self.opt
         self._stop_on = stop_on
+        set_fast = getattr(self.controller, "set_fast", None)
+        if set_fast is not None:
+            set_fast(opt.fast)
+        if opt.fast:
+            from .sim_fast import FastLoop
+
+            tick = FastLoop(self).tick
+        else:
+            tick = self._tick
         dt = opt.control_period
         n_ticks = int(round(duration / dt))
         chan = getattr(self.controller, "channels", None) or {}
         values = getattr(self.controller, "values", None) or {}
         log = SimulationLog.allocate(n_ticks + 1, self.plants, meta, chan)
         channels = [(log.channels[c], values[c]) for c in chan]
+        chan_values = [np.asarray(values[c], dtype=float).reshape(-1) for c in chan]
+        chan_block = getattr(log, "channel_block", None)
+        fast_channels = bool(opt.fast and chan and chan_block is not None
+                             and all(v.size == chan[c] and np.shares_memory(v, values[c]) for v, c in zip(chan_values, chan)))
         log.meta.setdefault("control_period", dt)
         diag = log.diagnostics
         diag.update({"projections": {n: 0 for n in self.names}, "negative_normal_force": {},
@@ -209,8 +224,11 @@ class Simulator:
                 us, F = self._sample(t, domains, xs)
                 log.t[k] = t
                 log.F[k] = F
-                for arr, val in channels:
-                    arr[k:k + 1] = val
+                if fast_channels:
+                    np.concatenate(chan_values, out=chan_block[k])
+                else:
+                    for arr, val in channels:
+                        arr[k:k + 1] = val
                 for n in names:
                     a, st = agents[n], states[n]
                     a.domain[k] = dindex[n][st.domain]
@@ -218,7 +236,7 @@ class Simulator:
                     a.u[k] = us[n]
                 if k == n_ticks:
                     break
-                self._tick(t, dt - grid_offset if k == 0 else dt, states, us, F, log, k)
+                tick(t, dt - grid_offset if k == 0 else dt, states, us, F, log, k)
                 if (k % 20 == 0 or k == n_ticks - 1) and bar.mode != "off":
                     bar.update_to(t + dt, lambda: f"{len(log.events)} events, "
                                   f"{(t + dt) / (time.perf_counter() - t0):.2f}x real time")

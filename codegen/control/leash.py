@@ -47,6 +47,8 @@ from __future__ import annotations
 
 import casadi as ca
 
+from ..model.cse import compose, exact_symbolics
+
 COORDINATES = ("r", "theta", "z", "dr", "dtheta")
 GAINS = ("k_r", "c_r", "k_theta", "c_theta")
 
@@ -123,7 +125,14 @@ def leash_functions() -> list[tuple[str, ca.Function, str]]:
     cable = ca.Function("leash_cable_baseline", [cs, Es, kappa, band, F_max],
                         [Es[:, 0] * T_sat, ca.vertcat(T_sat, zero), ca.vertcat(T_raw, zero)],
                         ["c", "E", "kappa", "band", "F_max"], ["F_b", "F_polar", "F_polar_raw"])
+    with exact_symbolics():  # the two in one call, bitwise equal to them (codegen/model/cse.py)
+        cc, EE = geometry.call([ph, vh, pa, va, psi])
+        Fo = force.call([cc, EE, kappa, band, F_max])
+    both = compose("leash_terms", [("p_head", ph), ("v_head", vh), ("p_hand", pa), ("v_hand", va), ("psi_ref", psi),
+                                   ("kappa", kappa), ("band", band), ("F_max", F_max)],
+                   [("c", cc), ("E", EE), ("F_b", Fo[0]), ("F_polar", Fo[1]), ("F_polar_raw", Fo[2])])
     return [
+        ("leash_terms", both, "leash_coordinates and leash_baseline in one call (the runtime's fast path)"),
         ("leash_cable_baseline", cable,
          "cable leash baseline F_b = T e_r, T >= 0 (zero when slack), F_polar = (T, 0) and (T_raw, 0)"),
         ("leash_coordinates", geometry,
