@@ -105,7 +105,7 @@ def test_short_cable_run_is_physical(tmp_path):
     side = F[:, 0] * -er[:, 1] + F[:, 1] * er[:, 0]
     assert np.all(along >= -1e-9) and np.max(np.abs(side)) < 1e-6 and np.all(F[:, 2] == 0.0)
     slack = rr[::10] < 1.75
-    assert slack.any() and (~slack).any() and np.max(np.abs(along[slack])) <= 1e-3  # slack: (numerically) nothing
+    assert slack.any() and (~slack).any() and np.max(np.abs(along[slack])) <= 1e-3 + 1e-9  # slack: at most the QP's 1 mN box (safety.py)
     assert np.max(along) > 5.0  # taut: it pulls
     w = s["walk_last_5s"]
     assert abs(w["dog"]["speed"] - w["human"]["speed"]) < 0.03 and np.all(np.isfinite(th))
