@@ -36,8 +36,7 @@ omega_nom = k_psi (psi_goal - psi).
 
 Moving obstacles and routes (issue 13 parts 2 and 3) are `TrackHeadingCBF` below, this layer in the
 obstacles' relative-velocity frame and around a route's heading; SafetyQP uses it when an obstacle
-moves or a route is given, and this class (bit for bit what runtime/safety_fast.py: heading_step
-reproduces) otherwise.
+moves or a route is given, and this class otherwise (both paths of runtime/simulator.py call it).
 """
 from __future__ import annotations
 
@@ -93,18 +92,25 @@ class HeadingCBF:
         self.conflicts = 0  # ticks whose rows had no common omega
 
     def _rows(self, p: np.ndarray, e: np.ndarray, ep: np.ndarray, R: np.ndarray, v: float, delta: float = 0.0):
-        """(c, b) with rows c omega >= b for the dog's base p (delta: a lateral offset from its track)."""
+        """The rows c omega >= b, as (c, b) floats, for the dog's base p (delta: a lateral offset
+        from its track), on the obstacles near enough to count (usually none or one)."""
         P = self.p
         d = self.ob[:, :2] - p
-        a, l = d @ e, d @ ep - delta
-        near = (a > -P.a_min) & (a < P.lookahead) & (np.abs(l) < R + 1.0)
-        a, l, R = a[near], l[near], R[near]
-        # dead ahead: pass on the side of the reference line (l -> the sign that moves p toward it)
-        side = np.where(np.abs(l) < 1e-3, np.sign(p[1] - P.y_ref + 1e-9) * 1e-3, l)
-        h = side ** 2 - R ** 2
-        c = -2 * side * a  # dh/dt per unit omega
-        b = -P.k * v / np.maximum(a, P.a_min) * h
-        return c, b
+        aa, ll = (d @ e).tolist(), (d @ ep - delta).tolist()
+        s_ref = None
+        for j, R1 in enumerate(_plus_one(R)):
+            a, l = aa[j], ll[j]
+            if not (a > -P.a_min and a < P.lookahead and abs(l) < R1):  # near: ahead, within reach
+                continue
+            Rj = float(R[j])
+            if abs(l) < 1e-3:  # dead ahead: pass on the side of the reference line (the sign that moves p toward it)
+                if s_ref is None:
+                    s_ref = float(np.sign(p[1] - P.y_ref + 1e-9) * 1e-3)
+                side = s_ref
+            else:
+                side = l
+            h = side * side - Rj * Rj
+            yield -2 * side * a, -P.k * v / max(a, P.a_min) * h  # c = dh/dt per unit omega, b
 
     def __call__(self, t: float, p: np.ndarray, v_xy: np.ndarray, p_person: np.ndarray | None) -> float:
         """Advance psi to time t with the omega of the last call, then choose the next omega."""
@@ -115,39 +121,62 @@ class HeadingCBF:
         e = np.array([np.cos(self.psi), np.sin(self.psi)])
         ep = np.array([-e[1], e[0]])
         v = max(float(v_xy @ e), 0.1)
-        lo = max(-P.omega_max, 2.0 * (-P.psi_max - self.psi))  # keep |psi| <= psi_max (rate 2 1/s toward it)
-        hi = min(P.omega_max, 2.0 * (P.psi_max - self.psi))
-        rows = []
+        b_lo = max(-P.omega_max, 2.0 * (-P.psi_max - self.psi))  # keep |psi| <= psi_max (rate 2 1/s toward it)
+        b_hi = min(P.omega_max, 2.0 * (P.psi_max - self.psi))
+        lo, hi = b_lo, b_hi
+        worst: list = []
         if len(self.ob):
-            rows.append(self._rows(p, e, ep, self.R_d, v))
+            lo, hi = _intersect(self._rows(p, e, ep, self.R_d, v), lo, hi, worst)
             if P.person_rows and p_person is not None:
                 off = float((p_person - p) @ ep)
                 self.delta = off if self.delta is None else self.delta + min(dt / 1.0, 1.0) * (off - self.delta)
-                rows.append(self._rows(p, e, ep, self.R_h, v, self.delta))
-        worst = []
-        for c, b in rows:
-            for ci, bi in zip(c, b):
-                worst.append((ci, bi))
-                if abs(ci) < 1e-12:
-                    continue
-                if ci > 0:
-                    lo = max(lo, bi / ci)
-                else:
-                    hi = min(hi, bi / ci)
-        psi_goal = -np.arctan(P.k_y * (p[1] - P.y_ref))
-        nom = float(np.clip(P.k_psi * (np.clip(psi_goal, -P.psi_max, P.psi_max) - self.psi), -P.omega_max,
-                            P.omega_max))
+                lo, hi = _intersect(self._rows(p, e, ep, self.R_h, v, self.delta), lo, hi, worst)
+        psi_goal = float(-np.arctan(P.k_y * (p[1] - P.y_ref)))
+        nom = _clip(P.k_psi * (_clip(psi_goal, -P.psi_max, P.psi_max) - self.psi), -P.omega_max, P.omega_max)
         if lo <= hi:
-            w = float(np.clip(nom, lo, hi))
-        else:  # no omega satisfies every row: the one with the smallest worst violation (within the bounds)
+            w = _clip(nom, lo, hi)
+        else:
             self.conflicts += 1
-            b_lo = max(-P.omega_max, 2.0 * (-P.psi_max - self.psi))
-            b_hi = min(P.omega_max, 2.0 * (P.psi_max - self.psi))
-            cand = np.linspace(b_lo, max(b_lo, b_hi), 81)
-            w = float(cand[np.argmin(np.max([np.maximum(bi - ci * cand, 0.0) for ci, bi in worst], axis=0))])
+            w = _least_violating(worst, b_lo, max(b_lo, b_hi))
         self.active = int(w != nom)
         self.omega = w
         return self.psi
+
+
+def _intersect(rows, lo: float, hi: float, worst: list) -> tuple[float, float]:
+    """Narrow [lo, hi] by the rows c omega >= b ((c, b) pairs, each also appended to worst)."""
+    for ci, bi in rows:
+        worst.append((ci, bi))
+        if abs(ci) < 1e-12:
+            continue
+        if ci > 0:
+            lo = max(lo, bi / ci)
+        else:
+            hi = min(hi, bi / ci)
+    return lo, hi
+
+
+def _least_violating(worst: list, b_lo: float, b_hi: float) -> float:
+    """No omega satisfies every row: the one in [b_lo, b_hi] (81 candidates) whose worst violation is smallest."""
+    cand = np.linspace(b_lo, b_hi, 81)
+    return float(cand[np.argmin(np.max([np.maximum(bi - ci * cand, 0.0) for ci, bi in worst], axis=0))])
+
+
+_R1: dict = {}
+
+
+def _plus_one(R: np.ndarray) -> list:
+    """R + 1.0 as floats (cached per radius array)."""
+    v = _R1.get(id(R))
+    if v is None or v[0] is not R:
+        v = _R1[id(R)] = (R, (R + 1.0).tolist())
+    return v[1]
+
+
+def _clip(a: float, lo: float, hi: float) -> float:
+    """np.clip of a scalar in floats (MIN(MAX(a, lo), hi), as numpy computes it)."""
+    a = a if a > lo else lo
+    return a if a < hi else hi
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -280,25 +309,17 @@ class TrackHeadingCBF(HeadingCBF):
                 self.delta = off if self.delta is None else self.delta + min(dt / 1.0, 1.0) * (off - self.delta)
                 rows.append(self._rows(p + self.delta * ep, e, ep, ob[:, 2] + self.h_min + P.person_margin, v, None,
                                        ob, side, self.off_h))
-        worst = []
+        worst: list = []
         for c, b in rows:
-            for ci, bi in zip(c, b):
-                worst.append((ci, bi))
-                if abs(ci) < 1e-12:
-                    continue
-                if ci > 0:
-                    lo = max(lo, bi / ci)
-                else:
-                    hi = min(hi, bi / ci)
+            lo, hi = _intersect(zip(c, b), lo, hi, worst)
         psi_goal = psi_r - np.arctan(P.k_y * lat)
         nom = w_r + P.k_psi * (np.clip(psi_goal, psi_r - P.psi_max, psi_r + P.psi_max) - self.psi)
         nom = float(np.clip(nom, b_lo, b_hi))
         if lo <= hi:
             w = float(np.clip(nom, lo, hi))
-        else:  # no omega satisfies every row: the one with the smallest worst violation (within the bounds)
+        else:
             self.conflicts += 1
-            cand = np.linspace(b_lo, b_hi, 81)
-            w = float(cand[np.argmin(np.max([np.maximum(bi - ci * cand, 0.0) for ci, bi in worst], axis=0))])
+            w = _least_violating(worst, b_lo, b_hi)
         self.active = int(w != nom)
         self.omega = w
         return self.psi

@@ -306,23 +306,8 @@ class SafetyQP:
             self._contact_rows(lam0, Lz, rows, lo, kinds, "dog_contact")
         mind = np.inf
         if len(obs) and d.ecbf is not None:
-            e = d.ecbf
-            e.inputs[0][...] = r
-            e.inputs[1][...] = dr
-            e.inputs[2][...] = ddr0
-            e.inputs[3][...] = Ddr
-            near, far = self.track.near(obs, r, p.reach)
-            mind = min(mind, far)
-            for k in near:
-                ob = obs[k]
-                e.inputs[4][...] = ob
-                e.eval()
-                h, _, Ae, be = e.outputs
-                mind = min(mind, self._note_distance(t, d.name, h, ob, k))
-                if p.dog_rows:
-                    rows.append(np.hstack([Ae[:, :m], Ae[:, m:] @ E]) if nF else Ae[:, :m].copy())
-                    lo.append(-be)
-                    kinds.append("ecbf")
+            mind = self._ecbf_rows(t, d, (r, dr, ddr0, Ddr), obs, p.dog_rows, rows, lo, kinds, mind,
+                                   lambda Ae: np.hstack([Ae[:, :m], Ae[:, m:] @ E]) if nF else Ae[:, :m].copy())
         # ---- the leashed person: rows in F only
         if hu is not None:
             dh = domains[hu.name]
@@ -345,23 +330,8 @@ class SafetyQP:
                 self._contact_rows(hl0, Gh, rows, lo, kinds, "human_contact")
                 lo[n0] = np.minimum(lo[n0], rows[n0] @ zb)
             if len(obs) and hu.ecbf is not None:
-                e = hu.ecbf
-                e.inputs[0][...] = hr
-                e.inputs[1][...] = hdr
-                e.inputs[2][...] = hddr0
-                e.inputs[3][...] = hDdr
-                near, far = self.track.near(obs, hr, p.reach)
-                mind = min(mind, far)
-                for k in near:
-                    ob = obs[k]
-                    e.inputs[4][...] = ob
-                    e.eval()
-                    h, _, Ae, be = e.outputs
-                    mind = min(mind, self._note_distance(t, hu.name, h, ob, k))
-                    if p.human_rows:
-                        rows.append(np.hstack([np.zeros((h.size, m)), Ae[:, mh:] @ E]))
-                        lo.append(-be)
-                        kinds.append("ecbf")
+                mind = self._ecbf_rows(t, hu, (hr, hdr, hddr0, hDdr), obs, p.human_rows, rows, lo, kinds, mind,
+                                       lambda Ae: np.hstack([np.zeros((Ae.shape[0], m)), Ae[:, mh:] @ E]))
         self._min_dist[0] = mind
         if nF == 2:
             rows.append(self._F_rows)
@@ -390,6 +360,28 @@ class SafetyQP:
                 prof[k] = prof.get(k, 0.0) + v
             prof["calls"] = prof.get("calls", 0) + 1
         return us, F
+
+    def _ecbf_rows(self, t: float, agent, kin: tuple, obs: np.ndarray, keep: bool, rows: list, lo: list,
+                   kinds: list, mind: float, to_z) -> float:
+        """The generated ECBF rows (eq. ECBFs_02ver3) of the agent's critical points (kin = r, dr,
+        ddr0, Ddr) for every obstacle within reach, appended in z (to_z maps the agent's affine
+        columns to z) when keep; returns the smallest distance so far (every obstacle is measured)."""
+        e = agent.ecbf
+        for j, v in enumerate(kin):
+            e.inputs[j][...] = v
+        near, far = self.track.near(obs, kin[0], self.p.reach)
+        mind = min(mind, far)
+        for k in near:
+            ob = obs[k]
+            e.inputs[4][...] = ob
+            e.eval()
+            h, _, Ae, be = e.outputs
+            mind = min(mind, self._note_distance(t, agent.name, h, ob, k))
+            if keep:
+                rows.append(to_z(Ae))
+                lo.append(-be)
+                kinds.append("ecbf")
+        return mind
 
     def _contact_rows(self, lam0, Lz, rows, lo, kinds, kind) -> None:
         """f_z >= f_min and |f_x|, |f_y| <= mu' f_z per foot, as G z >= lo."""

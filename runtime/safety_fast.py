@@ -210,107 +210,6 @@ def contact_rows(mu: float, f_min: float, lam0: np.ndarray, Lz: np.ndarray, G: n
         np.negative(seg, out=seg)
 
 
-HEADING_SOURCE = "40f2c6f1d8f3939c"  # sha256 (16 hex) of HeadingCBF.__call__ + _rows that heading_step reproduces
-
-
-def heading_is_reproduced(hc) -> bool:
-    """heading_step reproduces this HeadingCBF's code (else the fast path calls it: a changed
-    runtime/heading.py stays correct, only slower, until heading_step follows it)."""
-    import hashlib
-    import inspect
-
-    from .heading import HeadingCBF
-
-    if type(hc) is not HeadingCBF:
-        return False
-    src = inspect.getsource(HeadingCBF.__call__) + inspect.getsource(HeadingCBF._rows)
-    return hashlib.sha256(src.encode()).hexdigest()[:16] == HEADING_SOURCE
-
-
-def _heading_bounds(hc, p: np.ndarray, e: np.ndarray, ep: np.ndarray, R: np.ndarray, v: float, delta: float,
-                    lo: float, hi: float, worst: list) -> tuple[float, float]:
-    """HeadingCBF._rows and the bounds loop of HeadingCBF.__call__ in Python floats on the
-    obstacles near enough to count (usually none or one): the same IEEE operations (numpy's
-    x ** 2 on arrays is x * x)."""
-    P = hc.p
-    d = hc.ob[:, :2] - p
-    aa, ll = (d @ e).tolist(), (d @ ep - delta).tolist()
-    s_ref = None
-    a_min, ahead = -P.a_min, P.lookahead
-    for j, R1 in enumerate(_plus_one(R)):
-        a, l = aa[j], ll[j]
-        if not (a > a_min and a < ahead and abs(l) < R1):  # the reference's `near`
-            continue
-        Rj = float(R[j])
-        if abs(l) < 1e-3:
-            if s_ref is None:
-                s_ref = float(np.sign(p[1] - P.y_ref + 1e-9) * 1e-3)
-            side = s_ref
-        else:
-            side = l
-        h = side * side - Rj * Rj
-        ci = -2 * side * a
-        bi = -P.k * v / max(a, P.a_min) * h
-        worst.append((ci, bi))
-        if abs(ci) < 1e-12:
-            continue
-        if ci > 0:
-            lo = max(lo, bi / ci)
-        else:
-            hi = min(hi, bi / ci)
-    return lo, hi
-
-
-_R1: dict = {}
-
-
-def _plus_one(R: np.ndarray) -> list:
-    """R + 1.0 as the reference computes it (cached per radius array)."""
-    v = _R1.get(id(R))
-    if v is None or v[0] is not R:
-        v = _R1[id(R)] = (R, (R + 1.0).tolist())
-    return v[1]
-
-
-def _clip(a: float, lo: float, hi: float) -> float:
-    """np.clip of a scalar, as numpy computes it (MIN(MAX(a, lo), hi), MAX(a, b) = a > b ? a : b)."""
-    a = a if a > lo else lo
-    return a if a < hi else hi
-
-
-def heading_step(hc, t: float, p: np.ndarray, v_xy: np.ndarray, p_person: np.ndarray | None) -> float:
-    """HeadingCBF.__call__ (runtime/heading.py), the same result with a few numpy calls."""
-    dt = t - hc.t if hc.t is not None else 0.0
-    hc.psi += hc.omega * dt
-    hc.t = t
-    P = hc.p
-    e = np.array([np.cos(hc.psi), np.sin(hc.psi)])
-    ep = np.array([-e[1], e[0]])
-    v = max(float(v_xy @ e), 0.1)
-    lo = max(-P.omega_max, 2.0 * (-P.psi_max - hc.psi))
-    hi = min(P.omega_max, 2.0 * (P.psi_max - hc.psi))
-    worst: list = []
-    if len(hc.ob):
-        lo, hi = _heading_bounds(hc, p, e, ep, hc.R_d, v, 0.0, lo, hi, worst)
-        if P.person_rows and p_person is not None:
-            off = float((p_person - p) @ ep)
-            hc.delta = off if hc.delta is None else hc.delta + min(dt / 1.0, 1.0) * (off - hc.delta)
-            lo, hi = _heading_bounds(hc, p, e, ep, hc.R_h, v, hc.delta, lo, hi, worst)
-    psi_goal = float(-np.arctan(P.k_y * (p[1] - P.y_ref)))
-    nom = _clip(P.k_psi * (_clip(psi_goal, -P.psi_max, P.psi_max) - hc.psi), -P.omega_max, P.omega_max)
-    if lo <= hi:
-        w = float(_clip(nom, lo, hi))
-    else:  # as the reference: the omega with the smallest worst violation (within the bounds)
-        hc.conflicts += 1
-        b_lo = max(-P.omega_max, 2.0 * (-P.psi_max - hc.psi))
-        b_hi = min(P.omega_max, 2.0 * (P.psi_max - hc.psi))
-        cand = np.linspace(b_lo, max(b_lo, b_hi), 81)
-        w = float(cand[np.argmin(np.max([np.maximum(bi - ci * cand, 0.0) for ci, bi in worst], axis=0))])
-    hc.active = int(w != nom)
-    hc.omega = w
-    return hc.psi
-
-
 class FastTick:
     """SafetyQP.__call__ on the fast path (module docstring)."""
 
@@ -328,7 +227,6 @@ class FastTick:
         self.hum = _Terms(hu, True, ob, np.zeros(hu.m), self.E, self.Fp, cR2, (qp.mu_p, p.f_min)) \
             if hu is not None else None
         self.layouts = {}
-        self.heading_is_reference = qp.heading is not None and heading_is_reproduced(qp.heading)
         self.c8 = float(-qp._F_lo[0]) if qp.nF else 0.0
         self.cheap = 0  # ticks decided by the exact shortcut test without building the rows
         self._cc = None
@@ -420,10 +318,7 @@ class FastTick:
         if qp.heading is not None:
             nd = d.model.n
             args = (t, xd[:2], xd[nd:nd + 2], xh[:2] if xh is not None else None)
-            if self.heading_is_reference:
-                psi = heading_step(qp.heading, *args)
-            else:
-                psi = qp.heading(*args, obs) if qp._track_heading else qp.heading(*args)
+            psi = qp.heading(*args, obs) if qp._track_heading else qp.heading(*args)
             qp._psi[0] = psi
             if qp.heading.route is not None:
                 qp._psi_route[0] = qp.heading.psi_route

@@ -325,9 +325,7 @@ def bench_safety(quick: bool) -> None:
     row("safety", "CPU time per tick, reference / fast", br.cpu_us, note=f"fast path {bf.cpu_us:.1f} us")
     same = bool(np.array_equal(lr.agents["dog"].x, lf.agents["dog"].x) and np.array_equal(lr.F, lf.F)
                 and [e["time"] for e in lr.events] == [e["time"] for e in lf.events])
-    print(f"  the two runs' states, leash forces and events are {'identical' if same else 'DIFFERENT'}; heading layer: "
-          + ("the fast path's own (runtime/safety_fast.py: heading_step)" if bf.safety._fast_tick.heading_is_reference
-             else "the reference's call (runtime/heading.py changed since heading_step was written)"))
+    print(f"  the two runs' states, leash forces and events are {'identical' if same else 'DIFFERENT'}")
     # reference per-tick split (its profile: controllers, rows, qp; the rest is the simulator)
     prof = dict(br.safety.profile)
     calls = max(prof.pop("calls", 1), 1)

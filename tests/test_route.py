@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from runtime.heading import HeadingCBF, HeadingParams, _cross
+from runtime.heading import HeadingParams, TrackHeadingCBF, _cross
 from runtime.obstacles import MovingObstacle, ObstacleTrack
 from runtime.route import Route, RouteError
 
@@ -61,7 +61,7 @@ def test_collision_cone_rate_against_finite_differences():
         e = np.array([np.cos(psi0), np.sin(psi0)])
         ep = np.array([-e[1], e[0]])
         ob = np.array([[*r0, 0.0, *v0, *a0]])
-        H = HeadingCBF(HeadingParams(k=1.0, lookahead=1e6, a_min=1e6), ob, 0.0, 0.0, 0.0)
+        H = TrackHeadingCBF(HeadingParams(k=1.0, lookahead=1e6, a_min=1e6), ob, 0.0, 0.0, 0.0)
         c, b = H._rows(p0 if L == 0 else p0 - L * e, e, ep, np.array([50.0]), v, None if L == 0 else L, ob, 1.0)
         l0 = l_at(0.0)
         h = l0 ** 2 - 50.0 ** 2
@@ -74,7 +74,7 @@ def test_collision_cone_rate_against_finite_differences():
         assert abs(c1 * om + c0 - fd) < 1e-6 * (1 + abs(fd)), (c1 * om + c0, fd)
 
 
-def _unicycle(H: HeadingCBF, track: ObstacleTrack, T: float, v: float = 1.2, dt: float = 0.01, lag: float = 1.75,
+def _unicycle(H: TrackHeadingCBF, track: ObstacleTrack, T: float, v: float = 1.2, dt: float = 0.01, lag: float = 1.75,
               p0=(0.0, 0.0)):
     """The planar kinematics the heading layer is designed on: the dog at speed v along psi_ref,
     the person following its path `lag` metres behind; (t, dog xy, person xy, psi, psi_route)."""
@@ -96,7 +96,7 @@ def _unicycle(H: HeadingCBF, track: ObstacleTrack, T: float, v: float = 1.2, dt:
 def test_heading_layer_follows_a_route_turn_within_its_bounds():
     R = 12.0
     par = HeadingParams(route=[[0.0, 0.0], [20.0, 0.0], [20.0, 30.0]], turn_radius=R, psi_max=0.1, omega_max=0.1)
-    H = HeadingCBF(par, np.zeros((0, 7)), 0.25, 0.15, 0.1, rows=False)
+    H = TrackHeadingCBF(par, np.zeros((0, 7)), 0.25, 0.15, 0.1, rows=False)
     out = _unicycle(H, ObstacleTrack([]), 45.0)
     psi = np.array([o[3] for o in out])
     psi_r = np.array([o[4] for o in out])
@@ -121,7 +121,7 @@ def test_heading_layer_steers_behind_a_crossing_pedestrian():
     hips = np.array([[0.32, 0.16], [0.32, -0.16], [-0.32, 0.16], [-0.32, -0.16]])
     res = {}
     for rows in (False, True):
-        H = HeadingCBF(HeadingParams(), ped.at(0.0), 0.25, hips, 0.1, rows=rows)
+        H = TrackHeadingCBF(HeadingParams(), ped.at(0.0), 0.25, hips, 0.1, rows=rows)
         out = _unicycle(H, ped, 10.0)
         d_dog = min(np.linalg.norm(o[1] - ped.at(o[0])[0, :2]) for o in out)
         d_person = min(np.linalg.norm(o[2] - ped.at(o[0])[0, :2]) for o in out)
