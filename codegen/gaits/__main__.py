@@ -2,6 +2,7 @@
 
     python -m codegen.gaits                      # both gaits from the documented cold-start guess
     python -m codegen.gaits --agent human        # dog | human | both
+    python -m codegen.gaits --gait human_walk_matched   # one or more gaits by name (any in GAITS or VARIANTS)
     python -m codegen.gaits --warm-start         # start from the stored gait instead
     options: --out DIR  --max-iter N  --quiet (no progress output)  --ipopt-log (IPOPT's iteration table instead)
 
@@ -15,6 +16,11 @@ The two gaits (paper section "Numerical simulations"; choices documented in GAIT
   human_walk     2 domains (right / left stance, heel-strike impact), 1.1 m/s, period T^h = 1.2 s
                  (step 0.66 m, cadence 100 steps/min: typical for a 1.75 m adult at 1.1 m/s)
   Assumption 2 (N^d T^d = N^h T^h): N^d = 3, N^h = 1, common period 1.2 s.
+
+Variants (not part of `make gaits`; selected with --gait NAME, same mechanism, other numbers):
+  human_walk_matched  human_walk at the dog's speed 1.2 m/s, period 1.2 s (step 0.72 m, 100
+                      steps/min): N^d L^d = N^h L^h = 1.44 m and equal speeds, the gait pair for a
+                      period-one leashed gait (README "Theorem 1", issue 9)
 """
 from __future__ import annotations
 
@@ -25,7 +31,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")  # IPOPT / MUMPS single-threaded (
 import argparse  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-from dataclasses import dataclass, field  # noqa: E402
+from dataclasses import dataclass, field, replace  # noqa: E402
 from fractions import Fraction  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -114,6 +120,26 @@ GAITS = {
         ],
         continuation=[{"w_acc": 1e-3}]),
 }
+
+
+# Variants of the agents' gaits: the same configuration with other design numbers (selected by name
+# with --gait; `make gaits` does not rebuild them).
+VARIANTS = {
+    "human_walk_matched": replace(
+        GAITS["human"], name="human_walk_matched", speed=1.2,
+        settings={**GAITS["human"].settings, "impact_liftoff_speed_min": 0.1},
+        notes=["Matched to the dog's trot for the leashed pair (README \"Theorem 1\", issue 9): 1.2 m/s and "
+               "period 1.2 s, so step 0.72 m at cadence 100 steps/min and stride 1.44 m = 3 trot strides of "
+               "0.48 m (N^d L^d = N^h L^h at a common speed); otherwise the settings of human_walk.  A long step "
+               "for a 1.75 m adult: at 1.2 m/s a self-selected walk has roughly 105-110 steps/min and a step "
+               "near 0.66-0.69 m (approximate figures).",
+               "The trailing foot leaves the ground at the heel strike moving up at >= 0.1 m/s "
+               "(impact_liftoff_speed_min; human_walk: 0, and it leaves at 0.31 m/s): without the margin the "
+               "optimum at 1.2 m/s releases it with zero vertical speed (a grazing liftoff, 3e-9 m/s "
+               "downward), the transversality the touchdown guard already has (touchdown_speed_min)."]
+              + GAITS["human"].notes[1:]),
+}
+CONFIGS = {c.name: c for c in [*GAITS.values(), *VARIANTS.values()]}
 
 
 def common_period(cfg_d: GaitConfig, cfg_h: GaitConfig) -> dict:
@@ -228,6 +254,7 @@ def gait_data(cfg: GaitConfig, model: GaitModel, col: Collocation, w: np.ndarray
             "phase_rate_min": s.phase_rate_min, "t_min": s.t_min, "base_lower": s.base_lower,
             "base_upper": s.base_upper, "u_ref": s.u_ref, "a_ref": s.a_ref, "w_acc": s.w_acc, "w_odd": s.w_odd,
             "touchdown_speed_min": s.touchdown_speed_min, "liftoff_rate_min": s.liftoff_rate_min,
+            "impact_liftoff_speed_min": s.impact_liftoff_speed_min,
             "linear_controls": s.linear_controls, "linear_forces": s.linear_forces,
             "continuation": cfg.continuation if not warm else [],
             "cost": "(1/T) int |u|^2 dt / u_ref^2 + w_acc (1/T) int |ddq_joints|^2 dt / a_ref^2 + w_odd (knot/mid-point force oscillation)",
@@ -327,17 +354,25 @@ def run_gait(cfg: GaitConfig, args, common: dict) -> bool:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m codegen.gaits", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--agent", choices=["dog", "human", "both"], default="both")
+    ap.add_argument("--agent", choices=["dog", "human", "both"], default="both",
+                    help="the agents' default gaits (default: both)")
+    ap.add_argument("--gait", nargs="+", choices=sorted(CONFIGS), metavar="NAME",
+                    help=f"gaits by name instead of --agent: {', '.join(sorted(CONFIGS))}")
     ap.add_argument("--warm-start", action="store_true", help="start from the stored gait (default: cold start)")
     ap.add_argument("--out", type=Path, default=GAITS_DIR, help="output folder (default: generated/gaits)")
     ap.add_argument("--max-iter", type=int, default=None, help="IPOPT iteration limit (default 3000)")
     ap.add_argument("--quiet", action="store_true", help="no progress output")
     ap.add_argument("--ipopt-log", action="store_true", help="IPOPT's own iteration table instead of the progress bar")
     args = ap.parse_args(argv)
-    common = common_period(GAITS["dog"], GAITS["human"])
-    agents = ["human", "dog"] if args.agent == "both" else [args.agent]
+    if args.gait:
+        configs = [CONFIGS[n] for n in args.gait]
+    else:
+        configs = [GAITS[a] for a in (["human", "dog"] if args.agent == "both" else [args.agent])]
     t0 = time.perf_counter()
-    ok = [run_gait(GAITS[a], args, common) for a in agents]
+    ok = []
+    for cfg in configs:  # Assumption 2 against the other agent's default gait
+        common = common_period(cfg if cfg.agent == "dog" else GAITS["dog"], cfg if cfg.agent == "human" else GAITS["human"])
+        ok.append(run_gait(cfg, args, common))
     print(f"gaits: N^d = {common['N_dog']}, N^h = {common['N_human']} (common period {common['T']:.4g} s); "
           f"total {time.perf_counter() - t0:.1f} s")
     return 0 if all(ok) else 1

@@ -31,7 +31,8 @@ Constraints (groups, as reported when the optimisation fails):
                         last mid-point >= liftoff_rate_min * M g * h/2 (falling through 0: transversality)
   impact                q+ = q-, D (dq+ - dq-) = J_w^T dLambda, J_w dq+ = 0   (eq. impact)
   impulse               impulses unilateral and inside the friction pyramid; feet that leave at an
-                        impact move upwards
+                        impact move upwards (at >= impact_liftoff_speed_min m/s: 0 by default, a
+                        margin makes the trailing foot's release transversal)
   reset                 q+ = q-, dq+ = dq- at liftoff
   periodicity           the state after the last transition is the first state moved forward by
                         speed * period (mirrored left/right when the half cycle is optimised)
@@ -126,6 +127,7 @@ class CollocationSettings:
     linear_forces: bool = False        # contact forces at interval mid-points = mean of the knots
     linear_controls: bool = False      # torques at interval mid-points = mean of the knots
     liftoff_rate_min: float = 1.0      # leaving foot's normal force falls at >= this x M g per second
+    impact_liftoff_speed_min: float = 0.0  # a foot leaving at an impact moves up at >= this [m/s] just after it
     tol: float = 1e-6                  # IPOPT tol (scaled NLP error)
     constr_viol_tol: float = 1e-8      # IPOPT constr_viol_tol (absolute, scaled constraints)
     max_iter: int = 3000
@@ -457,7 +459,8 @@ class Collocation:
                     self._con("impulse", ca.vertcat(mup * fz - fx, mup * fz + fx, mup * fz - fy, mup * fz + fy),
                               0, np.inf, m.mass * 0.1, "N s")
                 for f in removed:
-                    self._con("impulse", vz_next[m.foot_names.index(f)], 0, np.inf, 1.0, "m/s")
+                    self._con("impulse", vz_next[m.foot_names.index(f)], s.impact_liftoff_speed_min, np.inf, 1.0,
+                              "m/s")
             else:
                 self._con(rgroup, dqp - dqm, 0, 0, 1.0, "rad/s or m/s")
                 c = self.contact(d)
