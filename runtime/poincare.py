@@ -37,6 +37,9 @@ class PoincareResult:
     spectral_radius: float
     newton_iterations: int
     dimension: int
+    state_residual: float | None = None  # max |reduce(P(x)) - x| over the state entries at the returned point
+    grid_offset: float | None = None  # the sample grid's offset used [s] (Simulator.run)
+    event_margin: float | None = None  # smallest distance of an event of P(x) to a sample instant [s]
 
     def as_json(self) -> dict:
         all_mult = [[float(z.real), float(z.imag)] for z in self.multipliers] + [[1.0, 0.0]] * len(
@@ -51,6 +54,9 @@ class PoincareResult:
             "section_dimension": self.dimension,
             "period": self.period,
             "newton_iterations": self.newton_iterations,
+            "state_residual": self.state_residual,
+            "grid_offset": self.grid_offset,
+            "event_margin": self.event_margin,
             "fixed_point": self.fixed_point.tolist(),
         }
 
@@ -93,6 +99,7 @@ class ReturnMap:
         log = self.sim.run({name: st}, self.max_time, stop_on=lambda ev: ev["edge"] == edge,
                            grid_offset=self.grid_offset)
         self.evaluations += 1
+        self.event_times = [float(e["time"]) for e in log.events]
         if self.progress is not None:
             self.progress.update()
         if log.status != "ok" or not log.events or log.events[-1]["edge"] != edge:
@@ -181,16 +188,64 @@ def jacobian(rmap: ReturnMap, chart: SectionChart, xi0: np.ndarray, eps: float =
     return P0, D
 
 
+def event_margin(times, dt: float, offset: float) -> float:
+    """Smallest distance [s] from the event times (from the map's start) to a sample instant of the
+    grid 0, k dt - offset (Simulator.run)."""
+    f = np.mod(np.asarray(times, float) + offset, dt)
+    return float(np.min(np.minimum(f, dt - f))) if len(f) else dt / 2
+
+
+def best_grid_offset(times, dt: float, resolution: int = 1000) -> tuple[float, float]:
+    """(offset, margin): the sample-grid offset that keeps every event farthest from a sample
+    instant (the zero-order hold makes the map kink where an event crosses one)."""
+    cands = (np.arange(resolution) + 0.5) * dt / resolution
+    margins = np.array([event_margin(times, dt, o) for o in cands])
+    k = int(np.argmax(margins))
+    return float(cands[k]), float(margins[k])
+
+
+def auto_grid_offset(rmap, x: np.ndarray, strides: int = 5, log=print) -> np.ndarray:
+    """Iterate the map `strides` times from x (with its current grid), then move its sample grid
+    so that the events of the last stride are as far as possible from sample instants (the
+    designed-period rule of ReturnMap puts only the section event mid-sample; closed-loop events
+    drift from the designed times and can land microseconds from a sample).  Returns the last
+    state, from which the analysis goes on."""
+    dt = rmap.sim.opt.control_period
+    x0 = x
+    for _ in range(strides):
+        try:
+            x1, _ = rmap(x)
+        except RuntimeError:
+            break
+        x = rmap.reduce(x1, x)
+    times = getattr(rmap, "event_times", [])
+    old = event_margin(times, dt, rmap.grid_offset)
+    rmap.grid_offset, margin = best_grid_offset(times, dt)
+    log(f"  sample grid: offset {rmap.grid_offset * 1e3:.3f} ms (events >= {margin * 1e6:.0f} us from a sample; "
+        f"the designed-period offset: {old * 1e6:.0f} us)")
+    return x if x is not x0 else x0
+
+
 def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: float = 1e-9,
-            eps: float = 1e-6, log=print, warmup: int = 30) -> PoincareResult:
+            eps: float = 1e-6, log=print, warmup: int = 30, recenter: bool = False,
+            grid: str = "designed") -> PoincareResult:
     """Fixed point, then the multipliers at it.
 
     The designed gait is only approximately the closed-loop orbit (Bezier fit, zero-order
     hold), so first iterate the map itself (x <- P(x), which converges when the orbit is
     stable) while the residual decreases, then polish by damped Newton on the chart
     (backtracking when a step increases the residual or makes the walker fall).
+
+    The chart's velocity basis is the stance null space at its reference point, so away from
+    that point coords(point(xi)) = xi holds only to first order: a zero of coords(P(point(xi)))
+    - xi far from the reference is not a zero of P(x) - x.  `state_residual` is therefore
+    measured at the returned point in the state itself; `recenter` moves the chart to the
+    accepted point after every Newton step (so the residual Newton drives to 0 is P(x) - x).
+    `grid`: "designed" (the map's sample grid as constructed) or "auto" (`auto_grid_offset`).
     """
     x = rmap.reduce(x_guess, x_guess)
+    if grid == "auto":
+        x = auto_grid_offset(rmap, x, log=log)
     best_x, best_r = x, np.inf
     for k in range(warmup):
         try:
@@ -211,6 +266,7 @@ def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: fl
     it = 0
     P0, D = jacobian(rmap, chart, xi, eps)
     res = np.linalg.norm(P0 - xi, np.inf)
+    recentered = False
     log(f"  section dimension {chart.dim}; residual |P(x) - x| = {res:.3e}")
     while res > tol and it < newton_steps:
         step = np.linalg.lstsq(D - np.eye(chart.dim), -(P0 - xi), rcond=None)[0]
@@ -225,15 +281,27 @@ def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: fl
                 xi, P0, D, res, accepted = xi + step, P1, D1, r1, True
                 break
             step = 0.5 * step
+        if accepted and recenter:  # the chart at the accepted point (xi = 0 there); D kept for the next step
+            chart = rmap.chart(chart.point(xi)) if hasattr(rmap, "chart") else SectionChart(rmap, chart.point(xi))
+            xi = np.zeros(chart.dim)
+            P0 = chart.coords(rmap(chart.point(xi))[0])
+            res = np.linalg.norm(P0 - xi, np.inf)
+            recentered = True
         it += 1
         log(f"  Newton {it}: |P(x) - x| = {res:.3e}" + ("" if accepted else " (no decrease, stopping)"))
         if not accepted:
             break
+    if recenter and recentered:  # the multipliers from a Jacobian in the chart centred at the point
+        P0, D = jacobian(rmap, chart, xi, eps)
+        res = np.linalg.norm(P0 - xi, np.inf)
     x_fp = chart.point(xi)
-    _, T = rmap(x_fp)
+    x1, T = rmap(x_fp)
+    state_res = float(np.max(np.abs(rmap.reduce(x1, x_fp) - x_fp)))
+    margin = event_margin(getattr(rmap, "event_times", []), rmap.sim.opt.control_period, rmap.grid_offset)
     mult = np.linalg.eigvals(D)
     mult = mult[np.argsort(-np.abs(mult))]
-    return PoincareResult(x_fp, float(res), T, D, mult, chart.invariant, float(np.max(np.abs(mult))), it, chart.dim)
+    return PoincareResult(x_fp, float(res), T, D, mult, chart.invariant, float(np.max(np.abs(mult))), it, chart.dim,
+                          state_res, float(rmap.grid_offset), margin)
 
 
 class ComplexReturnMap:
@@ -291,6 +359,7 @@ class ComplexReturnMap:
         log = self.sim.run(init, self.max_time, grid_offset=self.grid_offset,
                            stop_on=lambda ev: ev["agent"] == self.agent and ev["edge"] == edge)
         self.evaluations += 1
+        self.event_times = [float(e["time"]) for e in log.events]
         if log.status != "ok" or not log.events or log.events[-1]["edge"] != edge:
             raise RuntimeError(f"complex return map: no return to the section {edge} within {self.max_time} s "
                                f"({log.status}: {log.reason})")
@@ -435,12 +504,13 @@ def setup(agent: str, gait_name: str | None = None, liftoff: str = "phase", desi
 
 
 def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: float = 20.0, log=print,
-                  qp: bool = True):
+                  qp: bool = True, sync: bool | None = None):
     """(ComplexReturnMap, x_guess, quasi-periodicity report) of the leashed pair: the scenario
-    (without obstacle rows; its contact-feasibility QP and stride synchronisation as configured)
-    with the leash gains scaled by kappa_scale, run for `warmup` s; the state at the last
-    section event is the guess, and the dog's stride phase at each section event (its drift per
-    human stride) decides whether a period-one complex gait can exist."""
+    (without obstacle rows; its contact-feasibility QP and stride synchronisation as configured,
+    `qp` False drops the QP, `sync` True / False overrides [leash] stride_sync) with the leash
+    gains scaled by kappa_scale, run for `warmup` s; the state at the last section event is the
+    guess, and the dog's stride phase at each section event (its drift per human stride) decides
+    whether a period-one complex gait can exist."""
     from .scenario import build, load_scenario
 
     def built():
@@ -448,6 +518,8 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
         if sc.leash is None:
             raise ValueError(f"scenario '{scenario}' has no [leash]")
         sc.leash.kappa_scale = float(kappa_scale)
+        if sync is not None:
+            sc.leash.sync.enabled = bool(sync)
         if sc.safety is not None:
             sc.safety.obstacles = []
             if not qp:
@@ -504,11 +576,13 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
 
 
 def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup: float = 20.0, newton: int = 4,
-                    eps: float = 1e-6, log=print, qp: bool = True) -> dict:
+                    eps: float = 1e-6, log=print, qp: bool = True, sync: bool | None = None,
+                    fd_steps: list[float] | None = None, recenter: bool = False, grid: str = "designed") -> dict:
     """Theorem 1 for the leashed pair at one kappa scale: the quasi-periodicity report and, when the
-    relative phase does not drift, the fixed point of P^c with its multipliers."""
-    rm, x0, rep = complex_setup(scenario, kappa_scale, warmup, log, qp)
-    out = {"kappa_scale": float(kappa_scale), **rep, "section_dimension": rm.chart(x0).dim, "invariant_directions": [
+    relative phase does not drift, the fixed point of P^c with its multipliers.  `fd_steps`: also
+    compare finite-difference Jacobians with these steps at the point found (`fd_agreement`)."""
+    rm, x0, rep = complex_setup(scenario, kappa_scale, warmup, log, qp, sync)
+    out = {"scenario": scenario, "kappa_scale": float(kappa_scale), **rep, "section_dimension": rm.chart(x0).dim, "invariant_directions": [
         {"name": "common x", "multiplier": [1.0, 0.0]}, {"name": "common y", "multiplier": [1.0, 0.0]}]}
     d = rep["relative_phase_drift_per_human_stride"]
     log(f"  the dog is in {rep['dog_domain_at_section']} at the section; {rep.get('dog_strides_per_human_stride', 0):.4f} "
@@ -520,7 +594,7 @@ def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup:
                               "stride, not a whole number): the leashed motion is quasi-periodic"})
         return out
     try:
-        res = analyse(rm, x0, newton_steps=newton, eps=eps, log=log)
+        res = analyse(rm, x0, newton_steps=newton, eps=eps, log=log, recenter=recenter, grid=grid)
     except RuntimeError as exc:
         out.update({"period_one": False, "fixed_point_residual": None, "multipliers": [], "spectral_radius": None,
                     "reason": str(exc)})
@@ -529,14 +603,78 @@ def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup:
     js.pop("fixed_point", None)
     js.pop("invariant_directions", None)
     out.update(js)
-    out["period_one"] = bool(res.fixed_point_residual < 1e-6)
+    out["period_one"] = bool(res.fixed_point_residual < 1e-6 and res.state_residual < 1e-6)
+    out["leading_directions"] = eigen_directions(rm, rm.chart(res.fixed_point), res.jacobian)
+    if fd_steps:
+        out["fd_agreement"] = fd_agreement(rm, res.fixed_point, fd_steps, log)
     if not out["period_one"]:  # a Jacobian away from a fixed point says nothing about its stability
-        out["reason"] = (f"no fixed point found: |P(x) - x| = {res.fixed_point_residual:.2e} after iteration and "
-                         f"{res.newton_iterations} Newton steps")
+        out["reason"] = (f"no fixed point found: |P(x) - x| = {res.fixed_point_residual:.2e} (chart), "
+                         f"{res.state_residual:.2e} (state) after iteration and {res.newton_iterations} Newton steps")
         out["unconverged_jacobian"] = {"spectral_radius": out.pop("spectral_radius"),
                                        "multipliers": out.pop("multipliers")}
         out.pop("multipliers_restricted", None)
         out["spectral_radius"], out["multipliers"] = None, []
+    return out
+
+
+def state_names(rm: "ComplexReturnMap") -> list[str]:
+    """Names of the complex state's entries: agent.coordinate, agent.d(coordinate), sync.<scale>."""
+    out = []
+    for n in rm.names:
+        c = rm.plants[n].model.coordinates
+        out += [f"{n}.{k}" for k in c] + [f"{n}.d{k}" for k in c]
+    if rm.sync is not None:
+        out += [f"sync.scale[{d}]" for d in rm.sync.domains] + ["sync.s_i"]
+    return out
+
+
+def eigen_directions(rm: "ComplexReturnMap", chart: "ComplexChart", D: np.ndarray, count: int = 4,
+                     terms: int = 4) -> list[dict]:
+    """The `count` largest multipliers of D with their eigenvectors in named state coordinates
+    (the `terms` largest entries of the unit state-space vector, real part after aligning its phase)."""
+    w, V = np.linalg.eig(D)
+    order = np.argsort(-np.abs(w))[:count]
+    names = state_names(rm)
+    kq, kv = chart.Bq.shape[1], chart.Bv.shape[1]
+    out = []
+    for i in order:
+        v = V[:, i]
+        v = v * np.exp(-1j * np.angle(v[np.argmax(np.abs(v))]))
+        dq, dv, de = chart.Bq @ v[:kq], chart.Bv @ v[kq:kq + kv], v[kq + kv:]
+        x = chart._from_qv(dq, dv)
+        full = np.concatenate([x, de]).real
+        full = full / max(np.linalg.norm(full), 1e-300)
+        top = np.argsort(-np.abs(full))[:terms]
+        out.append({"multiplier": [float(w[i].real), float(w[i].imag)], "abs": float(abs(w[i])),
+                    "components": {names[k]: float(full[k]) for k in top}})
+    return out
+
+
+def fd_agreement(rm: "ComplexReturnMap", x_fp: np.ndarray, steps: list[float], log=print,
+                 rel: float = 1e-2) -> dict:
+    """Is P^c smooth at x_fp on the scale of a finite-difference Jacobian?  Central-difference
+    Jacobians with each step in `steps`, compared column by column: column i of two steps agrees
+    when max |D_a[:, i] - D_b[:, i]| <= rel * max(1, max |D_b[:, i]|).  A smooth map gives
+    agreement (up to O(eps^2) truncation and the simulator's tolerances); a kink or jump makes the
+    columns through it differ by O(jump / eps)."""
+    chart = rm.chart(x_fp)
+    xi = np.zeros(chart.dim)
+    Ds, out = {}, {"steps": [float(e) for e in steps], "criterion": f"max |dD| <= {rel:g} max(1, |D|) per column"}
+    for e in steps:
+        _, Ds[e] = jacobian(rm, chart, xi, e)
+        mult = np.linalg.eigvals(Ds[e])
+        out[f"spectral_radius_eps_{e:g}"] = float(np.max(np.abs(mult)))
+        log(f"  finite differences with step {e:g}: spectral radius {out[f'spectral_radius_eps_{e:g}']:.4f}")
+    pairs = []
+    for a, b in zip(steps, steps[1:]):
+        dd = np.abs(Ds[a] - Ds[b]).max(axis=0)
+        scale = np.maximum(1.0, np.abs(Ds[b]).max(axis=0))
+        bad = np.flatnonzero(dd > rel * scale)
+        pairs.append({"steps": [float(a), float(b)], "columns_disagreeing": int(len(bad)), "columns": int(chart.dim),
+                      "max_abs_difference": float(dd.max()), "max_relative_difference": float((dd / scale).max())})
+        log(f"  steps {a:g} vs {b:g}: {len(bad)} of {chart.dim} columns disagree (max difference {dd.max():.3g})")
+    out["pairs"] = pairs
+    out["smooth"] = all(p["columns_disagreeing"] == 0 for p in pairs)
     return out
 
 
@@ -563,6 +701,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup", type=float, default=20.0, help="--complex: seconds simulated before the section")
     ap.add_argument("--plot", type=str, default=None, help="--complex --sweep: write the sweep plot here (PNG)")
     ap.add_argument("--no-qp", action="store_true", help="--complex: without the scenario's contact-feasibility QP")
+    ap.add_argument("--sync", choices=["on", "off"], default=None,
+                    help="--complex: stride synchronisation on / off (default: the scenario's [leash] stride_sync)")
+    ap.add_argument("--fd-check", type=float, nargs="+", default=None, metavar="EPS",
+                    help="--complex: at the point found, compare finite-difference Jacobians with these steps "
+                         "(e.g. 1e-4 1e-5 1e-6: is P^c smooth there?)")
     ap.add_argument("--gait", help="stored gait (default: the agent's)")
     ap.add_argument("--design", default="auto", help="'auto' (stored output design if any), 'default', or a file")
     ap.add_argument("--liftoff", default="phase", choices=["force", "phase"],
@@ -570,6 +713,12 @@ def main(argv: list[str] | None = None) -> int:
                          "or the normal force reaches 0")
     ap.add_argument("--newton", type=int, default=6, help="Newton steps for the fixed point")
     ap.add_argument("--eps", type=float, default=1e-6, help="finite-difference step on the section")
+    ap.add_argument("--grid", choices=["designed", "auto"], default="designed",
+                    help="sample grid of the analysis: 'designed' (the section event mid-sample at the designed "
+                         "period, as before) or 'auto' (every event of the closed-loop stride far from a sample; "
+                         "see auto_grid_offset)")
+    ap.add_argument("--recenter", action="store_true",
+                    help="move the chart to the accepted point after every Newton step (see analyse)")
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout (progress on stderr)")
     args = ap.parse_args(argv)
     log = (lambda *a: None) if args.json else print
@@ -588,7 +737,8 @@ def main(argv: list[str] | None = None) -> int:
         rm.progress = bar
         if bar.mode == "bar" and not args.json:
             log = bar.write  # the text lines above the bar
-        res = analyse(rm, gait.state(0), newton_steps=args.newton, eps=args.eps, log=log)
+        res = analyse(rm, gait.state(0), newton_steps=args.newton, eps=args.eps, log=log, recenter=args.recenter,
+                      grid=args.grid)
     out = res.as_json()
     sig = sigma_min_along_orbit(rm.controller, gait)
     out.update({"agent": args.agent, "gait": gait.name, "section": rm.edge.name, "design": rm.controller.design,
@@ -598,7 +748,8 @@ def main(argv: list[str] | None = None) -> int:
         out.pop("fixed_point")
         print(json.dumps(out, indent=1))
     else:
-        print(f"  fixed point residual {res.fixed_point_residual:.2e}, period {res.period:.4f} s, "
+        print(f"  fixed point residual {res.fixed_point_residual:.2e} (in the state: {res.state_residual:.2e}), "
+              f"period {res.period:.4f} s, "
               f"{rm.evaluations} return maps")
         print(f"  invariant directions (multiplier 1): {', '.join(res.invariant_directions)}")
         print(f"  spectral radius of the restricted map: {res.spectral_radius:.4f}")
@@ -613,9 +764,11 @@ def _main_complex(args, log) -> int:
     import sys
 
     scales = args.sweep if args.sweep is not None else None
+    sync = None if args.sync is None else args.sync == "on"
     try:
         if scales is None:
-            out = analyse_complex(args.kappa, args.scenario, args.warmup, args.newton, args.eps, log, not args.no_qp)
+            out = analyse_complex(args.kappa, args.scenario, args.warmup, args.newton, args.eps, log, not args.no_qp,
+                                  sync, args.fd_check, args.recenter, args.grid)
         else:
             scales = scales or [0.0, 0.25, 0.5, 0.75, 1.0]
             sweep = []
@@ -623,7 +776,7 @@ def _main_complex(args, log) -> int:
                 log(f"kappa scale {sc:g}:")
                 try:
                     sweep.append(analyse_complex(sc, args.scenario, args.warmup, args.newton, args.eps, log,
-                                                 not args.no_qp))
+                                                 not args.no_qp, sync, args.fd_check, args.recenter, args.grid))
                 except RuntimeError as exc:
                     sweep.append({"kappa_scale": sc, "period_one": False, "reason": str(exc), "spectral_radius": None,
                                   "multipliers": []})
