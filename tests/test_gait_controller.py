@@ -19,6 +19,7 @@ import json
 import numpy as np
 import pytest
 
+from conftest import REPO
 from runtime.gait import load_gait
 from runtime.plant import load_model
 from runtime.scenario import AgentSpec, ControllerSpec, _hzd
@@ -26,6 +27,8 @@ from runtime.scenario import AgentSpec, ControllerSpec, _hzd
 TOL_END_Y, TOL_END_DY, SIGMA_MIN = 1e-9, 1e-6, 1e-3
 RHO_DOG, RHO_HUMAN, TOL_FIXED = 0.8, 1.0, 1e-8
 GAITS = {"vision60_trot": "dog", "human_walk": "human"}
+if (REPO / "generated" / "gaits" / "human_walk_matched.json").exists():  # the matched variant (issue 9)
+    GAITS["human_walk_matched"] = "human"
 
 
 @pytest.fixture(scope="module", params=sorted(GAITS))

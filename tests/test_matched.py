@@ -1,0 +1,102 @@
+"""The matched gait pair of issue 9 (README "Theorem 1", "The matched gait pair"): the human gait
+human_walk_matched walks at the dog's speed with the dog's common period, so that one human
+stride is three trot strides in length and in time.  Its constraints are re-checked
+independently by tests/test_gaits.py (parametrised over every stored gait file); here:
+
+    * the design numbers of the pair (speed, period, N^d L^d = N^h L^h), recomputed with
+      Pinocchio from the stored nodes, and the transversal release of the trailing foot;
+    * the unleashed person's closed loop (stored output design) has a fixed point with
+      spectral radius < 1 modulo x, y, yaw, on a sample grid whose events are away from sample
+      instants (`--grid auto`), and finite differences with steps 1e-5 and 1e-6 agree there;
+    * the scenario `leashed_matched` builds with the matched gait and its output design and runs
+      its first 2 s with status ok.  (Measured, not asserted: the pair falls at t = 2.4 s, and
+      even from an unperturbed start at t = 4.2 s; README.)
+
+Tolerances: TOL_DESIGN = 1e-9 (design numbers), TOL_FIXED = 1e-8 (|P(x) - x| in the state),
+RHO_MAX = 0.8 (measured 0.526), FD_REL = 1e-2 (column agreement of the finite-difference
+Jacobians, relative to max(1, |column|)).
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import REPO
+
+TOL_DESIGN, TOL_FIXED, RHO_MAX, FD_REL = 1e-9, 1e-8, 0.8, 1e-2
+GAITS = REPO / "generated" / "gaits"
+NAME = "human_walk_matched"
+
+pytestmark = pytest.mark.skipif(not (GAITS / f"{NAME}.json").exists(), reason=f"no {NAME}")
+
+
+def test_the_pair_matches_in_speed_period_and_stride():
+    from test_gaits import Gait
+
+    h = Gait(GAITS / f"{NAME}.json")
+    d = Gait(GAITS / "vision60_trot.json")
+    # speed and stride from the nodes (base x over one period), not from the stored summary
+    L = {}
+    for g in (h, d):
+        L[g.data["name"]] = g.domains[-1]["q"][-1, 0] - g.domains[0]["q"][0, 0]
+    c = h.data["gait"]["common_period"]
+    assert (c["N_dog"], c["N_human"]) == (3, 1)
+    assert c["N_human"] * h.period == pytest.approx(c["N_dog"] * d.period, abs=TOL_DESIGN)   # Assumption 2
+    assert c["N_human"] * L[NAME] == pytest.approx(c["N_dog"] * L["vision60_trot"], abs=1e-6)  # strides: 1.44 m
+    assert L[NAME] / h.period == pytest.approx(L["vision60_trot"] / d.period, abs=1e-6)     # speeds: 1.2 m/s
+    # the step from the feet (Pinocchio): touchdown foot ahead of the stance foot by half a stride
+    x = h.domains[0]
+    swing = [f for f in h.foot_order if f not in x["contact"]][0]
+    step = h.foot(swing, x["q"][-1], x["dq"][-1])[0][0] - h.foot(x["contact"][0], x["q"][0], x["dq"][0])[0][0]
+    assert step == pytest.approx(0.72, abs=1e-6)
+
+
+def test_the_trailing_foot_leaves_the_ground_transversally():
+    """At each heel strike the foot that leaves moves up at >= impact_liftoff_speed_min (0.1 m/s)
+    just after the impact (recomputed: dq+ of the next domain, Pinocchio's foot Jacobian)."""
+    from test_gaits import Gait
+
+    h = Gait(GAITS / f"{NAME}.json")
+    vmin = h.data["collocation"]["impact_liftoff_speed_min"]
+    assert vmin == pytest.approx(0.1)
+    for i, x in enumerate(h.domains):
+        qp, dqp = h.next_state(i)
+        for f in x["next"]["removed"]:
+            _, J, _ = h.foot(f, qp, dqp)
+            assert (J @ dqp)[2] >= vmin - 1e-6, f"transition {i}: {f} leaves at {(J @ dqp)[2]:.3g} m/s"
+
+
+def test_unleashed_matched_person_has_a_stable_fixed_point():
+    from runtime.poincare import SectionChart, analyse, jacobian, setup
+
+    rm, gait = setup("human", NAME)
+    assert rm.controller.design == f"{NAME}.json"  # the stored output design
+    res = analyse(rm, gait.state(0), log=lambda *a: None, grid="auto")
+    assert res.state_residual < TOL_FIXED, f"|P(x) - x| = {res.state_residual:.2g}"
+    assert res.invariant_directions == ["x", "y", "yaw"]
+    assert res.spectral_radius < RHO_MAX, f"spectral radius {res.spectral_radius:.3f}"
+    assert res.event_margin > 5e-5  # every event of the stride >= 50 us from a sample instant
+    assert res.period == pytest.approx(1.2, abs=2e-3)
+    ch = SectionChart(rm, res.fixed_point)
+    D5 = jacobian(rm, ch, np.zeros(ch.dim), 1e-5)[1]
+    D6 = jacobian(rm, ch, np.zeros(ch.dim), 1e-6)[1]
+    scale = np.maximum(1.0, np.abs(D6).max(axis=0))
+    assert np.all(np.abs(D5 - D6).max(axis=0) <= FD_REL * scale), "P is not smooth at the fixed point"
+    stored = json.loads((REPO / "generated" / "controllers" / f"{NAME}.json").read_text())
+    assert stored["gait"] == NAME and stored["rho"] < 1.0
+
+
+def test_leashed_matched_scenario_runs():
+    from runtime.scenario import build, load_scenario
+
+    sc = load_scenario("leashed_matched")
+    assert sc.agents["human"].gait == NAME
+    b = build(sc)
+    b.simulator.opt.progress = False
+    assert b.controllers["human"].design == f"{NAME}.json"
+    sync = b.simulator.controller.sync
+    assert sync is not None and sync.s0 == pytest.approx(1.0, abs=1e-9)  # matched strides: no nominal rescaling
+    log = b.simulator.run(b.initial, 2.0)
+    assert log.status == "ok", log.reason
+    assert np.isfinite(log.F).all() and np.linalg.norm(log.F, axis=1).max() <= 20.0 + 1e-9  # F_max
