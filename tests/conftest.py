@@ -11,6 +11,23 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 
 
+def run_scenario(tmp_path: Path, scenario: str, extra: str = "") -> tuple[dict, Path]:
+    """`python -m runtime.simulate` on a built-in scenario (with `extra` TOML over it: a file that
+    extends it) in a subprocess, as a user runs it; returns (summary.json, the run folder)."""
+    import subprocess
+    import sys
+
+    src = scenario
+    if extra:
+        src = tmp_path / f"{scenario}_variant.toml"
+        src.write_text(f'extends = "{scenario}"\n{extra}\n')
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "runtime.simulate", "--scenario", str(src), "--out", str(out), "--quiet",
+                        "--no-animate"], cwd=REPO, capture_output=True, text=True, timeout=1200)
+    assert r.returncode in (0, 1), r.stderr
+    return json.loads((out / "summary.json").read_text()), out
+
+
 def pytest_sessionstart(session):
     from codegen.__main__ import main
 

@@ -10,25 +10,13 @@
 """
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-
 import pytest
 
-from conftest import REPO
+from conftest import run_scenario
 
 
 def _run(tmp_path, scenario: str, extra: str = "") -> dict:
-    src = scenario
-    if extra:
-        src = tmp_path / f"{scenario}_variant.toml"
-        src.write_text(f'extends = "{scenario}"\n{extra}\n')
-    out = tmp_path / "run"
-    r = subprocess.run([sys.executable, "-m", "runtime.simulate", "--scenario", str(src), "--out", str(out), "--quiet",
-                        "--no-animate"], cwd=REPO, capture_output=True, text=True, timeout=1200)
-    assert r.returncode in (0, 1), r.stderr
-    return json.loads((out / "summary.json").read_text())
+    return run_scenario(tmp_path, scenario, extra)[0]
 
 
 @pytest.fixture(scope="module")

@@ -13,13 +13,9 @@ Tolerances:
 """
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-
 import numpy as np
 import pytest
-from conftest import REPO
+from conftest import run_scenario
 
 from runtime.obstacles import MovingObstacle, ObstacleTrack
 from runtime.scenario import build, load_scenario
@@ -155,17 +151,10 @@ def test_rows_of_far_obstacles_are_left_out_without_changing_the_solution():
 
 
 def _run(tmp_path, scenario, extra=""):
-    src = scenario
-    if extra:
-        src = tmp_path / f"{scenario}_variant.toml"
-        src.write_text(f'extends = "{scenario}"\n{extra}\n')
-    out = tmp_path / "run"
-    r = subprocess.run([sys.executable, "-m", "runtime.simulate", "--scenario", str(src), "--out", str(out), "--quiet",
-                        "--no-animate"], cwd=REPO, capture_output=True, text=True, timeout=1200)
-    assert r.returncode in (0, 1), r.stderr
     from runtime.log import SimulationLog
 
-    return json.loads((out / "summary.json").read_text()), SimulationLog.load(out)
+    s, out = run_scenario(tmp_path, scenario, extra)
+    return s, SimulationLog.load(out)
 
 
 def _independent_distances(summary, log):
