@@ -17,7 +17,8 @@ def wilson(k: int, n: int, z: float = 1.96) -> list[float] | None:
     d = 1 + z * z / n
     c = (p + z * z / (2 * n)) / d
     h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return [max(0.0, c - h), min(1.0, c + h)]
+    # the interval holds its rate exactly at the ends (c + h rounds to just below 1 at k = n)
+    return [0.0 if k == 0 else max(0.0, c - h), 1.0 if k == n else min(1.0, c + h)]
 
 
 def _stats(vals) -> dict | None:
@@ -148,7 +149,7 @@ def plot(rows: list[dict], out: Path, title: str, h_min: float | None) -> list[P
         for key, col, lab in (("collision", "tab:red", "collision rate"), ("fall", "tab:blue", "fall rate")):
             y = [b[f"{key}_rate"] for b in bins if b["runs"]]
             ci = [b[f"{key}_ci95"] for b in bins if b["runs"]]
-            err = [[yy - c[0] for yy, c in zip(y, ci)], [c[1] - yy for yy, c in zip(y, ci)]]
+            err = [[max(yy - c[0], 0.0) for yy, c in zip(y, ci)], [max(c[1] - yy, 0.0) for yy, c in zip(y, ci)]]
             ax.errorbar(x, y, yerr=err, marker="o", capsize=3, color=col, label=f"{lab} (95 % Wilson)")
         for b in bins:
             if b["runs"]:

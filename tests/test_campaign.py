@@ -459,3 +459,16 @@ def test_a_partial_last_line_is_dropped(tmp_path):
     w.close()
     assert [r["run"] for r in C.read_rows(path)] == [0, 1, 2]
     assert path.read_text().count("\n") == 4
+
+
+def test_wilson_interval_contains_its_rate_exactly_at_the_ends():
+    """The rate plot's error bars are rate - lo, hi - rate: they must never be negative, also when
+    every run (or none) fails (c + h rounds to just below 1 at k = n: a 20-run campaign that
+    failed every run crashed the plot)."""
+    from runtime.campaign_report import wilson
+
+    for n in range(1, 120):
+        for k in range(n + 1):
+            lo, hi = wilson(k, n)
+            assert 0.0 <= lo <= k / n <= hi <= 1.0
+        assert wilson(0, n)[0] == 0.0 and wilson(n, n)[1] == 1.0
