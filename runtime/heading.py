@@ -84,6 +84,8 @@ class HeadingCBF:
         self.ob = np.asarray(obstacles, float).reshape(-1, 7)
         self.R_d = self.ob[:, 2] + h_min + rho_dog + params.margin
         self.R_h = self.ob[:, 2] + h_min + rho_person + params.person_margin
+        # the clearances as floats, and R + 1 m: an obstacle counts while |l| < R + 1 (the rows in floats)
+        self._R = {w: (R.tolist(), (R + 1.0).tolist()) for w, R in (("dog", self.R_d), ("person", self.R_h))}
         self.psi = 0.0
         self.omega = 0.0
         self.t = None
@@ -91,25 +93,24 @@ class HeadingCBF:
         self.delta = None  # the person's filtered lateral offset from the dog's track (m)
         self.conflicts = 0  # ticks whose rows had no common omega
 
-    def _rows(self, p: np.ndarray, e: np.ndarray, ep: np.ndarray, R: np.ndarray, v: float, delta: float = 0.0):
-        """The rows c omega >= b, as (c, b) floats, for the dog's base p (delta: a lateral offset
-        from its track), on the obstacles near enough to count (usually none or one)."""
+    def _rows(self, p: np.ndarray, aa: list, ll: list, who: str, v: float):
+        """The rows c omega >= b, as (c, b) floats, for the dog's base p with the obstacles ahead
+        along e (aa) and beside it (ll, less the offset delta for the person), on the obstacles
+        near enough to count (usually none or one); who: "dog" or "person" (its clearances R)."""
         P = self.p
-        d = self.ob[:, :2] - p
-        aa, ll = (d @ e).tolist(), (d @ ep - delta).tolist()
+        R, R1 = self._R[who]
         s_ref = None
-        for j, R1 in enumerate(_plus_one(R)):
-            a, l = aa[j], ll[j]
-            if not (a > -P.a_min and a < P.lookahead and abs(l) < R1):  # near: ahead, within reach
+        for j, a in enumerate(aa):
+            l = ll[j]
+            if not (a > -P.a_min and a < P.lookahead and abs(l) < R1[j]):  # near: ahead, within reach
                 continue
-            Rj = float(R[j])
             if abs(l) < 1e-3:  # dead ahead: pass on the side of the reference line (the sign that moves p toward it)
                 if s_ref is None:
                     s_ref = float(np.sign(p[1] - P.y_ref + 1e-9) * 1e-3)
                 side = s_ref
             else:
                 side = l
-            h = side * side - Rj * Rj
+            h = side * side - R[j] * R[j]
             yield -2 * side * a, -P.k * v / max(a, P.a_min) * h  # c = dh/dt per unit omega, b
 
     def __call__(self, t: float, p: np.ndarray, v_xy: np.ndarray, p_person: np.ndarray | None) -> float:
@@ -126,11 +127,13 @@ class HeadingCBF:
         lo, hi = b_lo, b_hi
         worst: list = []
         if len(self.ob):
-            lo, hi = _intersect(self._rows(p, e, ep, self.R_d, v), lo, hi, worst)
+            d = self.ob[:, :2] - p
+            aa, lat = (d @ e).tolist(), d @ ep
+            lo, hi = _intersect(self._rows(p, aa, lat.tolist(), "dog", v), lo, hi, worst)
             if P.person_rows and p_person is not None:
                 off = float((p_person - p) @ ep)
                 self.delta = off if self.delta is None else self.delta + min(dt / 1.0, 1.0) * (off - self.delta)
-                lo, hi = _intersect(self._rows(p, e, ep, self.R_h, v, self.delta), lo, hi, worst)
+                lo, hi = _intersect(self._rows(p, aa, (lat - self.delta).tolist(), "person", v), lo, hi, worst)
         psi_goal = float(-np.arctan(P.k_y * (p[1] - P.y_ref)))
         nom = _clip(P.k_psi * (_clip(psi_goal, -P.psi_max, P.psi_max) - self.psi), -P.omega_max, P.omega_max)
         if lo <= hi:
@@ -160,17 +163,6 @@ def _least_violating(worst: list, b_lo: float, b_hi: float) -> float:
     """No omega satisfies every row: the one in [b_lo, b_hi] (81 candidates) whose worst violation is smallest."""
     cand = np.linspace(b_lo, b_hi, 81)
     return float(cand[np.argmin(np.max([np.maximum(bi - ci * cand, 0.0) for ci, bi in worst], axis=0))])
-
-
-_R1: dict = {}
-
-
-def _plus_one(R: np.ndarray) -> list:
-    """R + 1.0 as floats (cached per radius array)."""
-    v = _R1.get(id(R))
-    if v is None or v[0] is not R:
-        v = _R1[id(R)] = (R, (R + 1.0).tolist())
-    return v[1]
 
 
 def _clip(a: float, lo: float, hi: float) -> float:

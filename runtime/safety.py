@@ -406,26 +406,32 @@ class SafetyQP:
 
     # ------------------------------------------------------------------ the QP
     def _solve(self, t, dd, A, g0, G1E, Fb, zb, rows, lo, kinds):
-        st = self.stats
-        st["ticks"] += 1
         self._zb_last = zb
         nz = self.nz
         G = np.vstack(rows) if rows else np.zeros((0, nz))
         h_l = np.concatenate(lo) if lo else np.zeros(0)
-        st["rows_max"] = max(st["rows_max"], G.shape[0])
-        viol = G @ zb - h_l
-        inside = np.all(zb >= self.x_l) and np.all(zb <= self.x_u)
-        if inside and (viol.size == 0 or viol.min() >= 0.0):
-            st["shortcut"] += 1
-            self._active[0] = 0
+        if self._shortcut(G, h_l, zb):
             return zb, 0
-        st["active_ticks"] += 1
-        self._active[0] = int(np.count_nonzero(viol < 0))
         P, c = self._cost(dd, A, g0, G1E, Fb)
         keys = self.row_keys(dd, self._dh) if dd in self.W else None
         if keys is not None and len(keys) != G.shape[0] + int(np.isfinite(self.x_l).sum() + np.isfinite(self.x_u).sum()):
             keys = None  # rows not built by __call__ (a test's QP): no warm start
         return self._solve_active(t, P, c, G, h_l, [(len(r), kd) for r, kd in zip(rows, kinds)], keys)
+
+    def _shortcut(self, G: np.ndarray, h_l: np.ndarray, zb: np.ndarray) -> bool:
+        """The exact shortcut: when z_b = (Gamma(F_b), F_b) satisfies every row G z >= h_l and every
+        bound it is the QP's solution (the cost is 0 there).  Counts the tick either way."""
+        st = self.stats
+        st["ticks"] += 1
+        st["rows_max"] = max(st["rows_max"], G.shape[0])
+        viol = G @ zb - h_l
+        if np.all(zb >= self.x_l) and np.all(zb <= self.x_u) and (viol.size == 0 or viol.min() >= 0.0):
+            st["shortcut"] += 1
+            self._active[0] = 0
+            return True
+        st["active_ticks"] += 1
+        self._active[0] = int(np.count_nonzero(viol < 0))
+        return False
 
     def _cost(self, dd, A, g0, G1E, Fb) -> tuple[np.ndarray, np.ndarray]:
         """(P, c) of the cost e^T M e + w_F |F - F_b|^2 (module docstring), e = S z - g0."""

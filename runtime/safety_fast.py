@@ -511,17 +511,8 @@ class FastTick:
     def _solve(self, t: float, dd: str, lay: _Layout, A, g0, G1E, Fb, zb):
         """SafetyQP._solve on the preallocated rows, the exact QP warm-started."""
         qp = self.qp
-        st = qp.stats
-        st["ticks"] += 1
         G, h_l = lay.G, lay.h
-        st["rows_max"] = max(st["rows_max"], G.shape[0])
-        viol = G @ zb - h_l
-        inside = np.all(zb >= qp.x_l) and np.all(zb <= qp.x_u)
-        if inside and (viol.size == 0 or viol.min() >= 0.0):
-            st["shortcut"] += 1
-            qp._active[0] = 0
+        if qp._shortcut(G, h_l, zb):
             return zb, 0
-        st["active_ticks"] += 1
-        qp._active[0] = int(np.count_nonzero(viol < 0))
         P, c = self._cost(dd, A, g0, G1E, Fb)
         return qp._solve_active(t, P, c, G, h_l, lay.blocks, lay.keys, fast=True)

@@ -19,6 +19,13 @@ def _run(tmp_path, scenario: str, extra: str = "") -> dict:
     return run_scenario(tmp_path, scenario, extra)[0]
 
 
+def _dog_feet_on_the_ground(s: dict) -> None:
+    """No stance foot of the dog pulled on the ground or slipped past the friction cone."""
+    diag = s["diagnostics"]
+    for key in ("negative_normal_force", "slipping"):
+        assert not [k for k in diag.get(key, {}) if k.startswith("dog:")], diag[key]
+
+
 @pytest.fixture(scope="module")
 def leashed(tmp_path_factory):
     return _run(tmp_path_factory.mktemp("leashed"), "leashed")
@@ -31,9 +38,7 @@ def test_leashed_pair_converges_to_a_common_speed_and_heading(leashed):
     assert abs(w["dog"]["speed"] - w["human"]["speed"]) <= 0.01
     assert abs(w["human"]["heading_deg"] - 0.0) <= 1.0
     assert s["leash"]["last_5s"]["distance_outside_band_max"] <= 0.05
-    diag = s["diagnostics"]
-    for key in ("negative_normal_force", "slipping"):
-        assert not [k for k in diag.get(key, {}) if k.startswith("dog:")], diag[key]
+    _dog_feet_on_the_ground(s)
     assert s["scenario"]["leash"]["enabled"] and s["scenario"]["leash"]["r_min"] == 1.25  # resolved scenario recorded
 
 
@@ -56,9 +61,7 @@ def test_obstacles_with_the_safety_layer_no_collision(obstacles):
     assert s["status"] == "ok", s["reason"]
     assert s["safety"]["violations"] == 0 and s["safety"]["min_distance"] >= s["safety"]["h_min"]
     assert s["qp"]["ticks_with_active_row"] > 0 and s["qp"]["fallback"]["baseline"] == 0
-    diag = s["diagnostics"]
-    for key in ("negative_normal_force", "slipping"):
-        assert not [k for k in diag.get(key, {}) if k.startswith("dog:")], diag[key]
+    _dog_feet_on_the_ground(s)
 
 
 def test_obstacles_without_the_qp_collide(tmp_path):

@@ -32,6 +32,14 @@ def _is_xacro(root: ElementTree.Element) -> str | None:
     return None
 
 
+def _origin(path, where: str, el) -> None:
+    """The element's <origin> (if any): xyz and rpy, three finite numbers each."""
+    o = el.find("origin")
+    if o is not None:
+        _numbers(path, f"{where} <origin>", "xyz", o.get("xyz"), 3)
+        _numbers(path, f"{where} <origin>", "rpy", o.get("rpy"), 3)
+
+
 def _numbers(path: object, where: str, attr: str, text: str | None, count: int | None) -> list[float]:
     if text is None:
         return []
@@ -67,10 +75,7 @@ def check_urdf_xml(path: object, root: ElementTree.Element) -> None:
         ine = link.find("inertial")
         if ine is not None:
             where = f"link '{name}' <inertial>"
-            o = ine.find("origin")
-            if o is not None:
-                _numbers(path, f"{where} <origin>", "xyz", o.get("xyz"), 3)
-                _numbers(path, f"{where} <origin>", "rpy", o.get("rpy"), 3)
+            _origin(path, where, ine)
             mass = ine.find("mass")
             if mass is not None:
                 if mass.get("value") is None:
@@ -93,10 +98,7 @@ def check_urdf_xml(path: object, root: ElementTree.Element) -> None:
             el = joint.find(end)
             if el is None or not el.get("link"):
                 raise ModelError(path, f"{where} has no <{end} link=\"...\"/>")
-        o = joint.find("origin")
-        if o is not None:
-            _numbers(path, f"{where} <origin>", "xyz", o.get("xyz"), 3)
-            _numbers(path, f"{where} <origin>", "rpy", o.get("rpy"), 3)
+        _origin(path, where, joint)
         axis = joint.find("axis")
         if axis is not None:
             _numbers(path, f"{where} <axis>", "xyz", axis.get("xyz"), 3)
