@@ -29,9 +29,20 @@ the `dense` field.)
 
 (the urgency k v / a grows as the time to reach the obstacle shrinks).  Each row is a bound on
 omega, so the QP  min (omega - omega_nom)^2  s.t. the rows and |omega| <= omega_max  is solved
-exactly by clipping omega_nom to the feasible interval (when the rows conflict, the omega that
-violates the worst row least; an obstacle dead ahead, l = 0, is passed on the side of the
-reference line).  omega_nom steers back to the line y = y_ref: psi_goal = -atan(k_y (y - y_ref)),
+exactly by clipping omega_nom to the feasible interval (an obstacle dead ahead, l = 0, is passed on
+the side of the reference line).
+
+Where the field leaves less room than the margins ask for (a corridor, a pinch point), the rows
+conflict.  The margins exist only to keep the torque-level ECBF rows (h_min) inactive, so the layer
+then shrinks them (`shrink_margins`): every row's margin (margin for the dog, person_margin for the
+person) is scaled by the largest fraction f in {1, 0.95, ..., 0} at which the rows still have a
+common omega (each row's bound grows with R, so the common interval shrinks monotonically with f),
+and omega_nom is clipped to that interval.  Only when they conflict even at f = 0 (the clearance
+h_min + the critical points' offset itself) is omega the one that violates the worst row least
+(counted: `infeasible`).  Measured in the `dense` field: with the full margins, the least-violating
+choice let the dog's base drift toward the corridor's posts behind each pinch point (the person
+walks 10-15 cm beside the dog's track) until the torque-level rows acted and the trot broke; with
+the shrunk margins the pair walks the middle of what is left (README "The safety layer").  omega_nom steers back to the line y = y_ref: psi_goal = -atan(k_y (y - y_ref)),
 omega_nom = k_psi (psi_goal - psi).
 
 Moving obstacles and routes (issue 13 parts 2 and 3) are `TrackHeadingCBF` below, this layer in the
@@ -64,6 +75,7 @@ class HeadingParams:
     k_y: float = 0.5  # 1/m, return-to-line gain
     y_ref: float = 0.0  # m, the line the pair walks along when no obstacle is near
     person_rows: bool = True
+    shrink_margins: bool = True  # where the rows conflict, the largest common fraction of margin and person_margin
     route: list = field(default_factory=list)  # [[x, y], ...] waypoints (m); empty: the line y = y_ref (TrackHeadingCBF)
     turn_radius: float = 10.0  # m, the route's corners are arcs of this radius (turn rate v / turn_radius)
 
@@ -86,19 +98,26 @@ class HeadingCBF:
         self.R_h = self.ob[:, 2] + h_min + rho_person + params.person_margin
         # the clearances as floats, and R + 1 m: an obstacle counts while |l| < R + 1 (the rows in floats)
         self._R = {w: (R.tolist(), (R + 1.0).tolist()) for w, R in (("dog", self.R_d), ("person", self.R_h))}
+        self._M = {"dog": params.margin, "person": params.person_margin}
         self.psi = 0.0
         self.omega = 0.0
         self.t = None
         self.active = 0  # 1 when a row changed omega at the last call
         self.delta = None  # the person's filtered lateral offset from the dog's track (m)
-        self.conflicts = 0  # ticks whose rows had no common omega
+        self.conflicts = 0  # ticks whose rows had no common omega with the full margins
+        self.shrunk = 0  # of those, ticks solved with the margins shrunk (shrink_margins)
+        self.margin_min = 1.0  # the smallest fraction of the margins used
+        self.infeasible = 0  # ticks whose rows had no common omega even without the margins
 
     def _rows(self, p: np.ndarray, aa: list, ll: list, who: str, v: float):
-        """The rows c omega >= b, as (c, b) floats, for the dog's base p with the obstacles ahead
-        along e (aa) and beside it (ll, less the offset delta for the person), on the obstacles
-        near enough to count (usually none or one); who: "dog" or "person" (its clearances R)."""
+        """The rows c omega >= b for the dog's base p with the obstacles ahead along e (aa) and
+        beside it (ll, less the offset delta for the person), on the obstacles near enough to
+        count (usually none or one); who: "dog" or "person" (its clearances R).  Each row is
+        (c, b, g, side, R, M, 0) floats with b = g (side^2 - R^2), M the margin inside R (the
+        rows' form of _rows_at)."""
         P = self.p
         R, R1 = self._R[who]
+        M = self._M[who]
         s_ref = None
         for j, a in enumerate(aa):
             l = ll[j]
@@ -110,8 +129,8 @@ class HeadingCBF:
                 side = s_ref
             else:
                 side = l
-            h = side * side - R[j] * R[j]
-            yield -2 * side * a, -P.k * v / max(a, P.a_min) * h  # c = dh/dt per unit omega, b
+            g = -P.k * v / max(a, P.a_min)
+            yield -2 * side * a, g * (side * side - R[j] * R[j]), g, side, R[j], M, 0.0  # c = dh/dt per unit omega, b
 
     def __call__(self, t: float, p: np.ndarray, v_xy: np.ndarray, p_person: np.ndarray | None) -> float:
         """Advance psi to time t with the omega of the last call, then choose the next omega."""
@@ -139,17 +158,60 @@ class HeadingCBF:
         if lo <= hi:
             w = _clip(nom, lo, hi)
         else:
-            self.conflicts += 1
-            w = _least_violating(worst, b_lo, max(b_lo, b_hi))
+            w = self._resolve(worst, nom, b_lo, max(b_lo, b_hi))
         self.active = int(w != nom)
         self.omega = w
         return self.psi
 
+    def _resolve(self, rows: list, nom: float, b_lo: float, b_hi: float) -> float:
+        """The rows conflict with the full margins: the omega of the largest common fraction f of
+        the margins (shrink_margins), else the one violating the worst row least without them."""
+        self.conflicts += 1
+        if self.p.shrink_margins:
+            f, lo, hi = _shrink(rows, b_lo, b_hi)
+            if f is not None:
+                self.shrunk += 1
+                self.margin_min = min(self.margin_min, f)
+                return _clip(nom, lo, hi)
+            rows = _rows_at(rows, 0.0)
+        self.infeasible += 1
+        return _least_violating(rows, b_lo, b_hi)
+
+
+_F = np.linspace(1.0, 0.0, 21)  # the fractions of the margins tried, largest first
+
+
+def _rows_at(rows: list, f: float) -> list:
+    """The rows (c, b, g, side, R, M, b_x), b = g (side^2 - R^2) + b_x, with the fraction f of
+    their margins M: b = g (side^2 - (R - (1 - f) M)^2) + b_x, as (c, b) pairs."""
+    return [(r[0], r[2] * (r[3] * r[3] - (r[4] - (1.0 - f) * r[5]) ** 2) + r[6]) for r in rows]
+
+
+def _shrink(rows: list, b_lo: float, b_hi: float) -> tuple:
+    """The largest fraction f in _F of the margins (every row's margin scaled by f; f = 0: the
+    clearance h_min + the critical points' offset alone) at which the rows c omega >= b have a
+    common omega in [b_lo, b_hi]: (f, lo, hi), or (None, ...) when there is none even at f = 0.
+    Each row's bound b / c grows with R, so the common interval shrinks monotonically with f."""
+    c, _, g, side, R, M, bx = np.array([r[:7] for r in rows], dtype=float).T
+    keep = np.abs(c) >= 1e-12
+    c, g, side, R, M, bx = c[keep], g[keep], side[keep], R[keep], M[keep], bx[keep]
+    Rf = R[None, :] - (1.0 - _F[:, None]) * M[None, :]
+    bound = (g * (side * side - Rf * Rf) + bx) / c  # (fractions, rows)
+    lo = np.max(np.where(c > 0, bound, -np.inf), axis=1, initial=-np.inf)
+    hi = np.min(np.where(c < 0, bound, np.inf), axis=1, initial=np.inf)
+    lo, hi = np.maximum(lo, b_lo), np.minimum(hi, b_hi)
+    ok = np.flatnonzero(lo <= hi)
+    if not len(ok):
+        return None, None, None
+    i = ok[0]
+    return float(_F[i]), float(lo[i]), float(hi[i])
+
 
 def _intersect(rows, lo: float, hi: float, worst: list) -> tuple[float, float]:
-    """Narrow [lo, hi] by the rows c omega >= b ((c, b) pairs, each also appended to worst)."""
-    for ci, bi in rows:
-        worst.append((ci, bi))
+    """Narrow [lo, hi] by the rows c omega >= b ((c, b, ...) tuples, each also appended to worst)."""
+    for row in rows:
+        worst.append(row)
+        ci, bi = row[0], row[1]
         if abs(ci) < 1e-12:
             continue
         if ci > 0:
@@ -162,7 +224,7 @@ def _intersect(rows, lo: float, hi: float, worst: list) -> tuple[float, float]:
 def _least_violating(worst: list, b_lo: float, b_hi: float) -> float:
     """No omega satisfies every row: the one in [b_lo, b_hi] (81 candidates) whose worst violation is smallest."""
     cand = np.linspace(b_lo, b_hi, 81)
-    return float(cand[np.argmin(np.max([np.maximum(bi - ci * cand, 0.0) for ci, bi in worst], axis=0))])
+    return float(cand[np.argmin(np.max([np.maximum(r[1] - r[0] * cand, 0.0) for r in worst], axis=0))])
 
 
 def _clip(a: float, lo: float, hi: float) -> float:
@@ -210,8 +272,8 @@ class TrackHeadingCBF(HeadingCBF):
 
     Each row is a bound on omega, so the QP  min (omega - omega_nom)^2  s.t. the rows and the
     bounds is solved exactly by clipping omega_nom to the feasible interval (when the rows
-    conflict, the omega that violates the worst row least; an obstacle dead ahead, l = 0, is passed
-    on the side of the route).
+    conflict, the margins shrink as in HeadingCBF; an obstacle dead ahead, l = 0, is passed on the
+    side of the route).
 
     Nominal steering and bounds, relative to the route (runtime/route.py; default: the line
     y = y_ref, heading 0): at the route point nearest to p, with its heading psi_r, curvature kappa
@@ -243,12 +305,14 @@ class TrackHeadingCBF(HeadingCBF):
         self.t = None
         self.active = 0  # 1 when a row changed omega at the last call
         self.delta = None  # the person's filtered lateral offset from the dog's track (m)
-        self.conflicts = 0  # ticks whose rows had no common omega
+        self.conflicts = self.shrunk = self.infeasible = 0  # as HeadingCBF
+        self.margin_min = 1.0
 
     def _rows(self, p: np.ndarray, e: np.ndarray, ep: np.ndarray, R: np.ndarray, v: float, L: float | None,
-              ob: np.ndarray, side_sign: float, off: np.ndarray | None = None):
-        """(c, b) with rows c omega >= b for the point p (L: None for the dog's base, else the
-        person's in-track point p = p_dog - L e); R without rho, off the critical points' offsets."""
+              ob: np.ndarray, side_sign: float, off: np.ndarray | None = None, M: float = 0.0):
+        """The rows c omega >= b for the point p (L: None for the dog's base, else the person's
+        in-track point p = p_dog - L e); R without rho (the margin M inside it), off the critical
+        points' offsets: arrays (c, b, g, side, R, M, b_x) with b = g (side^2 - R^2) + b_x."""
         P = self.p
         d = ob[:, :2] - p
         w = v * e - ob[:, 3:5]
@@ -267,8 +331,9 @@ class TrackHeadingCBF(HeadingCBF):
         Lv = 0.0 if L is None else L
         c1 = (-v * (d @ e) + Lv * (w @ e)) / nw - side * v * (wh @ ep) / nw
         c0 = (-_cross(ao, d) + side * np.einsum("ij,ij->i", wh, ao)) / nw
-        b = -P.k * nw / np.maximum(a, P.a_min) * h - 2 * side * c0
-        return 2 * side * c1, b
+        g = -P.k * nw / np.maximum(a, P.a_min)
+        bx = -2 * side * c0
+        return 2 * side * c1, g * h + bx, g, side, R, np.full(len(R), M), bx
 
     def __call__(self, t: float, p: np.ndarray, v_xy: np.ndarray, p_person: np.ndarray | None,
                  obstacles: np.ndarray | None = None) -> float:
@@ -295,23 +360,22 @@ class TrackHeadingCBF(HeadingCBF):
         rows = []
         side = float(np.sign(lat + 1e-9))
         if self.rows and len(ob):
-            rows.append(self._rows(p, e, ep, ob[:, 2] + self.h_min + P.margin, v, None, ob, side, self.off_d))
+            rows.append(self._rows(p, e, ep, ob[:, 2] + self.h_min + P.margin, v, None, ob, side, self.off_d, P.margin))
             if P.person_rows and p_person is not None:
                 off = float((p_person - p) @ ep)
                 self.delta = off if self.delta is None else self.delta + min(dt / 1.0, 1.0) * (off - self.delta)
                 rows.append(self._rows(p + self.delta * ep, e, ep, ob[:, 2] + self.h_min + P.person_margin, v, None,
-                                       ob, side, self.off_h))
+                                       ob, side, self.off_h, P.person_margin))
         worst: list = []
-        for c, b in rows:
-            lo, hi = _intersect(zip(c, b), lo, hi, worst)
+        for r in rows:
+            lo, hi = _intersect(zip(*r), lo, hi, worst)
         psi_goal = psi_r - np.arctan(P.k_y * lat)
         nom = w_r + P.k_psi * (np.clip(psi_goal, psi_r - P.psi_max, psi_r + P.psi_max) - self.psi)
         nom = float(np.clip(nom, b_lo, b_hi))
         if lo <= hi:
             w = float(np.clip(nom, lo, hi))
         else:
-            self.conflicts += 1
-            w = _least_violating(worst, b_lo, b_hi)
+            w = self._resolve(worst, nom, b_lo, b_hi)
         self.active = int(w != nom)
         self.omega = w
         return self.psi

@@ -159,6 +159,9 @@ def summarize(log, params: LeashParams) -> dict:
     same over the last 5 s (summary.json: `leash`)."""
     t = log.t
     r = log.channels["leash/r"]
+    if not len(t):  # the run stopped before its first tick was logged (summary.json: reason)
+        return {"band": [params.r_min, params.r_max], "whole_run": None, "last_5s": None,
+                "first_time_outside_band": None}
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
     Fn = np.linalg.norm(log.F, axis=1)
     out = np.flatnonzero((r < params.r_min) | (r > params.r_max))

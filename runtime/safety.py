@@ -561,4 +561,5 @@ class SafetyQP:
                 "solve_time_median_us": float(1e6 * np.median(tt)), "solve_time_p99_us": float(1e6 * np.percentile(tt, 99)),
                 "shortcut_share": st["shortcut"] / n, "rows_max": st["rows_max"], "exact": self.p.exact,
                 "warm_started": st["warm"], "inexact": st["inexact"],
-                "heading": None if self.heading is None else {"conflicts": self.heading.conflicts}}
+                "heading": None if self.heading is None else {
+                    k: getattr(self.heading, k) for k in ("conflicts", "shrunk", "infeasible", "margin_min")}}

@@ -242,13 +242,13 @@ class Simulator:
                                   f"{(t + dt) / (time.perf_counter() - t0):.2f}x real time")
         except Stop as exc:
             log.status, log.reason = "stopped", str(exc)
-            log.truncate(k + 1)
+            log.truncate(k + 1 if np.isfinite(log.t[k]) else k)  # a stop in tick k's sample: row k was never written
         except Done:
             log.reason = f"ended at the requested event ({log.events[-1]['edge']} at t = {log.events[-1]['time']:.6f} s)"
             log.truncate(k + 1)
         except KeyboardInterrupt:
             log.status, log.reason = "stopped", f"interrupted by the user at t = {k * dt:.4f} s"
-            log.truncate(k + 1)
+            log.truncate(k + 1 if np.isfinite(log.t[k]) else k)
         bar.close()
         log.wall_time = time.perf_counter() - t0
         self._finish_forces(log)

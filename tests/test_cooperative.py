@@ -7,6 +7,8 @@
                elsewhere (> 1 deg off), both keep walking
     obstacles  (Fig. 3c, the main job): with the safety layer 0 violations of h_min and status ok;
                with qp = false at least one collision (a critical point inside h_min)
+    dense      (Fig. 4c, 45 s): 0 violations and status ok, every conflict of the heading layer's
+               rows resolved with shrunk margins; slow: the same from start headings 0.6-2.9 deg off
 """
 from __future__ import annotations
 
@@ -62,6 +64,26 @@ def test_obstacles_with_the_safety_layer_no_collision(obstacles):
     assert s["safety"]["violations"] == 0 and s["safety"]["min_distance"] >= s["safety"]["h_min"]
     assert s["qp"]["ticks_with_active_row"] > 0 and s["qp"]["fallback"]["baseline"] == 0
     _dog_feet_on_the_ground(s)
+
+
+def _dense_passes(s: dict) -> None:
+    assert s["status"] == "ok", s["reason"]
+    assert s["safety"]["violations"] == 0 and s["safety"]["min_distance"] >= s["safety"]["h_min"]
+    hd = s["qp"]["heading"]
+    assert hd["conflicts"] > 0 and hd["infeasible"] == 0 and hd["shrunk"] == hd["conflicts"]
+    assert s["qp"]["fallback"]["baseline"] == 0
+    _dog_feet_on_the_ground(s)
+
+
+def test_dense_field_no_collision(tmp_path):
+    _dense_passes(_run(tmp_path, "dense"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("yaw", [-0.05, -0.01, 0.01, 0.05])
+def test_dense_field_from_perturbed_starts(tmp_path, yaw):
+    """Before the margins shrank where the rows conflict, 0.3-0.6 deg decided whether the dog tripped."""
+    _dense_passes(_run(tmp_path, "dense", f"[agents.dog]\nperturb_q = {{ yaw = {yaw} }}\n"))
 
 
 def test_obstacles_without_the_qp_collide(tmp_path):

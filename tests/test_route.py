@@ -62,7 +62,7 @@ def test_collision_cone_rate_against_finite_differences():
         ep = np.array([-e[1], e[0]])
         ob = np.array([[*r0, 0.0, *v0, *a0]])
         H = TrackHeadingCBF(HeadingParams(k=1.0, lookahead=1e6, a_min=1e6), ob, 0.0, 0.0, 0.0)
-        c, b = H._rows(p0 if L == 0 else p0 - L * e, e, ep, np.array([50.0]), v, None if L == 0 else L, ob, 1.0)
+        c, b = H._rows(p0 if L == 0 else p0 - L * e, e, ep, np.array([50.0]), v, None if L == 0 else L, ob, 1.0)[:2]
         l0 = l_at(0.0)
         h = l0 ** 2 - 50.0 ** 2
         # rows: 2 l c1 omega >= -k |w| / a h - 2 l c0, i.e. c = 2 l c1, b = -k |w| / a h - 2 l c0

@@ -88,7 +88,31 @@ def test_controller_nan_stops_and_keeps_data():
     b.simulator.controller = bad
     log = b.simulator.run(b.initial, 1.0)
     assert log.status == "stopped" and "must be 12 finite numbers" in log.reason and "t = 0.2500" in log.reason
-    assert len(log.t) == 251
+    assert len(log.t) == 251 and np.all(np.isfinite(log.t))  # every row kept is a tick computed
+    assert np.all(np.isfinite(log.agents["dog"].q))
+
+
+@pytest.mark.parametrize("t_fail", [0.0, 0.003])
+def test_leashed_run_stopped_by_its_controller_keeps_a_summary(t_fail):
+    """A controller error on the first tick leaves no tick logged: the summaries still come out."""
+    from runtime.simulate import add_results
+
+    b = build(load_scenario("leashed"))
+    b.simulator.opt.progress = False
+    ctl = b.simulator.controller
+    inner = type(ctl).__call__
+
+    def bad(self, t, d, x):
+        if t >= t_fail:
+            raise ValueError("boom")
+        return inner(self, t, d, x)
+
+    ctl.__class__ = type("Failing", (type(ctl),), {"__call__": bad})  # the same controller, raising from t_fail
+    log = b.simulator.run(b.initial, 0.01)
+    assert log.status == "stopped" and "controller raised ValueError: boom" in log.reason
+    assert len(log.t) == round(t_fail / 0.001) and np.all(np.isfinite(log.t))
+    add_results(b, log)
+    assert "leash" in log.results
 
 
 def test_runaway_velocity_stops():
