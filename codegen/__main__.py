@@ -1,6 +1,6 @@
 """`python -m codegen`: URDF -> CasADi -> C -> generated/lib<name>.so (+ manifest, wrapper).
 
-    python -m codegen                          # every spec in codegen/robots/ and the leash library (= make codegen)
+    python -m codegen                          # every spec in codegen/robots/, the leash library and the C kernels (= make codegen)
     python -m codegen codegen/robots/human.toml
     python -m codegen any.urdf --name NAME     # any tree-structured URDF: all links as frames
     python -m codegen arm.urdf --fixed-base    # an arm or a hand: the root link welded to the world
@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from .library.emit import DEFAULT_CFLAGS, DEFAULT_OUT, generate_leash, generate_model, load_manifest
+from .library.kernels import generate_kernels
 from .model.errors import ModelError
 from .model.spec import RobotSpec, load_spec
 
@@ -60,6 +61,7 @@ def main(argv: list[str] | None = None) -> int:
                 built.append(spec.name)
         if not args.source:
             generate_leash(args.out, force=args.force, cflags=cflags, jobs=args.jobs)
+            generate_kernels(args.out, force=args.force, cflags=cflags)
     except (ModelError, RuntimeError, OSError) as exc:
         print(f"codegen: error: {exc}", file=sys.stderr)
         return 2

@@ -18,11 +18,16 @@ ends in `kkt_point` on the same sorted W and returns the same bits.
 
 Rows are numbered canonically: the rows of G, then the finite lower bounds, then the finite
 upper bounds (as -z_j >= -x_u_j).
+
+Every sum here is written out in a fixed order and the KKT system is solved by one LU with partial
+pivoting in numpy (no BLAS product, no LAPACK), so that the compiled twin of `Rows.load`, `kkt_point`,
+`verify` and `from_working_set` (codegen/library/qp_kernels.c, runtime/qp_kernels.py: the fast path)
+gives the same bits (tests/test_qp_kernels.py).  Only the guesses of an active set (PIQP's point,
+the dual method) use BLAS: the point itself always comes from `from_working_set`.
 """
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg.lapack import dgesv as _dgesv
 
 PRIMAL_TOL = 1e-9  # relative: a row holds when A_i z - b_i >= -PRIMAL_TOL (1 + |b_i| + |A_i| |z|_inf)
 DUAL_TOL = 1e-9  # relative to max(1, |y|_inf): a multiplier may be this negative (degenerate rows)
@@ -45,7 +50,8 @@ class Rows:
         self.A = np.vstack([G, eye[lo], -eye[up]])
         self.b = np.concatenate([h, x_l[lo], -x_u[up]])
         self.scale = 1.0 + np.abs(self.b)
-        self.rowabs = np.abs(self.A).sum(axis=1)
+        self.rowabs = np.ones(self.b.size)  # the bounds' rows: 1
+        row_abs_sum(G, self.rowabs[:G.shape[0]])
         self.n_g = G.shape[0]
         self._sig = (self.n_g, n, x_l.tobytes(), x_u.tobytes())
 
@@ -60,7 +66,7 @@ class Rows:
         self.b[:r] = h
         np.abs(h, out=self.scale[:r])
         self.scale[:r] += 1.0
-        np.abs(G).sum(axis=1, out=self.rowabs[:r])
+        row_abs_sum(G, self.rowabs[:r])
         return self
 
     def slack(self, z: np.ndarray) -> np.ndarray:
@@ -79,12 +85,54 @@ def rows_for(cache: dict, G: np.ndarray, h: np.ndarray, x_l: np.ndarray, x_u: np
     return r
 
 
+def row_abs_sum(G: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """out_i = sum_j |G_ij|, added in column order (codegen/library/qp_kernels.c: gd_rows_load)."""
+    if G.shape[1]:
+        np.abs(G[:, 0], out=out)
+        for j in range(1, G.shape[1]):
+            out += np.abs(G[:, j])
+    return out
+
+
+def matvec(A: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """A z with the sum over the columns in order (first term, then +=)."""
+    v = A[:, 0] * z[0]
+    for j in range(1, z.size):
+        v += A[:, j] * z[j]
+    return v
+
+
+def lu_solve(K: np.ndarray, s: np.ndarray) -> bool:
+    """K s = rhs in place (s holds rhs): LU with partial pivoting (the first row of largest |K_ik|),
+    elimination, back substitution column by column; False when a pivot is zero or not finite.
+    The operations of codegen/library/qp_kernels.c: lu_solve, elementwise."""
+    N = s.size
+    for k in range(N):
+        col = np.abs(K[k:, k])
+        if np.isnan(col).any():
+            return False
+        p = k + int(np.argmax(col))
+        piv = K[p, k]
+        if piv == 0.0 or not np.isfinite(piv):
+            return False
+        if p != k:
+            K[[k, p]] = K[[p, k]]
+            s[k], s[p] = s[p], s[k]
+        lk = K[k + 1:, k] / K[k, k]
+        K[k + 1:, k + 1:] -= np.multiply.outer(lk, K[k, k + 1:])
+        s[k + 1:] -= lk * s[k]
+    for k in range(N - 1, -1, -1):
+        s[k] /= K[k, k]
+        s[:k] -= K[:k, k] * s[k]
+    return True
+
+
 def kkt_point(P: np.ndarray, c: np.ndarray, rows: Rows, W: list[int]) -> tuple[np.ndarray, np.ndarray] | None:
     """(z, y) of eq. KKT with the rows W (sorted canonical indices) as equalities; None if singular.
-    One LAPACK dgesv on the (n + |W|) system: the same bits for the same (P, c, rows, W)."""
+    One LU solve of the (n + |W|) system (`lu_solve`): the same bits for the same (P, c, rows, W)."""
     n = c.size
     k = len(W)
-    K = np.zeros((n + k, n + k), order="F")
+    K = np.zeros((n + k, n + k))
     K[:n, :n] = P
     rhs = np.empty(n + k)
     np.negative(c, out=rhs[:n])
@@ -93,10 +141,10 @@ def kkt_point(P: np.ndarray, c: np.ndarray, rows: Rows, W: list[int]) -> tuple[n
         K[n:, :n] = A
         np.negative(A.T, out=K[:n, n:])
         rhs[n:] = rows.b[W]
-    _, _, s, info = _dgesv(K, rhs, overwrite_a=1, overwrite_b=1)
-    if info != 0 or not np.isfinite(s).all():
+    if not (np.isfinite(K).all() and np.isfinite(rhs).all()) or not lu_solve(K, rhs) \
+            or not np.isfinite(rhs).all():
         return None
-    return s[:n], s[n:]
+    return rhs[:n], rhs[n:]
 
 
 def verify(rows: Rows, W: list[int], z: np.ndarray, y: np.ndarray, gscale: float = np.inf) -> tuple[bool, int, int]:
@@ -111,7 +159,7 @@ def verify(rows: Rows, W: list[int], z: np.ndarray, y: np.ndarray, gscale: float
             drop = j
         elif float((ya * rows.rowabs[W]).max()) > CONDITION_LIMIT * gscale:
             return False, -1, -1
-    v = rows.A @ z
+    v = matvec(rows.A, z)
     v -= rows.b
     tol = rows.rowabs * (PRIMAL_TOL * float(np.abs(z).max()))
     tol += PRIMAL_TOL * rows.scale

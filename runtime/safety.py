@@ -44,7 +44,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import piqp
 
-from . import qp_exact
+from . import qp_cost, qp_exact, qp_kernels
 from .heading import HeadingCBF, HeadingParams, TrackHeadingCBF
 from .obstacles import MovingObstacle, ObstacleTrack
 
@@ -165,6 +165,7 @@ class SafetyQP:
                       "baseline": 0, "iterations": [], "solve_time": [], "first_fallbacks": [], "rows_max": 0,
                       "slack_used": {}, "warm": 0, "inexact": 0}
         self._rows_cache = {}  # qp_exact.Rows buffers per number of rows
+        self._exact_c = None  # runtime/qp_kernels.py: ExactSolve (the fast path)
         self._warm = None  # (row keys, active set) of the last exact solution: the next one starts there
         self._keys, self._key_index = {}, {}
         self._dh = None  # the leashed agent's domain this tick (row names)
@@ -434,20 +435,11 @@ class SafetyQP:
         return False
 
     def _cost(self, dd, A, g0, G1E, Fb) -> tuple[np.ndarray, np.ndarray]:
-        """(P, c) of the cost e^T M e + w_F |F - F_b|^2 (module docstring), e = S z - g0."""
-        m, nF = self.m, self.nF
-        if self.p.formulation == "paper":
-            M = np.eye(m)
-        else:
-            W = self.W[dd]
-            M = A.T @ (W[:, None] * A) + self.p.epsilon * np.eye(m)
-        S = np.hstack([np.eye(m), -G1E])
-        P = 2.0 * (S.T @ M @ S)
-        c = -2.0 * (S.T @ (M @ g0))
-        if nF:
-            P[m:, m:] += 2.0 * self.p.leash_weight * np.eye(nF)
-            c[m:] -= 2.0 * self.p.leash_weight * Fb
-        return P, c
+        """(P, c) of the cost e^T M e + w_F |F - F_b|^2 (module docstring), e = S z - g0: runtime/qp_cost.py,
+        every sum in a fixed order (the fast path's compiled twin gives the same bits)."""
+        paper = self.p.formulation == "paper"
+        W = self.W[dd] if not paper else None
+        return qp_cost.cost(A, W, self.p.epsilon, paper, G1E, g0, Fb, 2.0 * self.p.leash_weight)
 
     def _solve_active(self, t, P, c, G, h_l, blocks, keys: list | None = None, fast: bool = False):
         """The QP with a row active at z_b: (z, status).  The exact optimum (`exact`) is searched in
@@ -458,9 +450,21 @@ class SafetyQP:
         blocks: (number of rows, kind) of G's blocks."""
         st = self.stats
         nz = self.nz
-        rows_x = qp_exact.rows_for(self._rows_cache, G, h_l, self.x_l, self.x_u) if self.p.exact else None
+        if not self.p.exact:
+            rows_x = None
+        elif fast:  # the compiled twins of qp_exact.rows_for and from_working_set (runtime/qp_kernels.py)
+            rows_x = qp_kernels.load_rows(self._rows_cache, G, h_l, self.x_l, self.x_u)
+        else:
+            rows_x = qp_exact.rows_for(self._rows_cache, G, h_l, self.x_l, self.x_u)
         guess = self._guess(keys) if rows_x is not None else None
-        res = qp_exact.from_working_set(P, c, rows_x, guess, max_iter=8) if guess is not None else None
+        if guess is None:
+            res = None
+        elif fast:
+            if self._exact_c is None:
+                self._exact_c = qp_kernels.ExactSolve()
+            res = self._exact_c(P, c, rows_x, guess, max_iter=8)
+        else:
+            res = qp_exact.from_working_set(P, c, rows_x, guess, max_iter=8)
         if res is not None and fast:
             st["warm"] += 1
             return self._exact_found(res, keys)

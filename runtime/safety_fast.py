@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from . import qp_exact
+from . import qp_exact, qp_kernels
 from .hzd import HZDController
 
 
@@ -485,28 +485,15 @@ class FastTick:
                     np.negative(b_blk[:nv * Ph], out=hv[r0:r1])
 
     def _cost(self, dd: str, A, g0, G1E, Fb) -> tuple[np.ndarray, np.ndarray]:
-        """SafetyQP._cost with its constant matrices kept (the same operations on the same shapes)."""
+        """SafetyQP._cost (runtime/qp_cost.py) by its compiled twin (runtime/qp_kernels.py: the same bits)."""
         qp = self.qp
-        m, nF = qp.m, qp.nF
         cc = self._cc
         if cc is None:
-            cc = self._cc = {"eps_eye": qp.p.epsilon * np.eye(m), "eye": np.eye(m),
-                             "S": np.hstack([np.eye(m), np.zeros((m, nF))]),
-                             "wF": 2.0 * qp.p.leash_weight * np.eye(nF), "w2": 2.0 * qp.p.leash_weight}
-        if qp.p.formulation == "paper":
-            M = cc["eye"]
-        else:
-            W = qp.W[dd]
-            M = A.T @ (W[:, None] * A) + cc["eps_eye"]
-        S = cc["S"]
-        if nF:
-            np.negative(G1E, out=S[:, m:])
-        P = 2.0 * (S.T @ M @ S)
-        c = -2.0 * (S.T @ (M @ g0))
-        if nF:
-            P[m:, m:] += cc["wF"]
-            c[m:] -= cc["w2"] * Fb
-        return P, c
+            paper = qp.p.formulation == "paper"
+            cc = self._cc = (qp_kernels.Cost(qp.m, qp.nF, qp.p.epsilon, paper, 2.0 * qp.p.leash_weight), paper,
+                             np.zeros(1))
+        cost, paper, one = cc
+        return cost(A, one if paper else qp.W[dd], G1E, g0, Fb)
 
     def _solve(self, t: float, dd: str, lay: _Layout, A, g0, G1E, Fb, zb):
         """SafetyQP._solve on the preallocated rows, the exact QP warm-started."""

@@ -1,0 +1,168 @@
+"""The compiled kernels of the safety QP (codegen/library/qp_kernels.c, runtime/qp_kernels.py; issue 11).
+
+* each kernel returns the same bits as its numpy twin on the reference path (runtime/qp_cost.py,
+  runtime/qp_exact.py), on random problems and on the QPs of an obstacle encounter;
+* both agree with an independent numpy evaluation: the cost against the BLAS products of
+  (S^T M S, S^T M g0) to ~1e-12, the rows against np.vstack of G and the bounds, the KKT point
+  against np.linalg.solve and its optimality conditions (stationarity, y >= 0, feasibility).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from runtime import qp_cost, qp_exact, qp_kernels
+from test_fast_path import _captured_qps
+
+
+def _blas_cost(A, W, eps, paper, G1E, g0, Fb, w2):
+    """The cost by numpy's products (the reference's formula before issue 11's compiled QP)."""
+    m, nF = G1E.shape
+    M = np.eye(m) if paper else A.T @ (W[:, None] * A) + eps * np.eye(m)
+    S = np.hstack([np.eye(m), -G1E])
+    P = 2.0 * (S.T @ M @ S)
+    c = -2.0 * (S.T @ (M @ g0))
+    P[m:, m:] += w2 * np.eye(nF)
+    c[m:] -= w2 * Fb
+    return P, c
+
+
+def _random_cost_inputs(rng, m=12, nF=2, nout=14):
+    A = np.asfortranarray(rng.normal(size=(nout, m)) * 10.0 ** rng.uniform(-1, 1, (nout, m)))
+    W = 10.0 ** rng.uniform(-1, 4, nout)
+    G1E = rng.normal(size=(m, nF)) * 0.3
+    return A, W, G1E, rng.normal(size=m) * 5, rng.normal(size=nF) * 3
+
+
+@pytest.mark.parametrize("paper", [False, True])
+@pytest.mark.parametrize("nF", [2, 0])
+def test_cost_kernel_equals_its_numpy_twin_and_the_blas_products(rng, paper, nF):
+    m = 12
+    kern = qp_kernels.Cost(m, nF, 1e-3, paper, 2.0)
+    for _ in range(30):
+        A, W, G1E, g0, Fb = _random_cost_inputs(rng, m, nF, int(rng.integers(6, 19)))
+        P, c = qp_cost.cost(A, W, 1e-3, paper, G1E, g0, Fb, 2.0)
+        Pk, ck = kern(A, W, G1E, g0, Fb)
+        assert np.array_equal(P, Pk) and np.array_equal(c, ck)
+        assert np.array_equal(P, P.T)
+        Pb, cb = _blas_cost(A, W, 1e-3, paper, G1E, g0, Fb, 2.0)
+        assert np.abs(P - Pb).max() <= 1e-12 * np.abs(Pb).max()
+        assert np.abs(c - cb).max() <= 1e-12 * (np.abs(Pb).max() * np.abs(g0).max() + np.abs(Fb).max(initial=1.0))
+        # C-ordered A (another stride) gives the same bits
+        Pk2, _ = kern(np.ascontiguousarray(A), W, G1E, g0, Fb)
+        assert np.array_equal(P, Pk2)
+
+
+def _random_qp(rng, nz=8, ng=10):
+    L = rng.normal(size=(nz, nz))
+    P = L @ L.T + 1e-3 * np.eye(nz)
+    c = rng.normal(size=nz) * 10
+    G = rng.normal(size=(ng, nz))
+    h = rng.normal(size=ng) - 1.0
+    xl = np.where(rng.random(nz) < 0.8, -rng.uniform(1, 3, nz), -np.inf)
+    xu = np.where(rng.random(nz) < 0.8, rng.uniform(1, 3, nz), np.inf)
+    return P, c, G, h, xl, xu
+
+
+def _check_kkt(P, c, rows, z, W):
+    """Optimality of z with the active rows W, evaluated independently (BLAS, least squares)."""
+    A = rows.A[W]
+    g = P @ z + c
+    y = np.linalg.lstsq(A.T, g, rcond=None)[0] if W else np.zeros(0)
+    noise = (np.abs(P) @ np.abs(z) + np.abs(c)).max()
+    assert np.linalg.norm(g - A.T @ y) <= 1e-11 * noise
+    assert np.all(y >= -1e-7 * max(1.0, np.abs(y).max() if y.size else 1.0))
+    assert np.all(rows.A @ z - rows.b >= -1e-8 * rows.scale * (1.0 + np.abs(z).max()))
+
+
+def test_rows_and_exact_optimum_kernels_equal_their_numpy_twins_on_random_qps(rng):
+    solve_c = qp_kernels.ExactSolve()
+    found = 0
+    for trial in range(60):
+        P, c, G, h, xl, xu = _random_qp(rng, int(rng.integers(3, 10)), int(rng.integers(1, 14)))
+        rows = qp_exact.Rows(G, h, xl, xu)
+        # the rows: the canonical stack, and the compiled load into the same buffers gives the same bits
+        lo, up = np.flatnonzero(np.isfinite(xl)), np.flatnonzero(np.isfinite(xu))
+        eye = np.eye(G.shape[1])
+        assert np.array_equal(rows.A, np.vstack([G, eye[lo], -eye[up]]))
+        assert np.allclose(rows.rowabs, np.abs(rows.A).sum(axis=1), rtol=1e-15, atol=0)
+        ref = (rows.A.copy(), rows.b.copy(), rows.scale.copy(), rows.rowabs.copy())
+        cache = {G.shape[0]: rows}
+        rows.A[...] = rows.b[...] = rows.rowabs[...] = rows.scale[...] = np.nan
+        rk = qp_kernels.load_rows(cache, np.asfortranarray(G), h, xl, xu)
+        assert rk is rows and all(np.array_equal(a, b) for a, b in zip(ref, (rows.A, rows.b, rows.scale, rows.rowabs)))
+        # the KKT point of a few working sets: C and numpy bit for bit, and = np.linalg.solve
+        for W in ([], [0], sorted(rng.choice(rows.b.size, min(3, rows.b.size), replace=False).tolist())):
+            a, b = qp_exact.kkt_point(P, c, rows, W), qp_kernels.kkt_point(P, c, rows, W)
+            assert (a is None) == (b is None)
+            if a is None:
+                continue
+            assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+            k = len(W)
+            K = np.block([[P, -rows.A[W].T], [rows.A[W], np.zeros((k, k))]])
+            sol = np.linalg.solve(K, np.concatenate([-c, rows.b[W]]))
+            assert np.abs(sol - np.concatenate(a)).max() <= 1e-8 * max(1.0, np.abs(sol).max())
+        # the optimum from a working set: the same point and set, and optimal
+        W0 = qp_exact.dual_active_set(P, c, rows)
+        for start in ([], W0 or [], [0]):
+            a = qp_exact.from_working_set(P, c, rows, start, max_iter=8)
+            b = solve_c(P, c, rows, start, max_iter=8)
+            assert (a is None) == (b is None)
+            if a is not None:
+                assert np.array_equal(a[0], b[0]) and a[1] == b[1]
+                _check_kkt(P, c, rows, a[0], a[1])
+                found += 1
+    assert found > 50
+
+
+@pytest.fixture(scope="module")
+def encounter():
+    """The QPs of an obstacle encounter with the inputs of their cost (reference path)."""
+    from runtime.safety import SafetyQP
+
+    costs = []
+    orig = SafetyQP._cost
+
+    def spy(self, dd, A, g0, G1E, Fb):
+        costs.append((A.copy(order="F"), self.W[dd].copy(), self.p.epsilon, G1E.copy(), g0.copy(), Fb.copy(),
+                      2.0 * self.p.leash_weight))
+        return orig(self, dd, A, g0, G1E, Fb)
+
+    SafetyQP._cost = spy
+    try:
+        qps = _captured_qps(1.5)
+    finally:
+        SafetyQP._cost = orig
+    return costs, qps
+
+
+def test_kernels_on_the_qps_of_an_obstacle_encounter(encounter):
+    costs, qps = encounter
+    assert len(costs) > 50 and len(qps) > 50
+    kern = qp_kernels.Cost(costs[0][0].shape[1], costs[0][3].shape[1], costs[0][2], False, costs[0][6])
+    for A, W, eps, G1E, g0, Fb, w2 in costs:
+        P, c = qp_cost.cost(A, W, eps, False, G1E, g0, Fb, w2)
+        Pk, ck = kern(A, W, G1E, g0, Fb)
+        assert np.array_equal(P, Pk) and np.array_equal(c, ck)
+        Pb, cb = _blas_cost(A, W, eps, False, G1E, g0, Fb, w2)
+        assert np.abs(P - Pb).max() <= 1e-12 * np.abs(Pb).max()
+        assert np.abs(c - cb).max() <= 1e-12 * np.abs(Pb).max() * (1.0 + np.abs(g0).max() + np.abs(Fb).max())
+    solve_c = qp_kernels.ExactSolve()
+    cache_a, cache_b = {}, {}
+    prev, prev_shape = None, None
+    for P, c, G, h, xl, xu, zp in qps:
+        ra = qp_exact.rows_for(cache_a, G, h, xl, xu)
+        qp_exact.rows_for(cache_b, G, h, xl, xu)
+        rb = qp_kernels.load_rows(cache_b, G, h, xl, xu)
+        assert all(np.array_equal(x, y) for x, y in zip((ra.A, ra.b, ra.scale, ra.rowabs),
+                                                          (rb.A, rb.b, rb.scale, rb.rowabs)))
+        a = qp_exact.solve(P, c, ra, None, zp)
+        assert a is not None
+        _check_kkt(P, c, ra, a[0], a[1])
+        starts = [a[1], qp_exact.active_rows(ra, zp)] + ([prev] if prev_shape == G.shape else [])
+        for start in starts:
+            x, y = qp_exact.from_working_set(P, c, ra, start, max_iter=8), solve_c(P, c, rb, start, max_iter=8)
+            assert (x is None) == (y is None)
+            if x is not None:
+                assert np.array_equal(x[0], y[0]) and x[1] == y[1]
+        prev, prev_shape = a[1], G.shape
