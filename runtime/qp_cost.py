@@ -16,21 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def _seq_outer(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
-    """sum_k outer(X[k], Y[k]) added in order k = 0, 1, ... (first term, then +=)."""
-    S = np.multiply.outer(X[0], Y[0])
-    for k in range(1, X.shape[0]):
-        S += np.multiply.outer(X[k], Y[k])
-    return S
-
-
-def _seq_matvec(M: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """M x with the sum over the columns in order."""
-    s = M[:, 0] * x[0]
-    for k in range(1, x.size):
-        s += M[:, k] * x[k]
-    return s
+from .ordered_sums import matmul, matvec
 
 
 def _mirror_upper(S: np.ndarray) -> np.ndarray:
@@ -44,7 +30,7 @@ def metric(A: np.ndarray, W: np.ndarray, eps: float, paper: bool) -> np.ndarray:
     m = A.shape[1]
     if paper:
         return np.eye(m)
-    M = _mirror_upper(_seq_outer(W[:, None] * A, A))
+    M = _mirror_upper(matmul((W[:, None] * A).T, A))
     M[np.diag_indices(m)] += eps
     return M
 
@@ -54,18 +40,18 @@ def cost(A: np.ndarray, W: np.ndarray, eps: float, paper: bool, G1E: np.ndarray,
     """(P, c) of the module docstring; G1E is m x nF (nF = 0: a dog alone), w2 = 2 w_F."""
     m, nF = G1E.shape
     M = metric(A, W, eps, paper)
-    Mg = _seq_matvec(M, g0)
+    Mg = matvec(M, g0)
     P = np.empty((m + nF, m + nF))
     c = np.empty(m + nF)
     P[:m, :m] = 2.0 * M
     c[:m] = -(2.0 * Mg)
     if nF:
-        N = _seq_outer(M.T, G1E)  # N_ij = sum_k M_ik G1E_kj
+        N = matmul(M, G1E)
         P[:m, m:] = -(2.0 * N)
         P[m:, :m] = P[:m, m:].T
-        T = _mirror_upper(_seq_outer(G1E, N))  # sum_k G1E_ki N_kj
+        T = _mirror_upper(matmul(G1E.T, N))
         T = 2.0 * T
         T[np.diag_indices(nF)] += w2
         P[m:, m:] = T
-        c[m:] = 2.0 * _seq_matvec(G1E.T, Mg) - w2 * Fb
+        c[m:] = 2.0 * matvec(G1E.T, Mg) - w2 * Fb
     return P, c

@@ -29,6 +29,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .ordered_sums import matvec, row_abs_sum
+
 PRIMAL_TOL = 1e-9  # relative: a row holds when A_i z - b_i >= -PRIMAL_TOL (1 + |b_i| + |A_i| |z|_inf)
 DUAL_TOL = 1e-9  # relative to max(1, |y|_inf): a multiplier may be this negative (degenerate rows)
 ACTIVE_TOL = 1e-7  # relative slack below which a row of PIQP's point is taken as active
@@ -83,23 +85,6 @@ def rows_for(cache: dict, G: np.ndarray, h: np.ndarray, x_l: np.ndarray, x_u: np
         return r.load(G, h)
     r = cache[G.shape[0]] = Rows(G, h, x_l, x_u)
     return r
-
-
-def row_abs_sum(G: np.ndarray, out: np.ndarray) -> np.ndarray:
-    """out_i = sum_j |G_ij|, added in column order (codegen/library/qp_kernels.c: gd_rows_load)."""
-    if G.shape[1]:
-        np.abs(G[:, 0], out=out)
-        for j in range(1, G.shape[1]):
-            out += np.abs(G[:, j])
-    return out
-
-
-def matvec(A: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """A z with the sum over the columns in order (first term, then +=)."""
-    v = A[:, 0] * z[0]
-    for j in range(1, z.size):
-        v += A[:, j] * z[j]
-    return v
 
 
 def lu_solve(K: np.ndarray, s: np.ndarray) -> bool:
@@ -201,16 +186,16 @@ def active_rows(rows: Rows, z: np.ndarray) -> list[int]:
 
 
 def dual_active_set(P: np.ndarray, c: np.ndarray, rows: Rows, start: list[int] | None = None,
-                    max_iter: int = 200) -> list[int] | None:
+                    max_iter: int = 200, kkt=None) -> list[int] | None:
     """Active set of the optimum by Goldfarb and Idnani's dual method (strictly convex QP): from
     the unconstrained minimum, or from the optimum on the rows `start` (after dropping the rows
     whose multipliers are negative there, it is dual feasible), adding the most violated row each
     time; None if infeasible.  Only the set matters: the caller recomputes the point by `kkt_point`."""
     with np.errstate(all="ignore"):
-        return _dual_active_set(P, c, rows, start, max_iter)
+        return _dual_active_set(P, c, rows, start, max_iter, kkt or kkt_point)
 
 
-def _dual_active_set(P, c, rows, start, max_iter):
+def _dual_active_set(P, c, rows, start, max_iter, kkt):
     try:
         Pinv = np.linalg.inv(P)
     except np.linalg.LinAlgError:
@@ -220,7 +205,7 @@ def _dual_active_set(P, c, rows, start, max_iter):
     W: list[int] = sorted(start) if start else []
     z, u = -Pinv @ c, np.zeros(0)
     while W:
-        sol = kkt_point(P, c, rows, W)
+        sol = kkt(P, c, rows, W)
         if sol is None:
             W = W[:-1]
             continue
@@ -297,18 +282,20 @@ def solve(P: np.ndarray, c: np.ndarray, rows: Rows, guess: list[int] | None, z_g
     return polish(P, c, rows, z_guess, guess)
 
 
-def polish(P: np.ndarray, c: np.ndarray, rows: Rows, z_piqp: np.ndarray | None, guess: list[int] | None = None) \
-        -> tuple[np.ndarray, list[int]] | None:
+def polish(P: np.ndarray, c: np.ndarray, rows: Rows, z_piqp: np.ndarray | None, guess: list[int] | None = None,
+           fws=None, kkt=None) -> tuple[np.ndarray, list[int]] | None:
     """After PIQP: its point's active rows, else the dual active-set method (from `guess`, then from
-    the unconstrained minimum)."""
+    the unconstrained minimum).  fws, kkt: other implementations of `from_working_set` and
+    `kkt_point` with the same bits (runtime/qp_kernels.py: the compiled twins)."""
+    fws = fws or from_working_set
     if z_piqp is not None:
-        res = from_working_set(P, c, rows, active_rows(rows, z_piqp))
+        res = fws(P, c, rows, active_rows(rows, z_piqp))
         if res is not None:
             return res
     for start in ([guess] if guess else []) + [None]:
-        W = dual_active_set(P, c, rows, start)
+        W = dual_active_set(P, c, rows, start, kkt=kkt)
         if W is not None:
-            res = from_working_set(P, c, rows, W, max_iter=8)
+            res = fws(P, c, rows, W, max_iter=8)
             if res is not None:
                 return res
     return None

@@ -38,12 +38,36 @@ def library() -> ctypes.CDLL:
         lib.gd_kkt_point.restype = _I
         lib.gd_from_working_set.argtypes = [_I, _P, _P, _I, _P, _P, _P, _P, _P, _P, _I, _D, _D, _D, _P, _P]
         lib.gd_from_working_set.restype = _I
+        lib.gd_qp_rows.argtypes = [_P, _D, _D]
+        lib.gd_qp_rows.restype = None
+        lib.gd_qp_shortcut.argtypes = [_I, _I, _P, _P, _P, _P, _P, _P]
+        lib.gd_qp_shortcut.restype = _I
         _LIB = lib
     return _LIB
 
 
 def _addr(a: np.ndarray) -> int:
-    return a.__array_interface__["data"][0]
+    return a.ctypes.data
+
+
+class _Addresses:
+    """Data addresses of arrays seen before (a reference is kept, so an id is not reused while cached):
+    the hot path's buffers are the same arrays every tick, and numpy's address lookup costs ~1 us."""
+
+    def __init__(self, limit: int = 512) -> None:
+        self._d: dict[int, tuple[np.ndarray, int]] = {}
+        self._limit = limit
+
+    def __call__(self, a: np.ndarray) -> int:
+        e = self._d.get(id(a))
+        if e is None or e[0] is not a:
+            if len(self._d) >= self._limit:
+                self._d.clear()
+            e = self._d[id(a)] = (a, a.ctypes.data)
+        return e[1]
+
+
+_ADDR = _Addresses()
 
 
 def _strides(a: np.ndarray) -> tuple[int, int]:
@@ -60,25 +84,23 @@ class Cost:
         self.P = np.zeros((nz, nz))
         self.c = np.zeros(nz)
         self.work = np.zeros(m * m + m * nF + m)
+        self.G1E = np.zeros((m, max(nF, 1)))
+        self.Fb = np.zeros(max(nF, 1))
         self._fixed = (_addr(self.work), _addr(self.P), _addr(self.c))
-        self._zero = np.zeros((max(m, 1), max(nF, 1)))
+        self._gf = (_addr(self.G1E), max(nF, 1), 1, _addr(self.Fb))
         self._fn = library().gd_qp_cost
 
     def __call__(self, A: np.ndarray, W: np.ndarray, G1E: np.ndarray, g0: np.ndarray, Fb: np.ndarray) \
             -> tuple[np.ndarray, np.ndarray]:
-        for a in (W, g0, Fb):
-            if a.dtype != np.float64 or not a.flags.c_contiguous:
-                raise ValueError("qp_kernels.Cost: float64 contiguous vectors expected")
-        nout = A.shape[0]
-        ar, ac = _strides(A)
+        if W.dtype != np.float64 or g0.dtype != np.float64 or not (W.flags.c_contiguous and g0.flags.c_contiguous):
+            raise ValueError("qp_kernels.Cost: float64 contiguous vectors expected")
         if self.nF:
-            gr, gc = _strides(G1E)
-            gp = _addr(G1E)
-            fb = _addr(Fb)
-        else:
-            gr, gc, gp, fb = 1, 1, _addr(self._zero), _addr(self._zero)
-        self._fn(self.m, self.nF, nout, _addr(A), ar, ac, _addr(W), self.eps, self.paper, gp, gr, gc,
-                 _addr(g0), fb, self.w2, *self._fixed)
+            self.G1E[...] = G1E
+            self.Fb[...] = Fb
+        st = A.strides
+        gp, gr, gc, fb = self._gf
+        self._fn(self.m, self.nF, A.shape[0], _ADDR(A), st[0] >> 3, st[1] >> 3, _ADDR(W), self.eps, self.paper,
+                 gp, gr, gc, _ADDR(g0), fb, self.w2, *self._fixed)
         return self.P, self.c
 
 
@@ -87,15 +109,15 @@ def load_rows(cache: dict, G: np.ndarray, h: np.ndarray, x_l: np.ndarray, x_u: n
     r = cache.get(G.shape[0])
     if r is None or not r.fits(G, x_l, x_u):
         return qp_exact.rows_for(cache, G, h, x_l, x_u)
-    n = G.shape[1]
-    gr, gc = _strides(G)
-    library().gd_rows_load(n, G.shape[0], _addr(G), gr, gc, _addr(h), _addr(x_l), _addr(x_u), _addr(r.A),
-                           _addr(r.b), _addr(r.scale), _addr(r.rowabs))
+    st = G.strides
+    a = _ADDR
+    library().gd_rows_load(G.shape[1], G.shape[0], a(G), st[0] >> 3, st[1] >> 3, a(h), a(x_l), a(x_u), a(r.A),
+                           a(r.b), a(r.scale), a(r.rowabs))
     return r
 
 
 class ExactSolve:
-    """qp_exact.from_working_set in C, with its work buffers per number of rows."""
+    """qp_exact.from_working_set in C, with its work buffers per problem size."""
 
     def __init__(self) -> None:
         self._fn = library().gd_from_working_set
@@ -106,9 +128,10 @@ class ExactSolve:
         n, nr = c.size, rows.b.size
         buf = self._buf.get((n, nr))
         if buf is None:
-            buf = self._buf[(n, nr)] = (np.zeros((n + nr) * (n + nr) + 2 * (n + nr)), np.zeros(n, dtype=np.intc),
-                                        np.zeros(nr + 1, dtype=np.intc), ctypes.c_int(0))
-        work, _, Wb, k = buf
+            work, z, Wb, k = np.zeros((n + nr) * (n + nr) + 2 * (n + nr)), np.zeros(n), \
+                np.zeros(nr + 1, dtype=np.intc), ctypes.c_int(0)
+            buf = self._buf[(n, nr)] = (Wb, k, z, _addr(work), _addr(z), _addr(Wb), ctypes.addressof(k), work)
+        Wb, k, z, a_work, a_z, a_W, a_k = buf[:7]
         if not (P.flags.c_contiguous and c.flags.c_contiguous):
             P, c = np.ascontiguousarray(P), np.ascontiguousarray(c)
         W = sorted(W)
@@ -118,13 +141,32 @@ class ExactSolve:
             raise IndexError(f"working set {W} outside the {nr} rows")
         Wb[:len(W)] = W
         k.value = len(W)
-        z = np.empty(n)
-        ok = self._fn(n, _addr(P), _addr(c), nr, _addr(rows.A), _addr(rows.b), _addr(rows.scale), _addr(rows.rowabs),
-                      _addr(Wb), ctypes.addressof(k), max_iter, qp_exact.PRIMAL_TOL, qp_exact.DUAL_TOL,
-                      qp_exact.CONDITION_LIMIT, _addr(work), _addr(z))
+        a = _ADDR
+        ok = self._fn(n, a(P), a(c), nr, a(rows.A), a(rows.b), a(rows.scale), a(rows.rowabs), a_W, a_k, max_iter,
+                      qp_exact.PRIMAL_TOL, qp_exact.DUAL_TOL, qp_exact.CONDITION_LIMIT, a_work, a_z)
         if not ok:
             return None
-        return z, Wb[:k.value].tolist()
+        return z.copy(), Wb[:k.value].tolist()
+
+
+class TickRows:
+    """The rows G z >= h of one tick from the generated terms' buffers (gd_qp_rows; `desc` of the
+    layout built by runtime/safety_fast.py) and the exact shortcut's test (gd_qp_shortcut)."""
+
+    MAX_NZ = 64  # gd_qp_rows' row buffers
+
+    def __init__(self) -> None:
+        lib = library()
+        self._rows, self._short = lib.gd_qp_rows, lib.gd_qp_shortcut
+        self._nv = ctypes.c_int(0)
+        self._a_nv = ctypes.addressof(self._nv)
+
+    def rows(self, desc_addr: int, mu: float, f_min: float) -> None:
+        self._rows(desc_addr, mu, f_min)
+
+    def shortcut(self, R: int, nz: int, a_G: int, a_h: int, a_zb: int, a_xl: int, a_xu: int) -> tuple[bool, int]:
+        ok = self._short(R, nz, a_G, a_h, a_zb, a_xl, a_xu, self._a_nv)
+        return bool(ok), self._nv.value
 
 
 def kkt_point(P: np.ndarray, c: np.ndarray, rows: qp_exact.Rows, W: list[int]) -> tuple[np.ndarray, np.ndarray] | None:

@@ -45,6 +45,7 @@ import numpy as np
 import piqp
 
 from . import qp_cost, qp_exact, qp_kernels
+from .ordered_sums import matmul, matvec
 from .heading import HeadingCBF, HeadingParams, TrackHeadingCBF
 from .obstacles import MovingObstacle, ObstacleTrack
 
@@ -303,12 +304,12 @@ class SafetyQP:
         aff.eval()
         lam0, Lam, r, dr, ddr0, Ddr = aff.outputs
         if p.dog_contact and lam0.size:
-            Lz = np.hstack([Lam[:, :m], Lam[:, m:] @ E]) if nF else Lam[:, :m]
+            Lz = np.hstack([Lam[:, :m], matmul(Lam[:, m:], E)]) if nF else Lam[:, :m]
             self._contact_rows(lam0, Lz, rows, lo, kinds, "dog_contact")
         mind = np.inf
         if len(obs) and d.ecbf is not None:
             mind = self._ecbf_rows(t, d, (r, dr, ddr0, Ddr), obs, p.dog_rows, rows, lo, kinds, mind,
-                                   lambda Ae: np.hstack([Ae[:, :m], Ae[:, m:] @ E]) if nF else Ae[:, :m].copy())
+                                   lambda Ae: np.hstack([Ae[:, :m], matmul(Ae[:, m:], E)]) if nF else Ae[:, :m].copy())
         # ---- the leashed person: rows in F only
         if hu is not None:
             dh = domains[hu.name]
@@ -326,13 +327,13 @@ class SafetyQP:
                 # the leash must not make the person's stance feet worse than the baseline F_b
                 # leaves them: a row the person's own controller already violates (a heel-strike
                 # transient) is relaxed to its value at F_b instead of making the QP infeasible
-                Gh = np.hstack([np.zeros((hl0.size, m)), hLam[:, mh:] @ E])
+                Gh = np.hstack([np.zeros((hl0.size, m)), matmul(hLam[:, mh:], E)])
                 n0 = len(rows)
                 self._contact_rows(hl0, Gh, rows, lo, kinds, "human_contact")
-                lo[n0] = np.minimum(lo[n0], rows[n0] @ zb)
+                lo[n0] = np.minimum(lo[n0], matvec(rows[n0], zb))
             if len(obs) and hu.ecbf is not None:
                 mind = self._ecbf_rows(t, hu, (hr, hdr, hddr0, hDdr), obs, p.human_rows, rows, lo, kinds, mind,
-                                       lambda Ae: np.hstack([np.zeros((Ae.shape[0], m)), Ae[:, mh:] @ E]))
+                                       lambda Ae: np.hstack([np.zeros((Ae.shape[0], m)), matmul(Ae[:, mh:], E)]))
         self._min_dist[0] = mind
         if nF == 2:
             rows.append(self._F_rows)
@@ -422,16 +423,21 @@ class SafetyQP:
     def _shortcut(self, G: np.ndarray, h_l: np.ndarray, zb: np.ndarray) -> bool:
         """The exact shortcut: when z_b = (Gamma(F_b), F_b) satisfies every row G z >= h_l and every
         bound it is the QP's solution (the cost is 0 there).  Counts the tick either way."""
+        viol = matvec(G, zb) - h_l if G.shape[0] else np.zeros(0)
+        ok = bool(np.all(zb >= self.x_l) and np.all(zb <= self.x_u) and (viol.size == 0 or viol.min() >= 0.0))
+        return self._note_shortcut(G.shape[0], ok, int(np.count_nonzero(viol < 0)))
+
+    def _note_shortcut(self, n_rows: int, ok: bool, n_viol: int) -> bool:
+        """Count a tick of the shortcut test (ok: z_b is the solution; n_viol rows violated at z_b)."""
         st = self.stats
         st["ticks"] += 1
-        st["rows_max"] = max(st["rows_max"], G.shape[0])
-        viol = G @ zb - h_l
-        if np.all(zb >= self.x_l) and np.all(zb <= self.x_u) and (viol.size == 0 or viol.min() >= 0.0):
+        st["rows_max"] = max(st["rows_max"], n_rows)
+        if ok:
             st["shortcut"] += 1
             self._active[0] = 0
             return True
         st["active_ticks"] += 1
-        self._active[0] = int(np.count_nonzero(viol < 0))
+        self._active[0] = n_viol
         return False
 
     def _cost(self, dd, A, g0, G1E, Fb) -> tuple[np.ndarray, np.ndarray]:
@@ -453,6 +459,8 @@ class SafetyQP:
         if not self.p.exact:
             rows_x = None
         elif fast:  # the compiled twins of qp_exact.rows_for and from_working_set (runtime/qp_kernels.py)
+            if self._exact_c is None:
+                self._exact_c = qp_kernels.ExactSolve()
             rows_x = qp_kernels.load_rows(self._rows_cache, G, h_l, self.x_l, self.x_u)
         else:
             rows_x = qp_exact.rows_for(self._rows_cache, G, h_l, self.x_l, self.x_u)
@@ -460,8 +468,6 @@ class SafetyQP:
         if guess is None:
             res = None
         elif fast:
-            if self._exact_c is None:
-                self._exact_c = qp_kernels.ExactSolve()
             res = self._exact_c(P, c, rows_x, guess, max_iter=8)
         else:
             res = qp_exact.from_working_set(P, c, rows_x, guess, max_iter=8)
@@ -471,7 +477,8 @@ class SafetyQP:
         z, ok = self._piqp(P, c, G, h_l)
         if rows_x is not None:
             if res is None:
-                res = qp_exact.polish(P, c, rows_x, z if ok else None, guess)
+                res = qp_exact.polish(P, c, rows_x, z if ok else None, guess, *((self._exact_c, qp_kernels.kkt_point)
+                                                                                 if fast else ()))
             if res is not None:
                 return self._exact_found(res, keys)
             self.active_set = []

@@ -220,8 +220,10 @@ class FastTick:
         ob = qp.obstacles
         L = qp.leash
         self.E = L.E if L is not None else np.zeros((3, 2), order="F")
-        self.Fp = np.zeros(2)
-        self.v = np.zeros(qp.m)
+        self.zb = np.zeros(qp.nz)  # the tick's z_b, read in place by the generated checks and the compiled rows
+        self.v = self.zb[:qp.m]
+        self.Fp = self.zb[qp.m:] if qp.nF == 2 else np.zeros(2)
+        self.kern = qp_kernels.TickRows()
         cR2 = np.array([(p.h_min + o[2]) ** 2 for o in ob])  # the reference's (h_min + R) ** 2, per obstacle
         self.dog = _Terms(d, False, ob, self.v, self.E, self.Fp, cR2, (qp.mu_p, p.f_min))
         self.hum = _Terms(hu, True, ob, np.zeros(hu.m), self.E, self.Fp, cR2, (qp.mu_p, p.f_min)) \
@@ -280,7 +282,40 @@ class FastTick:
         lay = self.layouts.get(key)
         if lay is None:
             lay = self.layouts[key] = _Layout(self.qp, dd, dh)
+            self._describe(lay, dd, dh)
         return lay
+
+    def _describe(self, lay: _Layout, dd: str, dh: str | None) -> None:
+        """The descriptor of the layout's rows for the compiled assembly (codegen/library/qp_kernels.c:
+        gd_qp_rows): the addresses of the domains' generated output buffers, which stay in place."""
+        qp = self.qp
+        m, nF, nz = qp.m, qp.nF, qp.nz
+        if nz > qp_kernels.TickRows.MAX_NZ:
+            raise RuntimeError(f"fast path: {nz} decision variables, the compiled rows take at most "
+                               f"{qp_kernels.TickRows.MAX_NZ}")
+
+        def strides(a):
+            return a.strides[0] // 8, a.strides[1] // 8
+
+        E = self.E
+        d = [nz, m, nF, E.ctypes.data, *strides(E), self.zb.ctypes.data, lay.G.ctypes.data, lay.h.ctypes.data, 0]
+        agents = [(self.dog, dd, qp.dog.m, 1, lay.dc, lay.de, len(qp.dog.points))]
+        if self.hum is not None:
+            agents.append((self.hum, dh, qp.human.m, 0, lay.hc, lay.he, len(qp.human.points)))
+        for T, dom, mc, copy_u, rc, re, npts in agents:
+            out = T.fn[dom].outputs
+            if rc is not None:
+                lam0, Lam = out[T.idx["lambda0"]], out[T.idx["Lambda"]]
+                d += [1, lam0.size // 3, lam0.ctypes.data, Lam.ctypes.data, *strides(Lam), mc, copy_u, rc, 1 - copy_u]
+            if re is not None:
+                for e, j0, nv in T.ecbf[dom]:
+                    A_blk, b_blk = e.outputs[2], e.outputs[3]
+                    d += [2, nv * npts, A_blk.ctypes.data, *strides(A_blk), b_blk.ctypes.data, mc, copy_u,
+                          re + j0 * npts, 0]
+        d += [0] * 10
+        lay.desc = np.array(d, dtype=np.int64)
+        lay.a_desc = lay.desc.ctypes.data
+        lay.a = (lay.G.ctypes.data, lay.h.ctypes.data, self.zb.ctypes.data, qp.x_l.ctypes.data, qp.x_u.ctypes.data)
 
     def _distances(self, t: float, agent, dist: np.ndarray, K: int, mind: float, obs: np.ndarray) -> float:
         """SafetyQP._note_distance over all obstacles (dist: points x obstacles, the same values;
@@ -353,9 +388,7 @@ class FastTick:
             Fb = np.zeros(0)
             G1E = np.zeros((m, 0))
         zb = np.concatenate([g0 + G1E @ Fb, Fb])
-        self.v[...] = zb[:m]
-        if nF:
-            self.Fp[...] = zb[m:]
+        self.zb[...] = zb
         if prof is not None:
             t2 = time.perf_counter()
         K = len(qp.obstacles)
@@ -386,7 +419,7 @@ class FastTick:
             self.cheap += 1
             z, status = zb, 0
         else:
-            self._assemble(lay, dd, dh, od, ix, oh if hu is not None else None, ih if hu is not None else None, E, zb)
+            self.kern.rows(lay.a_desc, qp.mu_p, p.f_min)  # the rows G, h (SafetyQP.__call__'s operations)
             if prof is not None:
                 ta = time.perf_counter()
                 prof["QP: rows assembly (active ticks)"] = prof.get("QP: rows assembly (active ticks)", 0.0) + ta - t3
@@ -434,56 +467,6 @@ class FastTick:
             return s * 0.7071067811865476 < self.c8 - TOL * (self.c8 + s + 1.0)
         return True
 
-    def _assemble(self, lay: _Layout, dd: str, dh: str | None, od, ix, oh, ih, E, zb) -> None:
-        """The rows G, h of the reference (SafetyQP.__call__), the same operations on the same shapes."""
-        qp = self.qp
-        p = qp.p
-        m, nF = qp.m, qp.nF
-        d, hu = qp.dog, qp.human
-        G, hv = lay.G, lay.h
-        if lay.dc is not None:
-            lam0, Lam = od[ix["lambda0"]], od[ix["Lambda"]]
-            if nF:
-                Lz = lay.Lz
-                Lz[:, :m] = Lam[:, :m]
-                Lz[:, m:] = Lam[:, m:] @ E
-            else:
-                Lz = Lam[:, :m]
-            a, k = lay.dc, len(lay.T)
-            contact_rows(qp.mu_p, p.f_min, lam0, Lz, G[a:a + 5 * k], hv[a:a + 5 * k], lay.T)
-        if lay.de is not None:
-            Pd = len(d.points)
-            for e, j0, nv in self.dog.ecbf[dd]:
-                A_blk, b_blk = e.outputs[2], e.outputs[3]
-                r0, r1 = lay.de + j0 * Pd, lay.de + (j0 + nv) * Pd
-                if nF:
-                    G[r0:r1, :m] = A_blk[:nv * Pd, :m]
-                    G[r0:r1, m:] = (A_blk[:, m:] @ E)[:nv * Pd]
-                else:
-                    G[r0:r1] = A_blk[:nv * Pd, :m]
-                np.negative(b_blk[:nv * Pd], out=hv[r0:r1])
-        if hu is not None:
-            mh = hu.m
-            if lay.hc is not None:
-                hl0, hLam = oh[ih["lambda0"]], oh[ih["Lambda"]]
-                kh = hl0.size // 3
-                HB, Lzh = lay.HB, lay.Lzh
-                Lzh[:, m:] = hLam[:, mh:] @ E
-                a = lay.hc
-                hh = hv[a:a + 5 * kh]
-                contact_rows(qp.mu_p, p.f_min, hl0, Lzh, HB, hh, lay.Th)
-                # the person's rows no worse than F_b leaves them (SafetyQP.__call__)
-                np.minimum(hh, HB @ zb, out=hh)
-                G[a:a + 5 * kh] = HB
-            if lay.he is not None:
-                Ph = len(hu.points)
-                for e, j0, nv in self.hum.ecbf[dh]:
-                    A_blk, b_blk = e.outputs[2], e.outputs[3]
-                    r0, r1 = lay.he + j0 * Ph, lay.he + (j0 + nv) * Ph
-                    G[r0:r1, :m] = 0.0
-                    G[r0:r1, m:] = (A_blk[:, mh:] @ E)[:nv * Ph]
-                    np.negative(b_blk[:nv * Ph], out=hv[r0:r1])
-
     def _cost(self, dd: str, A, g0, G1E, Fb) -> tuple[np.ndarray, np.ndarray]:
         """SafetyQP._cost (runtime/qp_cost.py) by its compiled twin (runtime/qp_kernels.py: the same bits)."""
         qp = self.qp
@@ -499,7 +482,9 @@ class FastTick:
         """SafetyQP._solve on the preallocated rows, the exact QP warm-started."""
         qp = self.qp
         G, h_l = lay.G, lay.h
-        if qp._shortcut(G, h_l, zb):
+        a_G, a_h, a_zb, a_xl, a_xu = lay.a
+        ok, n_viol = self.kern.shortcut(lay.R, qp.nz, a_G, a_h, a_zb, a_xl, a_xu)  # SafetyQP._shortcut's test
+        if qp._note_shortcut(lay.R, ok, n_viol):
             return zb, 0
         P, c = self._cost(dd, A, g0, G1E, Fb)
         return qp._solve_active(t, P, c, G, h_l, lay.blocks, lay.keys, fast=True)

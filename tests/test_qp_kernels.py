@@ -166,3 +166,70 @@ def test_kernels_on_the_qps_of_an_obstacle_encounter(encounter):
             if x is not None:
                 assert np.array_equal(x[0], y[0]) and x[1] == y[1]
         prev, prev_shape = a[1], G.shape
+
+
+def _rows_of_both_paths(duration: float = 1.5):
+    """Per active tick, the QP rows of the reference path (SafetyQP.__call__'s numpy assembly) and of
+    the fast path (gd_qp_rows), the latter with an independent BLAS assembly from the same buffers."""
+    from runtime.safety import SafetyQP
+    from runtime.safety_fast import FastTick, contact_rows
+    from runtime.scenario import build, load_scenario
+
+    got = {False: {}, True: {}}
+    blas = {}
+    o_ref, o_fast = SafetyQP._solve, FastTick._solve
+
+    def spy_ref(self, t, dd, A, g0, G1E, Fb, zb, rows, lo, kinds):
+        if not self.fast:
+            got[False][round(t, 9)] = (np.vstack(rows), np.concatenate(lo))
+        return o_ref(self, t, dd, A, g0, G1E, Fb, zb, rows, lo, kinds)
+
+    def spy_fast(self, t, dd, lay, A, g0, G1E, Fb, zb):
+        qp = self.qp
+        m, E = qp.m, self.E
+        G, h = np.zeros_like(lay.G), np.zeros_like(lay.h)
+        G[lay.fr:lay.fr + 4], h[lay.fr:lay.fr + 4] = qp._F_rows, qp._F_lo
+        dh = [k for k in self.layouts if self.layouts[k] is lay][0][1]
+        for T, dom, mc, rc, re, P, own in ((self.dog, dd, m, lay.dc, lay.de, len(qp.dog.points), True),
+                                           (self.hum, dh, qp.human.m, lay.hc, lay.he, len(qp.human.points), False)):
+            out = T.fn[dom].outputs
+            if rc is not None:
+                lam0, Lam = out[T.idx["lambda0"]], out[T.idx["Lambda"]]
+                k = lam0.size // 3
+                Lz = np.hstack([Lam[:, :m] if own else np.zeros((3 * k, m)), Lam[:, mc:] @ E])
+                contact_rows(qp.mu_p, qp.p.f_min, lam0, Lz, G[rc:rc + 5 * k], h[rc:rc + 5 * k], np.zeros((k, qp.nz)))
+                if not own:
+                    h[rc:rc + 5 * k] = np.minimum(h[rc:rc + 5 * k], G[rc:rc + 5 * k] @ zb)
+            if re is not None:
+                for e, j0, nv in T.ecbf[dom]:
+                    Ab, bb = e.outputs[2][:nv * P], e.outputs[3][:nv * P]
+                    r0 = re + j0 * P
+                    G[r0:r0 + nv * P] = np.hstack([Ab[:, :m] if own else np.zeros((nv * P, m)), Ab[:, mc:] @ E])
+                    h[r0:r0 + nv * P] = -bb
+        got[True][round(t, 9)] = (lay.G.copy(), lay.h.copy())
+        blas[round(t, 9)] = (G, h)
+        return o_fast(self, t, dd, lay, A, g0, G1E, Fb, zb)
+
+    SafetyQP._solve, FastTick._solve = spy_ref, spy_fast
+    try:
+        for fast in (False, True):
+            sc = load_scenario("obstacles")
+            sc.safety.obstacles = [[1.6, 0.38], [2.6, -0.38]]
+            sc.options = {**sc.options, "fast": fast}
+            b = build(sc)
+            b.simulator.opt.progress = False
+            b.simulator.run(b.initial, duration)
+    finally:
+        SafetyQP._solve, FastTick._solve = o_ref, o_fast
+    return got, blas
+
+
+def test_compiled_rows_equal_the_reference_assembly_and_the_blas_products():
+    got, blas = _rows_of_both_paths()
+    common = sorted(set(got[True]) & set(got[False]))
+    assert len(common) > 50
+    for t in common:
+        (Gr, hr), (Gf, hf), (Gb, hb) = got[False][t], got[True][t], blas[t]
+        assert np.array_equal(Gr, Gf) and np.array_equal(hr, hf)  # the reference's bits
+        scale = 1.0 + np.abs(Gb).max()
+        assert np.abs(Gf - Gb).max() <= 1e-12 * scale and np.abs(hf - hb).max() <= 1e-12 * (1.0 + np.abs(hb).max())

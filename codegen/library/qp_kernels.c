@@ -305,3 +305,123 @@ int gd_from_working_set(int n, const double *P, const double *c, int nr, const d
     }
     return 0;
 }
+
+/* ------------------------------------------------------------------ the rows of one tick */
+/* np.minimum: NaN if either is NaN */
+static double np_minimum(double a, double b)
+{
+    if (isnan(a))
+        return a;
+    if (isnan(b))
+        return b;
+    return a < b ? a : b;
+}
+
+/* One agent's affine terms X (nr x (mc + 3), the columns of its own inputs, then of the leash
+ * force F) in z = (u^d, F_polar): the row's first m entries are X's first m (copy_u; else 0: the
+ * person's rows, whose torques are not decision variables), its last nF are X[:, mc:] E with the
+ * sum over the three components of F in order. */
+static void z_row(const double *X, long rs, long cs, int r, int mc, int copy_u, int m, int nF, const double *E,
+                  long es_r, long es_c, double *out)
+{
+    for (int j = 0; j < m; ++j)
+        out[j] = copy_u ? AT(X, r, j, rs, cs) : 0.0;
+    for (int j = 0; j < nF; ++j) {
+        double s = AT(X, r, mc, rs, cs) * AT(E, 0, j, es_r, es_c);
+        for (int q = 1; q < 3; ++q)
+            s += AT(X, r, mc + q, rs, cs) * AT(E, q, j, es_r, es_c);
+        out[m + j] = s;
+    }
+}
+
+static double dot(const double *a, const double *z, int n)
+{
+    double s = a[0] * z[0];
+    for (int j = 1; j < n; ++j)
+        s += a[j] * z[j];
+    return s;
+}
+
+/* The safety QP's rows G z >= h of one tick (runtime/safety.py: SafetyQP.__call__, the same
+ * operations), from the generated terms' output buffers, as described by `d` (int64, built once per
+ * pair of domains by runtime/safety_fast.py):
+ *   header  nz, m, nF, E, E_rs, E_cs, zb, G, h, 0
+ *   contact 1, k, lambda0, Lambda, rs, cs, mc, copy_u, row0, relax
+ *           (k stance feet: f_z >= f_min, mu f_z -+ f_x >= 0, mu f_z -+ f_y >= 0 per foot, in blocks
+ *            of k rows; relax: h_i = min(h_i, G_i z_b), the person's rows no worse than F_b leaves them)
+ *   ecbf    2, nr, A, rs, cs, b, mc, copy_u, row0, 0          (G = A in z, h = -b)
+ *   end     0
+ * Rows not named (the leash-force octagon) are left as they are. */
+void gd_qp_rows(const long long *d, double mu, double f_min)
+{
+    int nz = (int)d[0], m = (int)d[1], nF = (int)d[2];
+    const double *E = (const double *)(size_t)d[3];
+    long er = (long)d[4], ec = (long)d[5];
+    const double *zb = (const double *)(size_t)d[6];
+    double *G = (double *)(size_t)d[7], *h = (double *)(size_t)d[8];
+    const long long *op = d + 10;
+    double L[3][64];
+    while (op[0] != 0) {
+        if (op[0] == 1) {
+            int k = (int)op[1];
+            const double *l0 = (const double *)(size_t)op[2], *Lam = (const double *)(size_t)op[3];
+            long rs = (long)op[4], cs = (long)op[5];
+            int mc = (int)op[6], copy_u = (int)op[7], row0 = (int)op[8], relax = (int)op[9];
+            for (int i = 0; i < k; ++i) {
+                for (int a = 0; a < 3; ++a)
+                    z_row(Lam, rs, cs, 3 * i + a, mc, copy_u, m, nF, E, er, ec, L[a]);
+                double *g[5];
+                for (int b = 0; b < 5; ++b)
+                    g[b] = G + (ptrdiff_t)(row0 + b * k + i) * nz;
+                for (int j = 0; j < nz; ++j) {
+                    double fx = L[0][j], fy = L[1][j], fz = L[2][j], t = mu * fz;
+                    g[0][j] = fz;
+                    g[1][j] = t - fx;
+                    g[2][j] = t + fx;
+                    g[3][j] = t - fy;
+                    g[4][j] = t + fy;
+                }
+                double lx = l0[3 * i], ly = l0[3 * i + 1], lz = l0[3 * i + 2], t = mu * lz;
+                h[row0 + i] = f_min - lz;
+                h[row0 + k + i] = -(t - lx);
+                h[row0 + 2 * k + i] = -(t + lx);
+                h[row0 + 3 * k + i] = -(t - ly);
+                h[row0 + 4 * k + i] = -(t + ly);
+            }
+            if (relax)
+                for (int r = row0; r < row0 + 5 * k; ++r)
+                    h[r] = np_minimum(h[r], dot(G + (ptrdiff_t)r * nz, zb, nz));
+        } else {
+            int nr = (int)op[1];
+            const double *A = (const double *)(size_t)op[2], *b = (const double *)(size_t)op[5];
+            long rs = (long)op[3], cs = (long)op[4];
+            int mc = (int)op[6], copy_u = (int)op[7], row0 = (int)op[8];
+            for (int r = 0; r < nr; ++r) {
+                z_row(A, rs, cs, r, mc, copy_u, m, nF, E, er, ec, G + (ptrdiff_t)(row0 + r) * nz);
+                h[row0 + r] = -b[r];
+            }
+        }
+        op += 10;
+    }
+}
+
+/* SafetyQP._shortcut's test: z_b within the bounds and G z_b - h >= 0 (the sum in order).  Returns 1
+ * when z_b is the solution; *n_viol: the number of rows with G_i z_b - h_i < 0. */
+int gd_qp_shortcut(int R, int nz, const double *G, const double *h, const double *zb, const double *xl,
+                   const double *xu, int *n_viol)
+{
+    int inside = 1;
+    for (int j = 0; j < nz; ++j)
+        if (!(zb[j] >= xl[j]) || !(zb[j] <= xu[j]))
+            inside = 0;
+    int nv = 0, ok = 1;
+    for (int i = 0; i < R; ++i) {
+        double v = dot(G + (ptrdiff_t)i * nz, zb, nz) - h[i];
+        if (v < 0.0)
+            ++nv;
+        if (!(v >= 0.0))
+            ok = 0;
+    }
+    *n_viol = nv;
+    return inside && ok;
+}
