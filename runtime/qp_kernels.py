@@ -42,6 +42,8 @@ def library() -> ctypes.CDLL:
         lib.gd_qp_rows.restype = None
         lib.gd_qp_shortcut.argtypes = [_I, _I, _P, _P, _P, _P, _P, _P]
         lib.gd_qp_shortcut.restype = _I
+        lib.gd_tick_checks.argtypes = [_P, _P, _P]
+        lib.gd_tick_checks.restype = _I
         _LIB = lib
     return _LIB
 
@@ -149,6 +151,14 @@ class ExactSolve:
         return z.copy(), Wb[:k.value].tolist()
 
 
+def call_address(f) -> list[int]:
+    """A generated function (generated.CompiledFunction) as C calls it: its entry point and the
+    addresses of its argument, result, integer and real work arrays (bound inputs stay bound: the
+    argument array is updated in place)."""
+    return [ctypes.cast(f._call, ctypes.c_void_p).value, ctypes.addressof(f._arg), ctypes.addressof(f._res),
+            f._iw.ctypes.data, f._w.ctypes.data]
+
+
 class TickRows:
     """The rows G z >= h of one tick from the generated terms' buffers (gd_qp_rows; `desc` of the
     layout built by runtime/safety_fast.py) and the exact shortcut's test (gd_qp_shortcut)."""
@@ -157,9 +167,13 @@ class TickRows:
 
     def __init__(self) -> None:
         lib = library()
-        self._rows, self._short = lib.gd_qp_rows, lib.gd_qp_shortcut
+        self._rows, self._short, self._checks = lib.gd_qp_rows, lib.gd_qp_shortcut, lib.gd_tick_checks
         self._nv = ctypes.c_int(0)
         self._a_nv = ctypes.addressof(self._nv)
+
+    def checks(self, desc_addr: int, c_addr: int, out_addr: int) -> int:
+        """gd_tick_checks (runtime/safety_fast.py builds the descriptor): 0, or 1 + the failed call."""
+        return self._checks(desc_addr, c_addr, out_addr)
 
     def rows(self, desc_addr: int, mu: float, f_min: float) -> None:
         self._rows(desc_addr, mu, f_min)

@@ -104,21 +104,6 @@ class _Terms:
         fn.eval()
         return fn.outputs
 
-    def rows(self, domain: str, ecbf: bool, contact: bool) -> float:
-        """Evaluate the ECBF blocks (distances, rows) and the contact check at the tick's z_b:
-        the smallest row value less its margin among the rows the QP has (inf: none)."""
-        worst = np.inf
-        for e, _, _ in self.ecbf[domain]:
-            e.eval()
-            if ecbf:
-                worst = min(worst, e.outputs[5][0])
-        if contact:
-            c = self.check[domain]
-            c.eval()
-            worst = min(worst, c.outputs[0][0])
-        return worst
-
-
 def row_keys(qp, dd: str, dh: str | None) -> list:
     """Names of the safety QP's canonical rows for a pair of domains (runtime/qp_exact.py: the rows
     of G, then the finite lower and upper bounds), so that an active set carries over a domain
@@ -224,6 +209,11 @@ class FastTick:
         self.v = self.zb[:qp.m]
         self.Fp = self.zb[qp.m:] if qp.nF == 2 else np.zeros(2)
         self.kern = qp_kernels.TickRows()
+        self._chk_c = np.array([float(-qp._F_lo[0]) if qp.nF else 0.0, TOL])
+        self._chk_out = np.zeros(8)
+        self._a_chk_out = self._chk_out.ctypes.data
+        self._chk_c_keep = self._chk_c
+        self._chk_c = self._chk_c.ctypes.data
         cR2 = np.array([(p.h_min + o[2]) ** 2 for o in ob])  # the reference's (h_min + R) ** 2, per obstacle
         self.dog = _Terms(d, False, ob, self.v, self.E, self.Fp, cR2, (qp.mu_p, p.f_min))
         self.hum = _Terms(hu, True, ob, np.zeros(hu.m), self.E, self.Fp, cR2, (qp.mu_p, p.f_min)) \
@@ -314,24 +304,30 @@ class FastTick:
                           re + j0 * npts, 0]
         d += [0] * 10
         lay.desc = np.array(d, dtype=np.int64)
+        # the checks (gd_tick_checks): the generated calls in the reference's order, the rows' margins kept, distances
+        fns, margins, dists = [], [], []
+        for T, dom, rows_on, contact_on in ((self.dog, dd, qp.p.dog_rows, qp.p.dog_contact),
+                                            (self.hum, dh, qp.p.human_rows, qp.p.human_contact)):
+            if T is None:
+                continue
+            for e, _, _ in T.ecbf[dom]:
+                fns.append(e)
+                if rows_on:
+                    margins.append(e.outputs[5].ctypes.data)
+            if contact_on:
+                c = T.check[dom]
+                fns.append(c)
+                margins.append(c.outputs[0].ctypes.data)
+            dists += [T.dist.ctypes.data, T.dist.shape[0], T.K if T.dist.shape[0] else 0]
+        chk = [len(fns)]
+        for f in fns:
+            chk += qp_kernels.call_address(f)
+        chk += [len(margins), *margins, len(dists) // 3, *dists, self.zb.ctypes.data, qp.x_l.ctypes.data,
+                qp.x_u.ctypes.data, nz, m, nF]
+        lay.chk = np.array(chk, dtype=np.int64)
+        lay.a_chk = lay.chk.ctypes.data
         lay.a_desc = lay.desc.ctypes.data
         lay.a = (lay.G.ctypes.data, lay.h.ctypes.data, self.zb.ctypes.data, qp.x_l.ctypes.data, qp.x_u.ctypes.data)
-
-    def _distances(self, t: float, agent, dist: np.ndarray, K: int, mind: float, obs: np.ndarray) -> float:
-        """SafetyQP._note_distance over all obstacles (dist: points x obstacles, the same values;
-        obs: the obstacles at t)."""
-        if not K:
-            return mind
-        qp = self.qp
-        D = dist[:, :K]
-        col = D.min(axis=0)
-        k = int(np.argmin(col))
-        if col[k] < qp.closest["distance"]:
-            i = int(np.argmin(D[:, k]))
-            o = obs[k]
-            qp.closest = {"distance": float(D[i, k]), "agent": agent.name, "point": agent.points[i],
-                          "obstacle": k, "obstacle_xy": [float(o[0]), float(o[1])], "time": float(t)}
-        return min(mind, float(col[k]))
 
     # ------------------------------------------------------------------ one tick
     def __call__(self, t: float, domains: dict, x: dict):
@@ -396,19 +392,32 @@ class FastTick:
             T.move(dd, obs)
             if hu is not None:
                 self.hum.move(dh, obs)
-        worst = T.rows(dd, p.dog_rows, p.dog_contact)
-        mind = self._distances(t, d, T.dist, K, np.inf, obs)
-        if hu is not None:
-            worst = min(worst, self.hum.rows(dh, p.human_rows, p.human_contact))
-            mind = self._distances(t, hu, self.hum.dist, K, mind, obs)
+        lay = self._layout(dd, dh)
+        # the ECBF blocks (rows, distances) and contact checks of both agents, the exact shortcut's
+        # smallest margin, the distances' minima and the bounds test, in one compiled call
+        if self.kern.checks(lay.a_chk, self._chk_c, self._a_chk_out):
+            raise RuntimeError("fast path: a generated ECBF block or contact check returned an error")
+        o = self._chk_out.tolist()
+        worst, inside = o[0], o[1] > 0.0
+        mind = np.inf
+        if K:
+            for j, (T_, ag) in enumerate(((T, d), (self.hum, hu))):
+                if T_ is None:
+                    break
+                v = o[2 + 3 * j]
+                if v < qp.closest["distance"]:  # SafetyQP._note_distance
+                    k, i = int(o[3 + 3 * j]), int(o[4 + 3 * j])
+                    ob = obs[k]
+                    qp.closest = {"distance": v, "agent": ag.name, "point": ag.points[i], "obstacle": k,
+                                  "obstacle_xy": [float(ob[0]), float(ob[1])], "time": float(t)}
+                mind = min(mind, v)
         qp._min_dist[0] = mind
         if prof is not None:
             t3 = tq = time.perf_counter()
         qp._zb_last = zb
-        lay = self._layout(dd, dh)
         if not p.qp:
             z, status = np.clip(zb, qp.x_l, qp.x_u), 0
-        elif worst > 0.0 and self._inside(zb):
+        elif worst > 0.0 and inside:
             # exact shortcut test: every row holds at z_b with a margin above any rounding, so the
             # reference's G z_b - h >= 0 too, and z_b is the QP's solution (the rows are not built)
             st = qp.stats
@@ -455,17 +464,6 @@ class FastTick:
             prof["calls"] = prof.get("calls", 0) + 1
             prof["_controller"] = prof.get("_controller", 0.0) + t5 - t0
         return us, F
-
-    def _inside(self, zb: np.ndarray) -> bool:
-        """The bounds as the reference tests them, and the leash-force octagon with a margin."""
-        qp = self.qp
-        if not (np.all(zb >= qp.x_l) and np.all(zb <= qp.x_u)):
-            return False
-        if qp.nF:
-            fr, ft = float(zb[qp.m]), float(zb[qp.m + 1])
-            s = abs(fr) + abs(ft)
-            return s * 0.7071067811865476 < self.c8 - TOL * (self.c8 + s + 1.0)
-        return True
 
     def _cost(self, dd: str, A, g0, G1E, Fb) -> tuple[np.ndarray, np.ndarray]:
         """SafetyQP._cost (runtime/qp_cost.py) by its compiled twin (runtime/qp_kernels.py: the same bits)."""

@@ -425,3 +425,85 @@ int gd_qp_shortcut(int R, int nz, const double *G, const double *h, const double
     *n_viol = nv;
     return inside && ok;
 }
+
+/* ------------------------------------------------------------------ the checks of one tick */
+typedef int (*casadi_fn)(const double **arg, double **res, long long *iw, double *w, int mem);
+
+/* numpy's min of a column (NaN if any entry is NaN) and the row of its first minimum */
+static double col_min(const double *D, int P, int k, int *row)
+{
+    double best = D[(ptrdiff_t)k * P];
+    *row = 0;
+    if (isnan(best))
+        return best;
+    for (int i = 1; i < P; ++i) {
+        double v = D[(ptrdiff_t)k * P + i];
+        if (isnan(v))
+            return v;
+        if (v < best) {
+            best = v;
+            *row = i;
+        }
+    }
+    return best;
+}
+
+/* The safety tick's checks after the terms (runtime/safety_fast.py: FastTick), in one call:
+ *   1. the generated functions listed in d (the ECBF blocks and contact checks of both agents:
+ *      pointer, then the addresses of their arg, res, iw, w arrays), in order;
+ *   2. worst: the smallest of the listed `worst` outputs (Python's min: a NaN is never taken);
+ *   3. per agent, the smallest distance of its critical points to the obstacles' edges (numpy's
+ *      D.min(axis=0), argmin, then the row's argmin: NaN handled as numpy does);
+ *   4. inside: z_b within the bounds, and the leash force's octagon with the rounding margin.
+ * d: n_fn, (fn, arg, res, iw, w) x n_fn, n_worst, (address) x n_worst, n_agents, (dist, P, K) x n_agents,
+ *    zb, xl, xu, nz, m, nF.   c: c8, tol.   out: worst, inside, (min, obstacle, point) x n_agents.
+ * Returns 0, or 1 + the index of a generated function that failed. */
+int gd_tick_checks(const long long *d, const double *c, double *out)
+{
+    const long long *p = d;
+    int n_fn = (int)*p++;
+    for (int f = 0; f < n_fn; ++f, p += 5) {
+        casadi_fn fn = (casadi_fn)(size_t)p[0];
+        if (fn((const double **)(size_t)p[1], (double **)(size_t)p[2], (long long *)(size_t)p[3], (double *)(size_t)p[4], 0))
+            return 1 + f;
+    }
+    int n_worst = (int)*p++;
+    double worst = INFINITY;
+    for (int k = 0; k < n_worst; ++k) {
+        double v = *(const double *)(size_t)*p++;
+        if (v < worst)
+            worst = v;
+    }
+    out[0] = worst;
+    int n_ag = (int)*p++;
+    for (int a = 0; a < n_ag; ++a, p += 3) {
+        const double *D = (const double *)(size_t)p[0];
+        int P = (int)p[1], K = (int)p[2];
+        int bk = 0, bi = 0, row;
+        double best = K ? col_min(D, P, 0, &bi) : INFINITY;
+        for (int k = 1; k < K && !isnan(best); ++k) {
+            double v = col_min(D, P, k, &row);
+            if (isnan(v) || v < best) {
+                best = v;
+                bk = k;
+                bi = row;
+            }
+        }
+        out[2 + 3 * a] = best;
+        out[3 + 3 * a] = bk;
+        out[4 + 3 * a] = bi;
+    }
+    const double *zb = (const double *)(size_t)p[0], *xl = (const double *)(size_t)p[1],
+                 *xu = (const double *)(size_t)p[2];
+    int nz = (int)p[3], m = (int)p[4], nF = (int)p[5];
+    int inside = 1;
+    for (int j = 0; j < nz; ++j)
+        if (!(zb[j] >= xl[j]) || !(zb[j] <= xu[j]))
+            inside = 0;
+    if (inside && nF) {
+        double s = fabs(zb[m]) + fabs(zb[m + 1]);
+        inside = s * 0.7071067811865476 < c[0] - c[1] * (c[0] + s + 1.0);
+    }
+    out[1] = inside;
+    return 0;
+}
