@@ -9,25 +9,17 @@ import numpy as np
 
 
 def matvec(A: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """A z, sum over the columns in order."""
-    v = A[:, 0] * z[0]
-    for j in range(1, z.size):
-        v += A[:, j] * z[j]
-    return v
+    """A z, sum over the columns in order (np.add.accumulate adds term by term: a prefix sum)."""
+    return np.add.accumulate(A * z, axis=1)[:, -1]
 
 
 def matmul(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
     """X Y (X: r x k, Y: k x c), sum over k in order."""
-    S = np.multiply.outer(X[:, 0], Y[0])
-    for k in range(1, X.shape[1]):
-        S += np.multiply.outer(X[:, k], Y[k])
-    return S
+    return np.add.accumulate(X.T[:, :, None] * Y[:, None, :], axis=0)[-1]
 
 
 def row_abs_sum(G: np.ndarray, out: np.ndarray) -> np.ndarray:
     """out_i = sum_j |G_ij|, in column order."""
     if G.shape[1]:
-        np.abs(G[:, 0], out=out)
-        for j in range(1, G.shape[1]):
-            out += np.abs(G[:, j])
+        out[...] = np.add.accumulate(np.abs(G), axis=1)[:, -1]
     return out

@@ -3,8 +3,8 @@
     python tests/bench.py [--quick] [--only codegen,dynamics,...] [--json out.json]
 
 Sections: `dynamics` (generated vs Pinocchio from Python), `simulation` and `closed_loop` (one
-agent), `cooperative` (the leashed pair), `safety` (the obstacles scenario: QP statistics and the
-per-tick split), `codegen` (clean build and no-change rerun, in a temporary folder), `codegen_real`
+agent), `cooperative` (the leashed pair), `qp_kernels` (the safety QP's compiled arithmetic against
+its numpy twins), `safety` (the obstacles scenario: QP statistics and the per-tick split), `codegen` (clean build and no-change rerun, in a temporary folder), `codegen_real`
 (the cost per published robot of tests/data/urdf and the growth of the build time with the number
 of joints).  Nothing here asserts a time: the numbers are printed (and optionally saved) for people
 to read.
@@ -351,8 +351,49 @@ def bench_safety(quick: bool) -> None:
         note=f"p99 {sr['solve_time_p99_us']:.0f} us, iterations median {sr['iterations_median']:g}")
 
 
+def bench_qp_kernels(quick: bool) -> None:
+    """The safety QP's arithmetic per active tick: the compiled kernels (the fast path) against their
+    numpy twins (the reference path; the same bits) on the QPs of an obstacle encounter."""
+    from runtime import qp_cost, qp_exact, qp_kernels
+    from runtime.safety import SafetyQP
+    from test_fast_path import _captured_qps
+
+    print("\n[qp_kernels] the safety QP's cost, rows and exact optimum per active tick (ratio = compiled / numpy twin)")
+    costs = []
+    orig = SafetyQP._cost
+
+    def spy(self, dd, A, g0, G1E, Fb):
+        costs.append((A.copy(order="F"), self.W[dd].copy(), self.p.epsilon, G1E.copy(), g0.copy(), Fb.copy(),
+                      2.0 * self.p.leash_weight))
+        return orig(self, dd, A, g0, G1E, Fb)
+
+    SafetyQP._cost = spy
+    try:
+        qps = _captured_qps(1.0 if quick else 1.5)
+    finally:
+        SafetyQP._cost = orig
+    A, W, eps, G1E, g0, Fb, w2 = costs[len(costs) // 2]
+    kern = qp_kernels.Cost(A.shape[1], G1E.shape[1], eps, False, w2)
+    n = 200 if quick else 1000
+    tn = median_us(lambda: qp_cost.cost(A, W, eps, False, G1E, g0, Fb, w2), n, 7)
+    row("qp_kernels", "cost P, c: numpy twin (reference path)", tn)
+    row("qp_kernels", "cost P, c: compiled (fast path)", median_us(lambda: kern(A, W, G1E, g0, Fb), n, 7), baseline=tn)
+    P, c, G, h, xl, xu, zp = qps[len(qps) // 2]
+    rows = qp_exact.Rows(G, h, xl, xu)
+    cache = {G.shape[0]: rows}
+    tn = median_us(lambda: rows.load(G, h), n, 7)
+    row("qp_kernels", f"rows ({G.shape[0]} of G + bounds): numpy twin", tn)
+    row("qp_kernels", "rows: compiled", median_us(lambda: qp_kernels.load_rows(cache, G, h, xl, xu), n, 7), baseline=tn)
+    W = qp_exact.solve(P, c, rows, None, zp)[1]
+    solve_c = qp_kernels.ExactSolve()
+    tn = median_us(lambda: qp_exact.from_working_set(P, c, rows, W, max_iter=8), max(n // 10, 20), 7)
+    row("qp_kernels", f"exact optimum from its active set ({len(W)} rows): numpy twin", tn)
+    row("qp_kernels", "exact optimum from its active set: compiled",
+        median_us(lambda: solve_c(P, c, rows, W, max_iter=8), n, 7), baseline=tn)
+
+
 SECTIONS = {"dynamics": bench_dynamics, "simulation": bench_simulation, "closed_loop": bench_closed_loop,
-            "cooperative": bench_cooperative, "safety": bench_safety, "codegen": bench_codegen,
+            "cooperative": bench_cooperative, "qp_kernels": bench_qp_kernels, "safety": bench_safety, "codegen": bench_codegen,
             "codegen_real": bench_codegen_real}
 
 
