@@ -44,6 +44,8 @@ def library() -> ctypes.CDLL:
         lib.gd_qp_shortcut.restype = _I
         lib.gd_tick_checks.argtypes = [_P, _P, _P]
         lib.gd_tick_checks.restype = _I
+        lib.gd_step_guards.argtypes = [_P, _P, _P, _P, _L, _L, _D, _D, _P]
+        lib.gd_step_guards.restype = _I
         _LIB = lib
     return _LIB
 

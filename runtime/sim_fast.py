@@ -15,11 +15,13 @@ import time
 
 import numpy as np
 
+from . import qp_kernels
 from .plant import Plant
 
 
 class _Domain:
-    __slots__ = ("fn", "x", "u", "F", "h", "anchors", "res", "guards", "plant", "domain")
+    __slots__ = ("fn", "x", "u", "F", "h", "anchors", "res", "guards", "plant", "domain", "desc", "a_desc", "gv",
+                 "a_gv")
 
     def __init__(self, plant, domain: str) -> None:
         self.plant, self.domain = plant, domain
@@ -43,6 +45,22 @@ class _Domain:
             else:  # time: decided from the tick's times
                 guards.append((3, None, float(e.duration)))
         self.guards = guards
+        self.desc = None
+        if self.fn is not None and all(g[1] is None or len(g[1]) <= 4 for g in guards):
+            # the step and the guard tests in one compiled call (codegen/library/qp_kernels.c: gd_step_guards)
+            fn = self.fn
+            r = self.res
+            d = qp_kernels.call_address(fn) + [fn.inputs[0].ctypes.data, fn.inputs[0].size, fn.inputs[4].ctypes.data,
+                                               fn.inputs[4].size // 3, fn.inputs[3].ctypes.data,
+                                               r.lam_start.ctypes.data, r.lam_start.size, fn.outputs[3].ctypes.data,
+                                               r.stats.ctypes.data, r.lam_end.ctypes.data, len(guards)]
+            for kind, idx, _ in guards:
+                ix = list(idx or [])
+                d += [kind, len(ix)] + ix + [0] * (4 - len(ix))
+            self.desc = np.array(d, dtype=np.int64)
+            self.a_desc = self.desc.ctypes.data
+            self.gv = np.array([val for _, _, val in guards] or [0.0])
+            self.a_gv = self.gv.ctypes.data
 
 
 class FastLoop:
@@ -51,6 +69,8 @@ class FastLoop:
     def __init__(self, sim) -> None:
         self.sim = sim
         self.table = {n: {v: _Domain(p, v) for v in p.graph.vertices} for n, p in sim.plants.items()}
+        self._step = qp_kernels.library().gd_step_guards
+        self._addr = {}  # per agent: (state, anchors, log) arrays and their addresses (the same arrays every tick)
 
     def tick(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log, k: int) -> None:
         prof = self.sim.profile
@@ -74,6 +94,30 @@ class FastLoop:
             dm = self.table[n][st.domain]
             if prof is not None:
                 t1 = time.perf_counter()
+            if dm.desc is not None:
+                # step, start-of-step forces into the log, guard tests: one compiled call
+                ad = self._addr.get(n)
+                lam_log = log.agents[n].lam
+                if ad is None or ad[0] is not st.x or ad[1] is not st.anchors or ad[2] is not lam_log:
+                    an = st.anchors
+                    ad = self._addr[n] = (st.x, an, lam_log, st.x.ctypes.data, an.ctypes.data, an.strides[0] // 8,
+                                          an.strides[1] // 8, lam_log.ctypes.data, lam_log.strides[0])
+                dm.u[...] = us[n]
+                dm.F[...] = F
+                rc = self._step(dm.a_desc, dm.a_gv, ad[3], ad[4], ad[5], ad[6], dt, t - st.t_enter, ad[7] + k * ad[8])
+                if prof is not None:
+                    t2 = time.perf_counter() - t1
+                    prof["simulator: integration (RK4 steps, generated)"] = \
+                        prof.get("simulator: integration (RK4 steps, generated)", 0.0) + t2
+                    prof["_steps"] = prof.get("_steps", 0.0) + t2
+                if rc < 0:
+                    raise RuntimeError(f"generated function {dm.fn.name} returned an error")
+                if rc:
+                    sim._last_inputs = (us, F, t)
+                    sim._tick(t, dt, states, us, F, log, k)  # a guard may fire: the reference locates the event
+                    return True
+                results.append((n, st, dm.res))
+                continue
             if dm.fn is None:
                 res = dm.plant.step(st.domain, st.x, us[n], F, dt, st.anchors)
             else:

@@ -507,3 +507,65 @@ int gd_tick_checks(const long long *d, const double *c, double *out)
     out[1] = inside;
     return 0;
 }
+
+/* ------------------------------------------------------------------ the simulator's tick */
+/* Python's min over a list of indices (the first, then every smaller one: a NaN is never taken
+ * after the first) */
+static double py_min(const double *v, long stride, const long long *idx, int n)
+{
+    double m = v[(ptrdiff_t)idx[0] * stride];
+    for (int i = 1; i < n; ++i) {
+        double x = v[(ptrdiff_t)idx[i] * stride];
+        if (x < m)
+            m = x;
+    }
+    return m;
+}
+
+/* One agent's compiled RK4 step (step_<set>) and the conservative test of its outgoing guards
+ * (runtime/sim_fast.py: FastLoop._tick, the same comparisons).  The step's inputs x, anchors and h
+ * are written here (u and F by the caller), its start-of-step forces copied into the log row.
+ * d: fn, arg, res, iw, w, x_in, nx, anchors_in, nfeet, h_in, lam_start, nlam, feet_p, stats, lam_end,
+ *    n_guards, (kind, n_idx, i0, i1, i2, i3) x n_guards;   gv: the guards' values (phase end, duration).
+ * kinds: 0 height (the landing feet's lowest point above the ground), 1 phase (theta below its end),
+ * 2 force (the leaving feet push at the start and the end of the step), 3 time (the designed end after
+ * this tick).  Returns 0 when no guard can have been crossed, 1 when one may have, -1 when the
+ * generated step failed. */
+int gd_step_guards(const long long *d, const double *gv, const double *x, const double *anchors, long a_rs,
+                   long a_cs, double h, double t_in_domain, double *lam_log)
+{
+    casadi_fn fn = (casadi_fn)(size_t)d[0];
+    double *x_in = (double *)(size_t)d[5], *a_in = (double *)(size_t)d[7], *h_in = (double *)(size_t)d[9];
+    int nx = (int)d[6], nf = (int)d[8], nlam = (int)d[11];
+    const double *lam_start = (const double *)(size_t)d[10], *feet_p = (const double *)(size_t)d[12],
+                 *stats = (const double *)(size_t)d[13], *lam_end = (const double *)(size_t)d[14];
+    for (int i = 0; i < nx; ++i)
+        x_in[i] = x[i];
+    for (int f = 0; f < nf; ++f)
+        for (int r = 0; r < 3; ++r)
+            a_in[r + 3 * f] = AT(anchors, r, f, a_rs, a_cs);
+    h_in[0] = h;
+    if (fn((const double **)(size_t)d[1], (double **)(size_t)d[2], (long long *)(size_t)d[3], (double *)(size_t)d[4], 0))
+        return -1;
+    for (int i = 0; i < nlam; ++i)
+        lam_log[i] = lam_start[i];
+    int ng = (int)d[15];
+    const long long *g = d + 16;
+    for (int k = 0; k < ng; ++k, g += 6) {
+        int kind = (int)g[0], n = (int)g[1];
+        if (kind == 0) {
+            if (py_min(feet_p + 2, 3, g + 2, n) > 0.0)
+                continue;
+        } else if (kind == 1) {
+            if (gv[k] - stats[6] > 0.0)
+                continue;
+        } else if (kind == 2) {
+            if (py_min(lam_start, 1, g + 2, n) > 0.0 && py_min(lam_end, 1, g + 2, n) > 0.0)
+                continue;
+        } else if (gv[k] - t_in_domain > h) {
+            continue;
+        }
+        return 1;
+    }
+    return 0;
+}
