@@ -18,11 +18,18 @@ ends in `kkt_point` on the same sorted W and returns the same bits.
 
 Rows are numbered canonically: the rows of G, then the finite lower bounds, then the finite
 upper bounds (as -z_j >= -x_u_j).
+
+Every sum here is written out in a fixed order and the KKT system is solved by one LU with partial
+pivoting in numpy (no BLAS product, no LAPACK), so that the compiled twin of `Rows.load`, `kkt_point`,
+`verify` and `from_working_set` (codegen/library/qp_kernels.c, runtime/qp_kernels.py: the fast path)
+gives the same bits (tests/test_qp_kernels.py).  Only the guesses of an active set (PIQP's point,
+the dual method) use BLAS: the point itself always comes from `from_working_set`.
 """
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg.lapack import dgesv as _dgesv
+
+from .ordered_sums import matvec, row_abs_sum
 
 PRIMAL_TOL = 1e-9  # relative: a row holds when A_i z - b_i >= -PRIMAL_TOL (1 + |b_i| + |A_i| |z|_inf)
 DUAL_TOL = 1e-9  # relative to max(1, |y|_inf): a multiplier may be this negative (degenerate rows)
@@ -45,7 +52,8 @@ class Rows:
         self.A = np.vstack([G, eye[lo], -eye[up]])
         self.b = np.concatenate([h, x_l[lo], -x_u[up]])
         self.scale = 1.0 + np.abs(self.b)
-        self.rowabs = np.abs(self.A).sum(axis=1)
+        self.rowabs = np.ones(self.b.size)  # the bounds' rows: 1
+        row_abs_sum(G, self.rowabs[:G.shape[0]])
         self.n_g = G.shape[0]
         self._sig = (self.n_g, n, x_l.tobytes(), x_u.tobytes())
 
@@ -60,7 +68,7 @@ class Rows:
         self.b[:r] = h
         np.abs(h, out=self.scale[:r])
         self.scale[:r] += 1.0
-        np.abs(G).sum(axis=1, out=self.rowabs[:r])
+        row_abs_sum(G, self.rowabs[:r])
         return self
 
     def slack(self, z: np.ndarray) -> np.ndarray:
@@ -79,12 +87,37 @@ def rows_for(cache: dict, G: np.ndarray, h: np.ndarray, x_l: np.ndarray, x_u: np
     return r
 
 
+def lu_solve(K: np.ndarray, s: np.ndarray) -> bool:
+    """K s = rhs in place (s holds rhs): LU with partial pivoting (the first row of largest |K_ik|),
+    elimination, back substitution column by column; False when a pivot is zero or not finite.
+    The operations of codegen/library/qp_kernels.c: lu_solve, elementwise."""
+    N = s.size
+    for k in range(N):
+        col = np.abs(K[k:, k])
+        if np.isnan(col).any():
+            return False
+        p = k + int(np.argmax(col))
+        piv = K[p, k]
+        if piv == 0.0 or not np.isfinite(piv):
+            return False
+        if p != k:
+            K[[k, p]] = K[[p, k]]
+            s[k], s[p] = s[p], s[k]
+        lk = K[k + 1:, k] / K[k, k]
+        K[k + 1:, k + 1:] -= np.multiply.outer(lk, K[k, k + 1:])
+        s[k + 1:] -= lk * s[k]
+    for k in range(N - 1, -1, -1):
+        s[k] /= K[k, k]
+        s[:k] -= K[:k, k] * s[k]
+    return True
+
+
 def kkt_point(P: np.ndarray, c: np.ndarray, rows: Rows, W: list[int]) -> tuple[np.ndarray, np.ndarray] | None:
     """(z, y) of eq. KKT with the rows W (sorted canonical indices) as equalities; None if singular.
-    One LAPACK dgesv on the (n + |W|) system: the same bits for the same (P, c, rows, W)."""
+    One LU solve of the (n + |W|) system (`lu_solve`): the same bits for the same (P, c, rows, W)."""
     n = c.size
     k = len(W)
-    K = np.zeros((n + k, n + k), order="F")
+    K = np.zeros((n + k, n + k))
     K[:n, :n] = P
     rhs = np.empty(n + k)
     np.negative(c, out=rhs[:n])
@@ -93,10 +126,10 @@ def kkt_point(P: np.ndarray, c: np.ndarray, rows: Rows, W: list[int]) -> tuple[n
         K[n:, :n] = A
         np.negative(A.T, out=K[:n, n:])
         rhs[n:] = rows.b[W]
-    _, _, s, info = _dgesv(K, rhs, overwrite_a=1, overwrite_b=1)
-    if info != 0 or not np.isfinite(s).all():
+    if not (np.isfinite(K).all() and np.isfinite(rhs).all()) or not lu_solve(K, rhs) \
+            or not np.isfinite(rhs).all():
         return None
-    return s[:n], s[n:]
+    return rhs[:n], rhs[n:]
 
 
 def verify(rows: Rows, W: list[int], z: np.ndarray, y: np.ndarray, gscale: float = np.inf) -> tuple[bool, int, int]:
@@ -111,7 +144,7 @@ def verify(rows: Rows, W: list[int], z: np.ndarray, y: np.ndarray, gscale: float
             drop = j
         elif float((ya * rows.rowabs[W]).max()) > CONDITION_LIMIT * gscale:
             return False, -1, -1
-    v = rows.A @ z
+    v = matvec(rows.A, z)
     v -= rows.b
     tol = rows.rowabs * (PRIMAL_TOL * float(np.abs(z).max()))
     tol += PRIMAL_TOL * rows.scale
@@ -153,16 +186,16 @@ def active_rows(rows: Rows, z: np.ndarray) -> list[int]:
 
 
 def dual_active_set(P: np.ndarray, c: np.ndarray, rows: Rows, start: list[int] | None = None,
-                    max_iter: int = 200) -> list[int] | None:
+                    max_iter: int = 200, kkt=None) -> list[int] | None:
     """Active set of the optimum by Goldfarb and Idnani's dual method (strictly convex QP): from
     the unconstrained minimum, or from the optimum on the rows `start` (after dropping the rows
     whose multipliers are negative there, it is dual feasible), adding the most violated row each
     time; None if infeasible.  Only the set matters: the caller recomputes the point by `kkt_point`."""
     with np.errstate(all="ignore"):
-        return _dual_active_set(P, c, rows, start, max_iter)
+        return _dual_active_set(P, c, rows, start, max_iter, kkt or kkt_point)
 
 
-def _dual_active_set(P, c, rows, start, max_iter):
+def _dual_active_set(P, c, rows, start, max_iter, kkt):
     try:
         Pinv = np.linalg.inv(P)
     except np.linalg.LinAlgError:
@@ -172,7 +205,7 @@ def _dual_active_set(P, c, rows, start, max_iter):
     W: list[int] = sorted(start) if start else []
     z, u = -Pinv @ c, np.zeros(0)
     while W:
-        sol = kkt_point(P, c, rows, W)
+        sol = kkt(P, c, rows, W)
         if sol is None:
             W = W[:-1]
             continue
@@ -249,18 +282,20 @@ def solve(P: np.ndarray, c: np.ndarray, rows: Rows, guess: list[int] | None, z_g
     return polish(P, c, rows, z_guess, guess)
 
 
-def polish(P: np.ndarray, c: np.ndarray, rows: Rows, z_piqp: np.ndarray | None, guess: list[int] | None = None) \
-        -> tuple[np.ndarray, list[int]] | None:
+def polish(P: np.ndarray, c: np.ndarray, rows: Rows, z_piqp: np.ndarray | None, guess: list[int] | None = None,
+           fws=None, kkt=None) -> tuple[np.ndarray, list[int]] | None:
     """After PIQP: its point's active rows, else the dual active-set method (from `guess`, then from
-    the unconstrained minimum)."""
+    the unconstrained minimum).  fws, kkt: other implementations of `from_working_set` and
+    `kkt_point` with the same bits (runtime/qp_kernels.py: the compiled twins)."""
+    fws = fws or from_working_set
     if z_piqp is not None:
-        res = from_working_set(P, c, rows, active_rows(rows, z_piqp))
+        res = fws(P, c, rows, active_rows(rows, z_piqp))
         if res is not None:
             return res
     for start in ([guess] if guess else []) + [None]:
-        W = dual_active_set(P, c, rows, start)
+        W = dual_active_set(P, c, rows, start, kkt=kkt)
         if W is not None:
-            res = from_working_set(P, c, rows, W, max_iter=8)
+            res = fws(P, c, rows, W, max_iter=8)
             if res is not None:
                 return res
     return None

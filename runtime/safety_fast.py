@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from . import qp_exact
+from . import qp_exact, qp_kernels
 from .hzd import HZDController
 
 
@@ -103,21 +103,6 @@ class _Terms:
         fn.inputs[1][...] = x[self.n:]
         fn.eval()
         return fn.outputs
-
-    def rows(self, domain: str, ecbf: bool, contact: bool) -> float:
-        """Evaluate the ECBF blocks (distances, rows) and the contact check at the tick's z_b:
-        the smallest row value less its margin among the rows the QP has (inf: none)."""
-        worst = np.inf
-        for e, _, _ in self.ecbf[domain]:
-            e.eval()
-            if ecbf:
-                worst = min(worst, e.outputs[5][0])
-        if contact:
-            c = self.check[domain]
-            c.eval()
-            worst = min(worst, c.outputs[0][0])
-        return worst
-
 
 def row_keys(qp, dd: str, dh: str | None) -> list:
     """Names of the safety QP's canonical rows for a pair of domains (runtime/qp_exact.py: the rows
@@ -220,8 +205,15 @@ class FastTick:
         ob = qp.obstacles
         L = qp.leash
         self.E = L.E if L is not None else np.zeros((3, 2), order="F")
-        self.Fp = np.zeros(2)
-        self.v = np.zeros(qp.m)
+        self.zb = np.zeros(qp.nz)  # the tick's z_b, read in place by the generated checks and the compiled rows
+        self.v = self.zb[:qp.m]
+        self.Fp = self.zb[qp.m:] if qp.nF == 2 else np.zeros(2)
+        self.kern = qp_kernels.TickRows()
+        self._chk_c = np.array([float(-qp._F_lo[0]) if qp.nF else 0.0, TOL])
+        self._chk_out = np.zeros(8)
+        self._a_chk_out = self._chk_out.ctypes.data
+        self._chk_c_keep = self._chk_c
+        self._chk_c = self._chk_c.ctypes.data
         cR2 = np.array([(p.h_min + o[2]) ** 2 for o in ob])  # the reference's (h_min + R) ** 2, per obstacle
         self.dog = _Terms(d, False, ob, self.v, self.E, self.Fp, cR2, (qp.mu_p, p.f_min))
         self.hum = _Terms(hu, True, ob, np.zeros(hu.m), self.E, self.Fp, cR2, (qp.mu_p, p.f_min)) \
@@ -280,23 +272,62 @@ class FastTick:
         lay = self.layouts.get(key)
         if lay is None:
             lay = self.layouts[key] = _Layout(self.qp, dd, dh)
+            self._describe(lay, dd, dh)
         return lay
 
-    def _distances(self, t: float, agent, dist: np.ndarray, K: int, mind: float, obs: np.ndarray) -> float:
-        """SafetyQP._note_distance over all obstacles (dist: points x obstacles, the same values;
-        obs: the obstacles at t)."""
-        if not K:
-            return mind
+    def _describe(self, lay: _Layout, dd: str, dh: str | None) -> None:
+        """The descriptor of the layout's rows for the compiled assembly (codegen/library/qp_kernels.c:
+        gd_qp_rows): the addresses of the domains' generated output buffers, which stay in place."""
         qp = self.qp
-        D = dist[:, :K]
-        col = D.min(axis=0)
-        k = int(np.argmin(col))
-        if col[k] < qp.closest["distance"]:
-            i = int(np.argmin(D[:, k]))
-            o = obs[k]
-            qp.closest = {"distance": float(D[i, k]), "agent": agent.name, "point": agent.points[i],
-                          "obstacle": k, "obstacle_xy": [float(o[0]), float(o[1])], "time": float(t)}
-        return min(mind, float(col[k]))
+        m, nF, nz = qp.m, qp.nF, qp.nz
+        if nz > qp_kernels.TickRows.MAX_NZ:
+            raise RuntimeError(f"fast path: {nz} decision variables, the compiled rows take at most "
+                               f"{qp_kernels.TickRows.MAX_NZ}")
+
+        def strides(a):
+            return a.strides[0] // 8, a.strides[1] // 8
+
+        E = self.E
+        d = [nz, m, nF, E.ctypes.data, *strides(E), self.zb.ctypes.data, lay.G.ctypes.data, lay.h.ctypes.data, 0]
+        agents = [(self.dog, dd, qp.dog.m, 1, lay.dc, lay.de, len(qp.dog.points))]
+        if self.hum is not None:
+            agents.append((self.hum, dh, qp.human.m, 0, lay.hc, lay.he, len(qp.human.points)))
+        for T, dom, mc, copy_u, rc, re, npts in agents:
+            out = T.fn[dom].outputs
+            if rc is not None:
+                lam0, Lam = out[T.idx["lambda0"]], out[T.idx["Lambda"]]
+                d += [1, lam0.size // 3, lam0.ctypes.data, Lam.ctypes.data, *strides(Lam), mc, copy_u, rc, 1 - copy_u]
+            if re is not None:
+                for e, j0, nv in T.ecbf[dom]:
+                    A_blk, b_blk = e.outputs[2], e.outputs[3]
+                    d += [2, nv * npts, A_blk.ctypes.data, *strides(A_blk), b_blk.ctypes.data, mc, copy_u,
+                          re + j0 * npts, 0]
+        d += [0] * 10
+        lay.desc = np.array(d, dtype=np.int64)
+        # the checks (gd_tick_checks): the generated calls in the reference's order, the rows' margins kept, distances
+        fns, margins, dists = [], [], []
+        for T, dom, rows_on, contact_on in ((self.dog, dd, qp.p.dog_rows, qp.p.dog_contact),
+                                            (self.hum, dh, qp.p.human_rows, qp.p.human_contact)):
+            if T is None:
+                continue
+            for e, _, _ in T.ecbf[dom]:
+                fns.append(e)
+                if rows_on:
+                    margins.append(e.outputs[5].ctypes.data)
+            if contact_on:
+                c = T.check[dom]
+                fns.append(c)
+                margins.append(c.outputs[0].ctypes.data)
+            dists += [T.dist.ctypes.data, T.dist.shape[0], T.K if T.dist.shape[0] else 0]
+        chk = [len(fns)]
+        for f in fns:
+            chk += qp_kernels.call_address(f)
+        chk += [len(margins), *margins, len(dists) // 3, *dists, self.zb.ctypes.data, qp.x_l.ctypes.data,
+                qp.x_u.ctypes.data, nz, m, nF]
+        lay.chk = np.array(chk, dtype=np.int64)
+        lay.a_chk = lay.chk.ctypes.data
+        lay.a_desc = lay.desc.ctypes.data
+        lay.a = (lay.G.ctypes.data, lay.h.ctypes.data, self.zb.ctypes.data, qp.x_l.ctypes.data, qp.x_u.ctypes.data)
 
     # ------------------------------------------------------------------ one tick
     def __call__(self, t: float, domains: dict, x: dict):
@@ -353,9 +384,7 @@ class FastTick:
             Fb = np.zeros(0)
             G1E = np.zeros((m, 0))
         zb = np.concatenate([g0 + G1E @ Fb, Fb])
-        self.v[...] = zb[:m]
-        if nF:
-            self.Fp[...] = zb[m:]
+        self.zb[...] = zb
         if prof is not None:
             t2 = time.perf_counter()
         K = len(qp.obstacles)
@@ -363,19 +392,32 @@ class FastTick:
             T.move(dd, obs)
             if hu is not None:
                 self.hum.move(dh, obs)
-        worst = T.rows(dd, p.dog_rows, p.dog_contact)
-        mind = self._distances(t, d, T.dist, K, np.inf, obs)
-        if hu is not None:
-            worst = min(worst, self.hum.rows(dh, p.human_rows, p.human_contact))
-            mind = self._distances(t, hu, self.hum.dist, K, mind, obs)
+        lay = self._layout(dd, dh)
+        # the ECBF blocks (rows, distances) and contact checks of both agents, the exact shortcut's
+        # smallest margin, the distances' minima and the bounds test, in one compiled call
+        if self.kern.checks(lay.a_chk, self._chk_c, self._a_chk_out):
+            raise RuntimeError("fast path: a generated ECBF block or contact check returned an error")
+        o = self._chk_out.tolist()
+        worst, inside = o[0], o[1] > 0.0
+        mind = np.inf
+        if K:
+            for j, (T_, ag) in enumerate(((T, d), (self.hum, hu))):
+                if T_ is None:
+                    break
+                v = o[2 + 3 * j]
+                if v < qp.closest["distance"]:  # SafetyQP._note_distance
+                    k, i = int(o[3 + 3 * j]), int(o[4 + 3 * j])
+                    ob = obs[k]
+                    qp.closest = {"distance": v, "agent": ag.name, "point": ag.points[i], "obstacle": k,
+                                  "obstacle_xy": [float(ob[0]), float(ob[1])], "time": float(t)}
+                mind = min(mind, v)
         qp._min_dist[0] = mind
         if prof is not None:
             t3 = tq = time.perf_counter()
         qp._zb_last = zb
-        lay = self._layout(dd, dh)
         if not p.qp:
             z, status = np.clip(zb, qp.x_l, qp.x_u), 0
-        elif worst > 0.0 and self._inside(zb):
+        elif worst > 0.0 and inside:
             # exact shortcut test: every row holds at z_b with a margin above any rounding, so the
             # reference's G z_b - h >= 0 too, and z_b is the QP's solution (the rows are not built)
             st = qp.stats
@@ -386,7 +428,7 @@ class FastTick:
             self.cheap += 1
             z, status = zb, 0
         else:
-            self._assemble(lay, dd, dh, od, ix, oh if hu is not None else None, ih if hu is not None else None, E, zb)
+            self.kern.rows(lay.a_desc, qp.mu_p, p.f_min)  # the rows G, h (SafetyQP.__call__'s operations)
             if prof is not None:
                 ta = time.perf_counter()
                 prof["QP: rows assembly (active ticks)"] = prof.get("QP: rows assembly (active ticks)", 0.0) + ta - t3
@@ -423,96 +465,24 @@ class FastTick:
             prof["_controller"] = prof.get("_controller", 0.0) + t5 - t0
         return us, F
 
-    def _inside(self, zb: np.ndarray) -> bool:
-        """The bounds as the reference tests them, and the leash-force octagon with a margin."""
-        qp = self.qp
-        if not (np.all(zb >= qp.x_l) and np.all(zb <= qp.x_u)):
-            return False
-        if qp.nF:
-            fr, ft = float(zb[qp.m]), float(zb[qp.m + 1])
-            s = abs(fr) + abs(ft)
-            return s * 0.7071067811865476 < self.c8 - TOL * (self.c8 + s + 1.0)
-        return True
-
-    def _assemble(self, lay: _Layout, dd: str, dh: str | None, od, ix, oh, ih, E, zb) -> None:
-        """The rows G, h of the reference (SafetyQP.__call__), the same operations on the same shapes."""
-        qp = self.qp
-        p = qp.p
-        m, nF = qp.m, qp.nF
-        d, hu = qp.dog, qp.human
-        G, hv = lay.G, lay.h
-        if lay.dc is not None:
-            lam0, Lam = od[ix["lambda0"]], od[ix["Lambda"]]
-            if nF:
-                Lz = lay.Lz
-                Lz[:, :m] = Lam[:, :m]
-                Lz[:, m:] = Lam[:, m:] @ E
-            else:
-                Lz = Lam[:, :m]
-            a, k = lay.dc, len(lay.T)
-            contact_rows(qp.mu_p, p.f_min, lam0, Lz, G[a:a + 5 * k], hv[a:a + 5 * k], lay.T)
-        if lay.de is not None:
-            Pd = len(d.points)
-            for e, j0, nv in self.dog.ecbf[dd]:
-                A_blk, b_blk = e.outputs[2], e.outputs[3]
-                r0, r1 = lay.de + j0 * Pd, lay.de + (j0 + nv) * Pd
-                if nF:
-                    G[r0:r1, :m] = A_blk[:nv * Pd, :m]
-                    G[r0:r1, m:] = (A_blk[:, m:] @ E)[:nv * Pd]
-                else:
-                    G[r0:r1] = A_blk[:nv * Pd, :m]
-                np.negative(b_blk[:nv * Pd], out=hv[r0:r1])
-        if hu is not None:
-            mh = hu.m
-            if lay.hc is not None:
-                hl0, hLam = oh[ih["lambda0"]], oh[ih["Lambda"]]
-                kh = hl0.size // 3
-                HB, Lzh = lay.HB, lay.Lzh
-                Lzh[:, m:] = hLam[:, mh:] @ E
-                a = lay.hc
-                hh = hv[a:a + 5 * kh]
-                contact_rows(qp.mu_p, p.f_min, hl0, Lzh, HB, hh, lay.Th)
-                # the person's rows no worse than F_b leaves them (SafetyQP.__call__)
-                np.minimum(hh, HB @ zb, out=hh)
-                G[a:a + 5 * kh] = HB
-            if lay.he is not None:
-                Ph = len(hu.points)
-                for e, j0, nv in self.hum.ecbf[dh]:
-                    A_blk, b_blk = e.outputs[2], e.outputs[3]
-                    r0, r1 = lay.he + j0 * Ph, lay.he + (j0 + nv) * Ph
-                    G[r0:r1, :m] = 0.0
-                    G[r0:r1, m:] = (A_blk[:, mh:] @ E)[:nv * Ph]
-                    np.negative(b_blk[:nv * Ph], out=hv[r0:r1])
-
     def _cost(self, dd: str, A, g0, G1E, Fb) -> tuple[np.ndarray, np.ndarray]:
-        """SafetyQP._cost with its constant matrices kept (the same operations on the same shapes)."""
+        """SafetyQP._cost (runtime/qp_cost.py) by its compiled twin (runtime/qp_kernels.py: the same bits)."""
         qp = self.qp
-        m, nF = qp.m, qp.nF
         cc = self._cc
         if cc is None:
-            cc = self._cc = {"eps_eye": qp.p.epsilon * np.eye(m), "eye": np.eye(m),
-                             "S": np.hstack([np.eye(m), np.zeros((m, nF))]),
-                             "wF": 2.0 * qp.p.leash_weight * np.eye(nF), "w2": 2.0 * qp.p.leash_weight}
-        if qp.p.formulation == "paper":
-            M = cc["eye"]
-        else:
-            W = qp.W[dd]
-            M = A.T @ (W[:, None] * A) + cc["eps_eye"]
-        S = cc["S"]
-        if nF:
-            np.negative(G1E, out=S[:, m:])
-        P = 2.0 * (S.T @ M @ S)
-        c = -2.0 * (S.T @ (M @ g0))
-        if nF:
-            P[m:, m:] += cc["wF"]
-            c[m:] -= cc["w2"] * Fb
-        return P, c
+            paper = qp.p.formulation == "paper"
+            cc = self._cc = (qp_kernels.Cost(qp.m, qp.nF, qp.p.epsilon, paper, 2.0 * qp.p.leash_weight), paper,
+                             np.zeros(1))
+        cost, paper, one = cc
+        return cost(A, one if paper else qp.W[dd], G1E, g0, Fb)
 
     def _solve(self, t: float, dd: str, lay: _Layout, A, g0, G1E, Fb, zb):
         """SafetyQP._solve on the preallocated rows, the exact QP warm-started."""
         qp = self.qp
         G, h_l = lay.G, lay.h
-        if qp._shortcut(G, h_l, zb):
+        a_G, a_h, a_zb, a_xl, a_xu = lay.a
+        ok, n_viol = self.kern.shortcut(lay.R, qp.nz, a_G, a_h, a_zb, a_xl, a_xu)  # SafetyQP._shortcut's test
+        if qp._note_shortcut(lay.R, ok, n_viol):
             return zb, 0
         P, c = self._cost(dd, A, g0, G1E, Fb)
         return qp._solve_active(t, P, c, G, h_l, lay.blocks, lay.keys, fast=True)

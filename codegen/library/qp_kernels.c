@@ -1,0 +1,571 @@
+/* The safety QP's arithmetic (paper eq. QP_otptimization) in C: the cost (P, c), the canonical
+ * inequality rows, and the exact optimum from a working set (KKT solve by LU with partial pivoting,
+ * KKT verification, add/drop steps).  Hand-written; `make codegen` compiles it into
+ * generated/libqp_kernels.so (codegen/library/kernels.py).
+ *
+ * Every sum is an explicit loop in a fixed order (first term, then += the next ones), every product
+ * and difference a single IEEE operation, so the numpy twins in runtime/qp_cost.py and
+ * runtime/qp_exact.py, which perform the same operations elementwise, give the same bits
+ * (tests/test_qp_kernels.py).  Compiled with the project's portable flags (x86-64 baseline: no FMA,
+ * so no contraction of a*b+c).
+ *
+ * Layout: matrices are addressed as X[i*rs + j*cs] (strides in doubles), outputs are row-major.
+ */
+#include <math.h>
+#include <stddef.h>
+
+#define AT(X, i, j, rs, cs) ((X)[(ptrdiff_t)(i) * (rs) + (ptrdiff_t)(j) * (cs)])
+
+/* (P, c) of e^T M e + w_F |F - F_b|^2, e = S z - g0, S = [I, -G1E] (runtime/qp_cost.py).
+ *   M = A^T diag(W) A + eps I  (paper = 0, the "output" formulation), M = I (paper = 1);
+ *   P = 2 [M, -M G1E; -(M G1E)^T, G1E^T M G1E + (w2 / 2) I],  c = [-2 M g0; 2 G1E^T M g0 - w2 F_b]
+ * (w2 = 2 w_F).  M and the F block are computed for i <= j and mirrored: P is exactly symmetric.
+ * work: m*m + m*nF + m doubles. */
+void gd_qp_cost(int m, int nF, int nout, const double *A, long a_rs, long a_cs, const double *W, double eps,
+                int paper, const double *G1E, long g_rs, long g_cs, const double *g0, const double *Fb, double w2,
+                double *work, double *P, double *c)
+{
+    int nz = m + nF;
+    double *M = work, *N = work + m * m, *Mg = work + m * m + m * nF;
+    for (int i = 0; i < m; ++i) {
+        for (int j = i; j < m; ++j) {
+            double s;
+            if (paper) {
+                s = (i == j) ? 1.0 : 0.0;
+            } else {
+                s = (W[0] * AT(A, 0, i, a_rs, a_cs)) * AT(A, 0, j, a_rs, a_cs);
+                for (int k = 1; k < nout; ++k)
+                    s += (W[k] * AT(A, k, i, a_rs, a_cs)) * AT(A, k, j, a_rs, a_cs);
+                if (i == j)
+                    s += eps;
+            }
+            M[i * m + j] = s;
+            M[j * m + i] = s;
+        }
+    }
+    for (int i = 0; i < m; ++i) {
+        for (int j = 0; j < nF; ++j) {
+            double s = M[i * m] * AT(G1E, 0, j, g_rs, g_cs);
+            for (int k = 1; k < m; ++k)
+                s += M[i * m + k] * AT(G1E, k, j, g_rs, g_cs);
+            N[i * nF + j] = s;
+        }
+        double s = M[i * m] * g0[0];
+        for (int k = 1; k < m; ++k)
+            s += M[i * m + k] * g0[k];
+        Mg[i] = s;
+    }
+    for (int i = 0; i < m; ++i) {
+        for (int j = 0; j < m; ++j)
+            P[i * nz + j] = 2.0 * M[i * m + j];
+        for (int j = 0; j < nF; ++j) {
+            double v = -(2.0 * N[i * nF + j]);
+            P[i * nz + m + j] = v;
+            P[(m + j) * nz + i] = v;
+        }
+        c[i] = -(2.0 * Mg[i]);
+    }
+    for (int i = 0; i < nF; ++i) {
+        for (int j = i; j < nF; ++j) {
+            double s = AT(G1E, 0, i, g_rs, g_cs) * N[j];
+            for (int k = 1; k < m; ++k)
+                s += AT(G1E, k, i, g_rs, g_cs) * N[k * nF + j];
+            s = 2.0 * s;
+            if (i == j)
+                s += w2;
+            P[(m + i) * nz + m + j] = s;
+            P[(m + j) * nz + m + i] = s;
+        }
+        double s = AT(G1E, 0, i, g_rs, g_cs) * Mg[0];
+        for (int k = 1; k < m; ++k)
+            s += AT(G1E, k, i, g_rs, g_cs) * Mg[k];
+        c[m + i] = 2.0 * s - w2 * Fb[i];
+    }
+}
+
+/* The canonical rows A z >= b (runtime/qp_exact.py: Rows): the ng rows of G (strides rs, cs), then
+ * z_j >= x_l_j for the finite lower bounds, then -z_j >= -x_u_j for the finite upper ones; with
+ * scale = 1 + |b| and rowabs = sum_j |A_ij|.  Returns the number of rows. */
+int gd_rows_load(int n, int ng, const double *G, long rs, long cs, const double *h, const double *xl,
+                 const double *xu, double *A, double *b, double *scale, double *rowabs)
+{
+    int r = 0;
+    for (int i = 0; i < ng; ++i, ++r) {
+        double s = 0.0;
+        for (int j = 0; j < n; ++j) {
+            double v = AT(G, i, j, rs, cs);
+            A[r * n + j] = v;
+            s = (j == 0) ? fabs(v) : s + fabs(v);
+        }
+        rowabs[r] = s;
+        b[r] = h[i];
+    }
+    for (int pass = 0; pass < 2; ++pass) {
+        const double *x = pass ? xu : xl;
+        for (int j = 0; j < n; ++j) {
+            if (!isfinite(x[j]))
+                continue;
+            for (int k = 0; k < n; ++k)
+                A[r * n + k] = 0.0;
+            A[r * n + j] = pass ? -1.0 : 1.0;
+            b[r] = pass ? -x[j] : x[j];
+            rowabs[r] = 1.0;
+            ++r;
+        }
+    }
+    for (int i = 0; i < r; ++i)
+        scale[i] = 1.0 + fabs(b[i]);
+    return r;
+}
+
+/* Solve K s = rhs in place (N x N row-major): LU with partial pivoting (the first row of largest
+ * |K_ik|), elimination row by row, then back substitution column by column.  Returns 0, or 1 when
+ * a pivot is zero or not finite. */
+static int lu_solve(int N, double *K, double *s)
+{
+    for (int k = 0; k < N; ++k) {
+        int p = k;
+        double best = fabs(K[k * N + k]);
+        if (isnan(best))
+            return 1;
+        for (int i = k + 1; i < N; ++i) {
+            double v = fabs(K[i * N + k]);
+            if (isnan(v))
+                return 1;
+            if (v > best) {
+                best = v;
+                p = i;
+            }
+        }
+        double piv = K[p * N + k];
+        if (piv == 0.0 || !isfinite(piv))
+            return 1;
+        if (p != k) {
+            for (int j = 0; j < N; ++j) {
+                double t = K[k * N + j];
+                K[k * N + j] = K[p * N + j];
+                K[p * N + j] = t;
+            }
+            double t = s[k];
+            s[k] = s[p];
+            s[p] = t;
+        }
+        for (int i = k + 1; i < N; ++i) {
+            double l = K[i * N + k] / K[k * N + k];
+            for (int j = k + 1; j < N; ++j)
+                K[i * N + j] -= l * K[k * N + j];
+            s[i] -= l * s[k];
+        }
+    }
+    for (int k = N - 1; k >= 0; --k) {
+        s[k] /= K[k * N + k];
+        for (int i = 0; i < k; ++i)
+            s[i] -= K[i * N + k] * s[k];
+    }
+    return 0;
+}
+
+/* eq. KKT of runtime/qp_exact.py with the rows W (sorted, k of them) as equalities:
+ *   [P -A_W^T; A_W 0] [z; y] = [-c; b_W].
+ * K: (n+k)^2 doubles of work; s: n + k doubles, the solution (z, y).  Returns 0, or 1 if singular
+ * or not finite. */
+int gd_kkt_point(int n, const double *P, const double *c, const double *A, const double *b, int k, const int *W,
+                 double *K, double *s)
+{
+    int N = n + k;
+    for (int i = 0; i < N * N; ++i)
+        K[i] = 0.0;
+    for (int i = 0; i < n; ++i) {
+        for (int j = 0; j < n; ++j)
+            K[i * N + j] = P[i * n + j];
+        s[i] = -c[i];
+    }
+    for (int r = 0; r < k; ++r) {
+        const double *a = A + (ptrdiff_t)W[r] * n;
+        for (int j = 0; j < n; ++j) {
+            K[(n + r) * N + j] = a[j];
+            K[j * N + n + r] = -a[j];
+        }
+        s[n + r] = b[W[r]];
+    }
+    for (int i = 0; i < N * N; ++i)
+        if (!isfinite(K[i]))
+            return 1;
+    for (int i = 0; i < N; ++i)
+        if (!isfinite(s[i]))
+            return 1;
+    if (lu_solve(N, K, s))
+        return 1;
+    for (int i = 0; i < N; ++i)
+        if (!isfinite(s[i]))
+            return 1;
+    return 0;
+}
+
+/* runtime/qp_exact.py: verify.  Returns 1 optimal, 0 not (then *drop: index into W of the most
+ * negative multiplier or -1, *add: the most violated row off W or -1; both -1: dependent rows).
+ * v: nr doubles of work. */
+static int verify(int n, int nr, const double *A, const double *b, const double *scale, const double *rowabs,
+                  const int *W, int k, const double *z, const double *y, double gscale, double primal_tol,
+                  double dual_tol, double condition_limit, double *v, int *drop, int *add)
+{
+    *drop = -1;
+    *add = -1;
+    if (k) {
+        int j = 0;
+        double ymax = fabs(y[0]);
+        for (int i = 1; i < k; ++i) {
+            if (y[i] < y[j])
+                j = i;
+            if (fabs(y[i]) > ymax)
+                ymax = fabs(y[i]);
+        }
+        if (y[j] < -dual_tol * (ymax > 1.0 ? ymax : 1.0)) {
+            *drop = j;
+        } else {
+            double cmax = fabs(y[0]) * rowabs[W[0]];
+            for (int i = 1; i < k; ++i) {
+                double t = fabs(y[i]) * rowabs[W[i]];
+                if (t > cmax)
+                    cmax = t;
+            }
+            if (cmax > condition_limit * gscale)
+                return 0;
+        }
+    }
+    double zmax = fabs(z[0]);
+    for (int j = 1; j < n; ++j)
+        if (fabs(z[j]) > zmax)
+            zmax = fabs(z[j]);
+    double tz = primal_tol * zmax;
+    for (int i = 0; i < nr; ++i) {
+        const double *a = A + (ptrdiff_t)i * n;
+        double s = a[0] * z[0];
+        for (int j = 1; j < n; ++j)
+            s += a[j] * z[j];
+        double tol = rowabs[i] * tz + primal_tol * scale[i];
+        v[i] = ((s - b[i]) + tol) / scale[i];
+    }
+    for (int r = 0; r < k; ++r)
+        v[W[r]] = INFINITY;
+    int im = 0;
+    for (int i = 1; i < nr; ++i)
+        if (v[i] < v[im])
+            im = i;
+    if (nr && v[im] < 0.0)
+        *add = im;
+    return *drop < 0 && *add < 0;
+}
+
+/* runtime/qp_exact.py: from_working_set.  W (sorted, *k entries, capacity nr) is updated in place
+ * to the optimum's active set; z (n): the optimum.  work: (n+nr)^2 + (n+nr) + nr doubles.
+ * Returns 1 when a verified optimum is found, 0 otherwise. */
+int gd_from_working_set(int n, const double *P, const double *c, int nr, const double *A, const double *b,
+                        const double *scale, const double *rowabs, int *W, int *k, int max_iter, double primal_tol,
+                        double dual_tol, double condition_limit, double *work, double *z)
+{
+    double *K = work, *s = work + (ptrdiff_t)(n + nr) * (n + nr), *v = s + n + nr;
+    double pmax = 0.0, cmax = 0.0;
+    for (int i = 0; i < n * n; ++i)
+        if (fabs(P[i]) > pmax || i == 0)
+            pmax = fabs(P[i]);
+    for (int i = 0; i < n; ++i)
+        if (fabs(c[i]) > cmax || i == 0)
+            cmax = fabs(c[i]);
+    for (int it = 0; it <= max_iter; ++it) {
+        if (*k > nr || gd_kkt_point(n, P, c, A, b, *k, W, K, s))
+            return 0;
+        double zmax = fabs(s[0]);
+        for (int j = 1; j < n; ++j)
+            if (fabs(s[j]) > zmax)
+                zmax = fabs(s[j]);
+        double gscale = pmax * (double)n * zmax + cmax;
+        int drop, add;
+        if (verify(n, nr, A, b, scale, rowabs, W, *k, s, s + n, gscale, primal_tol, dual_tol, condition_limit, v,
+                   &drop, &add)) {
+            for (int j = 0; j < n; ++j)
+                z[j] = s[j];
+            return 1;
+        }
+        if (drop < 0 && add < 0)
+            return 0;
+        if (drop >= 0) {
+            for (int i = drop; i + 1 < *k; ++i)
+                W[i] = W[i + 1];
+            --*k;
+        } else {
+            int i = *k;
+            while (i > 0 && W[i - 1] > add) {
+                W[i] = W[i - 1];
+                --i;
+            }
+            W[i] = add;
+            ++*k;
+        }
+    }
+    return 0;
+}
+
+/* ------------------------------------------------------------------ the rows of one tick */
+/* np.minimum: NaN if either is NaN */
+static double np_minimum(double a, double b)
+{
+    if (isnan(a))
+        return a;
+    if (isnan(b))
+        return b;
+    return a < b ? a : b;
+}
+
+/* One agent's affine terms X (nr x (mc + 3), the columns of its own inputs, then of the leash
+ * force F) in z = (u^d, F_polar): the row's first m entries are X's first m (copy_u; else 0: the
+ * person's rows, whose torques are not decision variables), its last nF are X[:, mc:] E with the
+ * sum over the three components of F in order. */
+static void z_row(const double *X, long rs, long cs, int r, int mc, int copy_u, int m, int nF, const double *E,
+                  long es_r, long es_c, double *out)
+{
+    for (int j = 0; j < m; ++j)
+        out[j] = copy_u ? AT(X, r, j, rs, cs) : 0.0;
+    for (int j = 0; j < nF; ++j) {
+        double s = AT(X, r, mc, rs, cs) * AT(E, 0, j, es_r, es_c);
+        for (int q = 1; q < 3; ++q)
+            s += AT(X, r, mc + q, rs, cs) * AT(E, q, j, es_r, es_c);
+        out[m + j] = s;
+    }
+}
+
+static double dot(const double *a, const double *z, int n)
+{
+    double s = a[0] * z[0];
+    for (int j = 1; j < n; ++j)
+        s += a[j] * z[j];
+    return s;
+}
+
+/* The safety QP's rows G z >= h of one tick (runtime/safety.py: SafetyQP.__call__, the same
+ * operations), from the generated terms' output buffers, as described by `d` (int64, built once per
+ * pair of domains by runtime/safety_fast.py):
+ *   header  nz, m, nF, E, E_rs, E_cs, zb, G, h, 0
+ *   contact 1, k, lambda0, Lambda, rs, cs, mc, copy_u, row0, relax
+ *           (k stance feet: f_z >= f_min, mu f_z -+ f_x >= 0, mu f_z -+ f_y >= 0 per foot, in blocks
+ *            of k rows; relax: h_i = min(h_i, G_i z_b), the person's rows no worse than F_b leaves them)
+ *   ecbf    2, nr, A, rs, cs, b, mc, copy_u, row0, 0          (G = A in z, h = -b)
+ *   end     0
+ * Rows not named (the leash-force octagon) are left as they are. */
+void gd_qp_rows(const long long *d, double mu, double f_min)
+{
+    int nz = (int)d[0], m = (int)d[1], nF = (int)d[2];
+    const double *E = (const double *)(size_t)d[3];
+    long er = (long)d[4], ec = (long)d[5];
+    const double *zb = (const double *)(size_t)d[6];
+    double *G = (double *)(size_t)d[7], *h = (double *)(size_t)d[8];
+    const long long *op = d + 10;
+    double L[3][64];
+    while (op[0] != 0) {
+        if (op[0] == 1) {
+            int k = (int)op[1];
+            const double *l0 = (const double *)(size_t)op[2], *Lam = (const double *)(size_t)op[3];
+            long rs = (long)op[4], cs = (long)op[5];
+            int mc = (int)op[6], copy_u = (int)op[7], row0 = (int)op[8], relax = (int)op[9];
+            for (int i = 0; i < k; ++i) {
+                for (int a = 0; a < 3; ++a)
+                    z_row(Lam, rs, cs, 3 * i + a, mc, copy_u, m, nF, E, er, ec, L[a]);
+                double *g[5];
+                for (int b = 0; b < 5; ++b)
+                    g[b] = G + (ptrdiff_t)(row0 + b * k + i) * nz;
+                for (int j = 0; j < nz; ++j) {
+                    double fx = L[0][j], fy = L[1][j], fz = L[2][j], t = mu * fz;
+                    g[0][j] = fz;
+                    g[1][j] = t - fx;
+                    g[2][j] = t + fx;
+                    g[3][j] = t - fy;
+                    g[4][j] = t + fy;
+                }
+                double lx = l0[3 * i], ly = l0[3 * i + 1], lz = l0[3 * i + 2], t = mu * lz;
+                h[row0 + i] = f_min - lz;
+                h[row0 + k + i] = -(t - lx);
+                h[row0 + 2 * k + i] = -(t + lx);
+                h[row0 + 3 * k + i] = -(t - ly);
+                h[row0 + 4 * k + i] = -(t + ly);
+            }
+            if (relax)
+                for (int r = row0; r < row0 + 5 * k; ++r)
+                    h[r] = np_minimum(h[r], dot(G + (ptrdiff_t)r * nz, zb, nz));
+        } else {
+            int nr = (int)op[1];
+            const double *A = (const double *)(size_t)op[2], *b = (const double *)(size_t)op[5];
+            long rs = (long)op[3], cs = (long)op[4];
+            int mc = (int)op[6], copy_u = (int)op[7], row0 = (int)op[8];
+            for (int r = 0; r < nr; ++r) {
+                z_row(A, rs, cs, r, mc, copy_u, m, nF, E, er, ec, G + (ptrdiff_t)(row0 + r) * nz);
+                h[row0 + r] = -b[r];
+            }
+        }
+        op += 10;
+    }
+}
+
+/* SafetyQP._shortcut's test: z_b within the bounds and G z_b - h >= 0 (the sum in order).  Returns 1
+ * when z_b is the solution; *n_viol: the number of rows with G_i z_b - h_i < 0. */
+int gd_qp_shortcut(int R, int nz, const double *G, const double *h, const double *zb, const double *xl,
+                   const double *xu, int *n_viol)
+{
+    int inside = 1;
+    for (int j = 0; j < nz; ++j)
+        if (!(zb[j] >= xl[j]) || !(zb[j] <= xu[j]))
+            inside = 0;
+    int nv = 0, ok = 1;
+    for (int i = 0; i < R; ++i) {
+        double v = dot(G + (ptrdiff_t)i * nz, zb, nz) - h[i];
+        if (v < 0.0)
+            ++nv;
+        if (!(v >= 0.0))
+            ok = 0;
+    }
+    *n_viol = nv;
+    return inside && ok;
+}
+
+/* ------------------------------------------------------------------ the checks of one tick */
+typedef int (*casadi_fn)(const double **arg, double **res, long long *iw, double *w, int mem);
+
+/* numpy's min of a column (NaN if any entry is NaN) and the row of its first minimum */
+static double col_min(const double *D, int P, int k, int *row)
+{
+    double best = D[(ptrdiff_t)k * P];
+    *row = 0;
+    if (isnan(best))
+        return best;
+    for (int i = 1; i < P; ++i) {
+        double v = D[(ptrdiff_t)k * P + i];
+        if (isnan(v))
+            return v;
+        if (v < best) {
+            best = v;
+            *row = i;
+        }
+    }
+    return best;
+}
+
+/* The safety tick's checks after the terms (runtime/safety_fast.py: FastTick), in one call:
+ *   1. the generated functions listed in d (the ECBF blocks and contact checks of both agents:
+ *      pointer, then the addresses of their arg, res, iw, w arrays), in order;
+ *   2. worst: the smallest of the listed `worst` outputs (Python's min: a NaN is never taken);
+ *   3. per agent, the smallest distance of its critical points to the obstacles' edges (numpy's
+ *      D.min(axis=0), argmin, then the row's argmin: NaN handled as numpy does);
+ *   4. inside: z_b within the bounds, and the leash force's octagon with the rounding margin.
+ * d: n_fn, (fn, arg, res, iw, w) x n_fn, n_worst, (address) x n_worst, n_agents, (dist, P, K) x n_agents,
+ *    zb, xl, xu, nz, m, nF.   c: c8, tol.   out: worst, inside, (min, obstacle, point) x n_agents.
+ * Returns 0, or 1 + the index of a generated function that failed. */
+int gd_tick_checks(const long long *d, const double *c, double *out)
+{
+    const long long *p = d;
+    int n_fn = (int)*p++;
+    for (int f = 0; f < n_fn; ++f, p += 5) {
+        casadi_fn fn = (casadi_fn)(size_t)p[0];
+        if (fn((const double **)(size_t)p[1], (double **)(size_t)p[2], (long long *)(size_t)p[3], (double *)(size_t)p[4], 0))
+            return 1 + f;
+    }
+    int n_worst = (int)*p++;
+    double worst = INFINITY;
+    for (int k = 0; k < n_worst; ++k) {
+        double v = *(const double *)(size_t)*p++;
+        if (v < worst)
+            worst = v;
+    }
+    out[0] = worst;
+    int n_ag = (int)*p++;
+    for (int a = 0; a < n_ag; ++a, p += 3) {
+        const double *D = (const double *)(size_t)p[0];
+        int P = (int)p[1], K = (int)p[2];
+        int bk = 0, bi = 0, row;
+        double best = K ? col_min(D, P, 0, &bi) : INFINITY;
+        for (int k = 1; k < K && !isnan(best); ++k) {
+            double v = col_min(D, P, k, &row);
+            if (isnan(v) || v < best) {
+                best = v;
+                bk = k;
+                bi = row;
+            }
+        }
+        out[2 + 3 * a] = best;
+        out[3 + 3 * a] = bk;
+        out[4 + 3 * a] = bi;
+    }
+    const double *zb = (const double *)(size_t)p[0], *xl = (const double *)(size_t)p[1],
+                 *xu = (const double *)(size_t)p[2];
+    int nz = (int)p[3], m = (int)p[4], nF = (int)p[5];
+    int inside = 1;
+    for (int j = 0; j < nz; ++j)
+        if (!(zb[j] >= xl[j]) || !(zb[j] <= xu[j]))
+            inside = 0;
+    if (inside && nF) {
+        double s = fabs(zb[m]) + fabs(zb[m + 1]);
+        inside = s * 0.7071067811865476 < c[0] - c[1] * (c[0] + s + 1.0);
+    }
+    out[1] = inside;
+    return 0;
+}
+
+/* ------------------------------------------------------------------ the simulator's tick */
+/* Python's min over a list of indices (the first, then every smaller one: a NaN is never taken
+ * after the first) */
+static double py_min(const double *v, long stride, const long long *idx, int n)
+{
+    double m = v[(ptrdiff_t)idx[0] * stride];
+    for (int i = 1; i < n; ++i) {
+        double x = v[(ptrdiff_t)idx[i] * stride];
+        if (x < m)
+            m = x;
+    }
+    return m;
+}
+
+/* One agent's compiled RK4 step (step_<set>) and the conservative test of its outgoing guards
+ * (runtime/sim_fast.py: FastLoop._tick, the same comparisons).  The step's inputs x, anchors and h
+ * are written here (u and F by the caller), its start-of-step forces copied into the log row.
+ * d: fn, arg, res, iw, w, x_in, nx, anchors_in, nfeet, h_in, lam_start, nlam, feet_p, stats, lam_end,
+ *    n_guards, (kind, n_idx, i0, i1, i2, i3) x n_guards;   gv: the guards' values (phase end, duration).
+ * kinds: 0 height (the landing feet's lowest point above the ground), 1 phase (theta below its end),
+ * 2 force (the leaving feet push at the start and the end of the step), 3 time (the designed end after
+ * this tick).  Returns 0 when no guard can have been crossed, 1 when one may have, -1 when the
+ * generated step failed. */
+int gd_step_guards(const long long *d, const double *gv, const double *x, const double *anchors, long a_rs,
+                   long a_cs, double h, double t_in_domain, double *lam_log)
+{
+    casadi_fn fn = (casadi_fn)(size_t)d[0];
+    double *x_in = (double *)(size_t)d[5], *a_in = (double *)(size_t)d[7], *h_in = (double *)(size_t)d[9];
+    int nx = (int)d[6], nf = (int)d[8], nlam = (int)d[11];
+    const double *lam_start = (const double *)(size_t)d[10], *feet_p = (const double *)(size_t)d[12],
+                 *stats = (const double *)(size_t)d[13], *lam_end = (const double *)(size_t)d[14];
+    for (int i = 0; i < nx; ++i)
+        x_in[i] = x[i];
+    for (int f = 0; f < nf; ++f)
+        for (int r = 0; r < 3; ++r)
+            a_in[r + 3 * f] = AT(anchors, r, f, a_rs, a_cs);
+    h_in[0] = h;
+    if (fn((const double **)(size_t)d[1], (double **)(size_t)d[2], (long long *)(size_t)d[3], (double *)(size_t)d[4], 0))
+        return -1;
+    for (int i = 0; i < nlam; ++i)
+        lam_log[i] = lam_start[i];
+    int ng = (int)d[15];
+    const long long *g = d + 16;
+    for (int k = 0; k < ng; ++k, g += 6) {
+        int kind = (int)g[0], n = (int)g[1];
+        if (kind == 0) {
+            if (py_min(feet_p + 2, 3, g + 2, n) > 0.0)
+                continue;
+        } else if (kind == 1) {
+            if (gv[k] - stats[6] > 0.0)
+                continue;
+        } else if (kind == 2) {
+            if (py_min(lam_start, 1, g + 2, n) > 0.0 && py_min(lam_end, 1, g + 2, n) > 0.0)
+                continue;
+        } else if (gv[k] - t_in_domain > h) {
+            continue;
+        }
+        return 1;
+    }
+    return 0;
+}
