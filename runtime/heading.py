@@ -39,10 +39,13 @@ person) is scaled by the largest fraction f in {1, 0.95, ..., 0} at which the ro
 common omega (each row's bound grows with R, so the common interval shrinks monotonically with f),
 and omega_nom is clipped to that interval.  Only when they conflict even at f = 0 (the clearance
 h_min + the critical points' offset itself) is omega the one that violates the worst row least
-(counted: `infeasible`).  Measured in the `dense` field: with the full margins, the least-violating
-choice let the dog's base drift toward the corridor's posts behind each pinch point (the person
-walks 10-15 cm beside the dog's track) until the torque-level rows acted and the trot broke; with
-the shrunk margins the pair walks the middle of what is left (README "The safety layer").  omega_nom steers back to the line y = y_ref: psi_goal = -atan(k_y (y - y_ref)),
+with the full margins, as before (counted: `infeasible`).  Measured in the `dense` field: with the
+full margins, the least-violating choice let the dog's base drift toward the corridor's posts
+behind each pinch point (the person walks 10-15 cm beside the dog's track) until the
+torque-level rows acted and the trot broke; with the shrunk margins the pair walks the middle of
+what is left (README "The safety layer").
+
+omega_nom steers back to the line y = y_ref: psi_goal = -atan(k_y (y - y_ref)),
 omega_nom = k_psi (psi_goal - psi).
 
 Moving obstacles and routes (issue 13 parts 2 and 3) are `TrackHeadingCBF` below, this layer in the
@@ -165,7 +168,9 @@ class HeadingCBF:
 
     def _resolve(self, rows: list, nom: float, b_lo: float, b_hi: float) -> float:
         """The rows conflict with the full margins: the omega of the largest common fraction f of
-        the margins (shrink_margins), else the one violating the worst row least without them."""
+        the margins (shrink_margins); when there is none even without them, the one violating the
+        worst row least with the full margins (measured: least-violating without the margins let
+        the person walk into obstacles near the path line in 3 of 20 runs of the 50 s campaign)."""
         self.conflicts += 1
         if self.p.shrink_margins:
             f, lo, hi = _shrink(rows, b_lo, b_hi)
@@ -173,7 +178,6 @@ class HeadingCBF:
                 self.shrunk += 1
                 self.margin_min = min(self.margin_min, f)
                 return _clip(nom, lo, hi)
-            rows = _rows_at(rows, 0.0)
         self.infeasible += 1
         return _least_violating(rows, b_lo, b_hi)
 
