@@ -226,15 +226,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--iterations", type=int, default=150, help="objective evaluations of Nelder-Mead")
     ap.add_argument("--liftoff", default="phase", choices=["force", "phase"], help="liftoff guard (as python -m runtime.poincare)")
     ap.add_argument("--out", type=Path, help="default: generated/controllers/<gait>.json")
+    ap.add_argument("--start", type=Path, default=None,
+                    help="start Nelder-Mead from the couplings xi of this stored design (same family; e.g. the "
+                         "design of a neighbouring gait) instead of xi = 0")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     d = Design(args.agent, args.gait, args.liftoff)
-    print(f"output design for {args.agent} on gait {d.gait.name}: {len(d.family.pairs)} coupling parameters")
+    xi0 = None
+    if args.start is not None:
+        start = json.loads(args.start.read_text())
+        if [list(p) for p in d.family.pairs] != start.get("family"):
+            ap.error(f"--start {args.start}: its coupling family differs from this design's")
+        xi0 = np.asarray(start["xi"], float)
+    print(f"output design for {args.agent} on gait {d.gait.name}: {len(d.family.pairs)} coupling parameters"
+          + (f", from the couplings of {args.start}" if xi0 is not None else ""))
     # the initial candidate + at most `iterations` Nelder-Mead evaluations; per-candidate lines above the bar
     with Progress(args.iterations + 1, "output design", unit="candidates", enabled=not args.quiet) as bar:
         d.progress = bar
         d.log = bar.write
-        out = d.run(args.iterations)
+        out = d.run(args.iterations, xi0)
+    if xi0 is not None:
+        out["start"] = str(args.start)
     path = args.out or CONTROLLER_DIR / f"{d.gait.name}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=1) + "\n")

@@ -21,6 +21,8 @@ Variants (not part of `make gaits`; selected with --gait NAME, same mechanism, o
   human_walk_matched  human_walk at the dog's speed 1.2 m/s, period 1.2 s (step 0.72 m, 100
                       steps/min): N^d L^d = N^h L^h = 1.44 m and equal speeds, the gait pair for a
                       period-one leashed gait (README "Theorem 1", issue 9)
+  human_walk_matched_lift  human_walk_matched with the trailing foot leaving at >= 0.3 m/s at the
+                      heel strike (instead of 0.1): a transversal liftoff (README "Theorem 1")
 """
 from __future__ import annotations
 
@@ -139,6 +141,16 @@ VARIANTS = {
                "downward), the transversality the touchdown guard already has (touchdown_speed_min)."]
               + GAITS["human"].notes[1:]),
 }
+VARIANTS["human_walk_matched_lift"] = replace(
+    VARIANTS["human_walk_matched"], name="human_walk_matched_lift",
+    settings={**GAITS["human"].settings, "impact_liftoff_speed_min": 0.3},
+    notes=["human_walk_matched with the trailing foot leaving the ground at the heel strike at >= 0.3 m/s "
+           "(impact_liftoff_speed_min; human_walk's own optimum leaves at 0.31 m/s without a bound).  Why "
+           "(README \"Theorem 1\", measured): human_walk_matched's trailing foot leaves at the 0.1 m/s bound, "
+           "needs 14-38 ms to rise the 2 mm that arm its touchdown guard, and after a yaw-rate push of 0.01 "
+           "rad/s it re-enters the ground (a scuff that breaks the touchdown order): the person falls within "
+           "3-7 s unleashed after pushes of 0.01-0.05 rad/s or 0.05 m/s, and leashed within 2.4-6.7 s."]
+    + VARIANTS["human_walk_matched"].notes)
 CONFIGS = {c.name: c for c in [*GAITS.values(), *VARIANTS.values()]}
 
 
