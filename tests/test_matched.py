@@ -27,13 +27,19 @@ from conftest import REPO
 TOL_DESIGN, TOL_FIXED, RHO_MAX, FD_REL = 1e-9, 1e-8, 0.8, 1e-2
 GAITS = REPO / "generated" / "gaits"
 NAME = "human_walk_matched"
+LIFT = "human_walk_matched_lift"  # the same pair with a transversal release of the trailing foot (>= 0.3 m/s)
+LIFTOFF_MIN = {NAME: 0.1, LIFT: 0.3}  # impact_liftoff_speed_min of each variant (codegen/gaits/__main__.py)
 
 pytestmark = pytest.mark.skipif(not (GAITS / f"{NAME}.json").exists(), reason=f"no {NAME}")
+matched_gaits = pytest.mark.parametrize("name", [NAME, pytest.param(LIFT, marks=pytest.mark.skipif(
+    not (GAITS / f"{LIFT}.json").exists(), reason=f"no {LIFT}"))])
 
 
-def test_the_pair_matches_in_speed_period_and_stride():
+@matched_gaits
+def test_the_pair_matches_in_speed_period_and_stride(name):
     from test_gaits import Gait
 
+    NAME = name
     h = Gait(GAITS / f"{NAME}.json")
     d = Gait(GAITS / "vision60_trot.json")
     # speed and stride from the nodes (base x over one period), not from the stored summary
@@ -52,14 +58,16 @@ def test_the_pair_matches_in_speed_period_and_stride():
     assert step == pytest.approx(0.72, abs=1e-6)
 
 
-def test_the_trailing_foot_leaves_the_ground_transversally():
-    """At each heel strike the foot that leaves moves up at >= impact_liftoff_speed_min (0.1 m/s)
-    just after the impact (recomputed: dq+ of the next domain, Pinocchio's foot Jacobian)."""
+@matched_gaits
+def test_the_trailing_foot_leaves_the_ground_transversally(name):
+    """At each heel strike the foot that leaves moves up at >= impact_liftoff_speed_min (0.1 m/s;
+    0.3 m/s for the _lift variant) just after the impact (recomputed: dq+ of the next domain,
+    Pinocchio's foot Jacobian)."""
     from test_gaits import Gait
 
-    h = Gait(GAITS / f"{NAME}.json")
+    h = Gait(GAITS / f"{name}.json")
     vmin = h.data["collocation"]["impact_liftoff_speed_min"]
-    assert vmin == pytest.approx(0.1)
+    assert vmin == pytest.approx(LIFTOFF_MIN[name])
     for i, x in enumerate(h.domains):
         qp, dqp = h.next_state(i)
         for f in x["next"]["removed"]:

@@ -193,7 +193,7 @@ def seed_vector(model: GaitModel, cfg: GaitConfig) -> np.ndarray:
 
 # ---------------------------------------------------------------------------- the stored data
 def gait_data(cfg: GaitConfig, model: GaitModel, col: Collocation, w: np.ndarray, res, warm: bool,
-              common: dict) -> tuple[dict, list[np.ndarray], list[str]]:
+              common: dict, warm_from: str | None = None) -> tuple[dict, list[np.ndarray], list[str]]:
     """The JSON document of a solution, the foot heights per domain (plot) and a list of problems."""
     doms, edges = expand_cycle(col, w)
     problems: list[str] = []
@@ -270,7 +270,8 @@ def gait_data(cfg: GaitConfig, model: GaitModel, col: Collocation, w: np.ndarray
             "linear_controls": s.linear_controls, "linear_forces": s.linear_forces,
             "continuation": cfg.continuation if not warm else [],
             "cost": "(1/T) int |u|^2 dt / u_ref^2 + w_acc (1/T) int |ddq_joints|^2 dt / a_ref^2 + w_odd (knot/mid-point force oscillation)",
-            "initial_guess": "stored gait (warm start)" if warm else "kinematic IK sketch (codegen/gaits/guess.py)",
+            "initial_guess": (f"stored gait {warm_from} (warm start)" if warm_from
+                              else "stored gait (warm start)") if warm else "kinematic IK sketch (codegen/gaits/guess.py)",
             "notes": cfg.notes},
         "solver": {"name": "ipopt (casadi " + __import__("casadi").__version__ + ", MUMPS, exact Hessian)",
                    "status": res.status, "success": res.success, "iterations": res.iterations,
@@ -295,8 +296,15 @@ def run_gait(cfg: GaitConfig, args, common: dict) -> bool:
     model = load_gait_model(cfg.robot)
     cyc = hybrid_cycle(model, model.spec.cycle)
     col = Collocation(model, cyc, settings_of(cfg, args))
-    warm = bool(args.warm_start)
-    if warm:
+    warm = bool(args.warm_start) or bool(getattr(args, "warm_start_from", None))
+    if getattr(args, "warm_start_from", None):  # another stored gait of the same model and cycle (a neighbour)
+        src = out / f"{args.warm_start_from}.json"
+        if not src.exists():
+            print(f"gaits: {src} does not exist; --warm-start-from needs a stored gait", file=sys.stderr)
+            return False
+        blocks = warm_start_blocks(read_gait(src), col)
+        guess = f"the stored gait {args.warm_start_from}"
+    elif warm:
         if not path.exists():
             print(f"gaits: {path} does not exist; --warm-start needs a stored gait", file=sys.stderr)
             return False
@@ -330,7 +338,7 @@ def run_gait(cfg: GaitConfig, args, common: dict) -> bool:
         res.iterations = sum(st["iterations"] for st in stages)
         res.wall_time = sum(st["wall_time_s"] for st in stages)
     w = res.w if res.success else res.best_w
-    data, heights, problems = gait_data(cfg, model, col, w, res, warm, common)
+    data, heights, problems = gait_data(cfg, model, col, w, res, warm, common, getattr(args, "warm_start_from", None))
     data["solver"]["stages"] = stages
     viol = data["solver"]["violations"]
     ok = res.success and data["solver"]["max_violation"] <= MAX_VIOLATION and not problems
@@ -371,6 +379,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gait", nargs="+", choices=sorted(CONFIGS), metavar="NAME",
                     help=f"gaits by name instead of --agent: {', '.join(sorted(CONFIGS))}")
     ap.add_argument("--warm-start", action="store_true", help="start from the stored gait (default: cold start)")
+    ap.add_argument("--warm-start-from", metavar="NAME", default=None,
+                    help="start from another stored gait of the same model and cycle (e.g. a variant from the gait "
+                         "it varies: human_walk_matched_lift from human_walk_matched)")
     ap.add_argument("--out", type=Path, default=GAITS_DIR, help="output folder (default: generated/gaits)")
     ap.add_argument("--max-iter", type=int, default=None, help="IPOPT iteration limit (default 3000)")
     ap.add_argument("--quiet", action="store_true", help="no progress output")
