@@ -123,6 +123,7 @@ class Design:
         self.x_last: np.ndarray | None = None  # fixed point of the last candidate (continuation)
         self.warmup = 20  # map iterations before Newton
         self.residual_ok = 1e-6  # a located fixed point: |P(x) - x| below this
+        self.grid = "designed"  # the analysis' sample grid (poincare.analyse); --robust re-measures on "auto"
         self.progress: Progress | None = None  # counts objective evaluations
 
     def controller(self, xi: np.ndarray):
@@ -144,7 +145,8 @@ class Design:
         best = None
         for g in guesses:
             try:
-                r = analyse(rm, g, newton_steps=newton, eps=eps, log=lambda *a: None, warmup=self.warmup)
+                r = analyse(rm, g, newton_steps=newton, eps=eps, log=lambda *a: None, warmup=self.warmup,
+                            grid=self.grid)
             except RuntimeError:
                 continue
             if best is None or r.fixed_point_residual < best.fixed_point_residual:
@@ -185,8 +187,11 @@ class Design:
         opt = minimize(self.objective, xi0, method="Nelder-Mead",
                        options={"maxfev": iterations, "initial_simplex": _simplex(xi0, 0.3), "xatol": 1e-3,
                                 "fatol": 1e-4})
-        xi = opt.x
-        rho, D, res, x = self.jacobian(xi, newton=4)
+        return self.document(opt.x, r0, t0)
+
+    def document(self, xi: np.ndarray, r0: float, t0: float) -> dict:
+        """The controller file of the candidate xi (its rho recomputed at its own fixed point)."""
+        rho, D, res, x = self.jacobian(xi, newton=8)
         _, H0 = self.controller(xi)
         return {
             "format": "guidedog.controller/1",
@@ -209,6 +214,77 @@ class Design:
         }
 
 
+# The robustness check of `--robust` (README "Theorem 1"): the `human` scenario's push (0.05 m/s
+# sideways and 0.05 rad/s in yaw at the start) and its mirror image; a candidate passes when the
+# walk from the gait's initial state with each push runs ROBUST_DURATION s with status ok.
+ROBUST_PUSHES = [{"y": 0.05, "yaw": 0.05}, {"y": -0.05, "yaw": -0.05}]
+ROBUST_DURATION = 10.0
+
+
+def push_test(design: "Design", xi: np.ndarray, pushes=None, duration: float = ROBUST_DURATION) -> list[dict]:
+    """Walk the candidate's closed loop (the agent's unleashed scenario with this gait and these
+    outputs) from the gait's initial state after each push; per push: status and stop time."""
+    import tempfile
+
+    from .scenario import build, load_scenario
+
+    _, H0 = design.controller(xi)
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"{design.gait.name}.json"
+        path.write_text(json.dumps({"gait": design.gait.name, "H0": {k: v.tolist() for k, v in H0.items()}}))
+        for push in (pushes or ROBUST_PUSHES):
+            sc = load_scenario(design.agent)
+            spec = sc.agents[design.agent]
+            spec.gait, spec.perturb_q, spec.perturb_dq = design.gait.name, {}, dict(push)
+            spec.controller.design = str(path)
+            b = build(sc)
+            b.simulator.opt.progress = False
+            log = b.simulator.run(b.initial, duration)
+            t_end = float(log.t[~np.isnan(log.t)][-1]) if np.any(~np.isnan(log.t)) else 0.0
+            out.append({"push_dq": dict(push), "status": log.status, "t_end": t_end, "reason": log.reason})
+    return out
+
+
+def select_robust(design: "Design", stored: dict, rho_max: float = 0.9, candidates: int = 20, log=print) -> dict:
+    """`--robust`: the candidates of a stored design's history (ordered by rho, those with rho < rho_max
+    and a located fixed point), the first `candidates` of them push-tested (push_test); the one
+    with the smallest rho that passes every push is written.  The spectral radius alone says
+    nothing about the basin: the matched person's design of smallest rho falls 0.63 s after the
+    scenario's push (README "Theorem 1")."""
+    t0 = time.perf_counter()
+    hist = [h for h in stored["history"] if h["rho"] < rho_max and h["residual"] < design.residual_ok]
+    seen, order = set(), []
+    for h in sorted(hist, key=lambda h: h["rho"]):
+        key = tuple(np.round(h["xi"], 12))
+        if key not in seen:
+            seen.add(key)
+            order.append(h)
+    tested = []
+    for h in order[:candidates]:
+        xi = np.asarray(h["xi"], float)
+        res = push_test(design, xi)
+        ok = all(r["status"] == "ok" for r in res)
+        tested.append({"xi": h["xi"], "rho": h["rho"], "pass": ok,
+                       "t_end": [r["t_end"] for r in res]})
+        log(f"    rho {h['rho']:.4f}: " + ", ".join(f"{r['status']} ({r['t_end']:.2f} s)" for r in res)
+            + ("  PASS" if ok else ""))
+        if ok:
+            # re-measured from the gait state (not from a neighbour's fixed point, as in the search) with the
+            # events kept away from sample instants (poincare --grid auto: on the designed grid the matched
+            # person's stride events fall microseconds from a sample and the map is not smooth there)
+            design.warmup, design.grid = 60, "auto"
+            doc = design.document(xi, stored.get("rho_initial", float("nan")), t0)
+            doc["method"] = (stored.get("method", "").split("; then --robust")[0] + "; then --robust: the candidate of smallest rho whose walk "
+                             "survives the push test (runtime/output_design.py: select_robust)")
+            doc["robustness"] = {"pushes_dq": ROBUST_PUSHES, "duration_s": ROBUST_DURATION, "rho_max": rho_max,
+                                 "tested": tested, "from": stored.get("gait")}
+            doc["history"] = stored["history"]
+            doc["evaluations"] = stored.get("evaluations", 0) + design.evaluations
+            return doc
+    raise RuntimeError(f"--robust: none of the {len(tested)} candidates with rho < {rho_max} survives the push test")
+
+
 def _simplex(x0: np.ndarray, step: float) -> np.ndarray:
     S = [x0]
     for i in range(len(x0)):
@@ -229,9 +305,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--start", type=Path, default=None,
                     help="start Nelder-Mead from the couplings xi of this stored design (same family; e.g. the "
                          "design of a neighbouring gait) instead of xi = 0")
+    ap.add_argument("--robust", type=Path, default=None, metavar="FILE",
+                    help="no optimisation: from the history of this stored design, the candidate of smallest rho "
+                         "that survives the push test (select_robust); written to --out")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     d = Design(args.agent, args.gait, args.liftoff)
+    if args.robust is not None:
+        stored = json.loads(args.robust.read_text())
+        if stored.get("gait") != d.gait.name or [list(p) for p in d.family.pairs] != stored.get("family"):
+            ap.error(f"--robust {args.robust}: a design of another gait or coupling family")
+        print(f"output design for {args.agent} on gait {d.gait.name}: --robust selection from {args.robust}")
+        try:
+            out = select_robust(d, stored)
+        except RuntimeError as exc:
+            print(f"output_design: {exc}", file=sys.stderr)
+            return 1
+        path = args.out or CONTROLLER_DIR / f"{d.gait.name}.json"
+        path.write_text(json.dumps(out, indent=1) + "\n")
+        print(f"  rho {out['rho']:.4f} (the candidate of smallest rho, {stored['rho']:.4f}, did not survive); wrote {path}"
+              if out["xi"] != stored["xi"] else f"  rho {out['rho']:.4f}; wrote {path}")
+        return 0
     xi0 = None
     if args.start is not None:
         start = json.loads(args.start.read_text())
