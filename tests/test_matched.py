@@ -75,9 +75,11 @@ def test_the_trailing_foot_leaves_the_ground_transversally(name):
             assert (J @ dqp)[2] >= vmin - 1e-6, f"transition {i}: {f} leaves at {(J @ dqp)[2]:.3g} m/s"
 
 
-def test_unleashed_matched_person_has_a_stable_fixed_point():
+@matched_gaits
+def test_unleashed_matched_person_has_a_stable_fixed_point(name):
     from runtime.poincare import SectionChart, analyse, jacobian, setup
 
+    NAME = name
     rm, gait = setup("human", NAME)
     assert rm.controller.design == f"{NAME}.json"  # the stored output design
     res = analyse(rm, gait.state(0), log=lambda *a: None, grid="auto")
@@ -85,7 +87,7 @@ def test_unleashed_matched_person_has_a_stable_fixed_point():
     assert res.invariant_directions == ["x", "y", "yaw"]
     assert res.spectral_radius < RHO_MAX, f"spectral radius {res.spectral_radius:.3f}"
     assert res.event_margin > 5e-5  # every event of the stride >= 50 us from a sample instant
-    assert res.period == pytest.approx(1.2, abs=2e-3)
+    assert res.period == pytest.approx(1.2, abs=5e-3)  # closed loop: 1.1990 s (matched), 1.1970 s (_lift)
     ch = SectionChart(rm, res.fixed_point)
     D5 = jacobian(rm, ch, np.zeros(ch.dim), 1e-5)[1]
     D6 = jacobian(rm, ch, np.zeros(ch.dim), 1e-6)[1]
@@ -108,3 +110,32 @@ def test_leashed_matched_scenario_runs():
     log = b.simulator.run(b.initial, 2.0)
     assert log.status == "ok", log.reason
     assert np.isfinite(log.F).all() and np.linalg.norm(log.F, axis=1).max() <= 20.0 + 1e-9  # F_max
+
+
+def _pushed_walk(gait: str, push: dict, duration: float):
+    """The `human` scenario with this gait (its stored output design) and this push."""
+    from runtime.scenario import build, load_scenario
+
+    sc = load_scenario("human")
+    sc.agents["human"].gait, sc.agents["human"].perturb_dq = gait, dict(push)
+    b = build(sc)
+    b.simulator.opt.progress = False
+    return b.simulator.run(b.initial, duration)
+
+
+@pytest.mark.skipif(not (GAITS / f"{LIFT}.json").exists(), reason=f"no {LIFT}")
+def test_the_lift_variant_walks_on_after_the_push_that_fells_the_matched_person():
+    """The human scenario's push (0.05 m/s sideways, 0.05 rad/s in yaw) and its mirror: the
+    _lift person (trailing foot released at >= 0.3 m/s, push-tested design) walks 12 s; the
+    matched person (released at 0.1 m/s) scuffs its trailing foot and stops (measured 4.27 s)."""
+    from runtime.output_design import ROBUST_PUSHES
+
+    for push in ROBUST_PUSHES:
+        log = _pushed_walk(LIFT, push, 12.0)
+        assert log.status == "ok", (push, log.reason)
+    log = _pushed_walk(NAME, ROBUST_PUSHES[0], 12.0)
+    assert log.status != "ok" and "into the ground" in log.reason
+    stored = json.loads((REPO / "generated" / "controllers" / f"{LIFT}.json").read_text())
+    chosen = [t for t in stored["robustness"]["tested"] if t["pass"]]
+    assert len(chosen) == 1 and stored["rho"] < 1.0 and stored["fixed_point_residual"] < 1e-6
+    assert all(t["rho"] <= chosen[0]["rho"] for t in stored["robustness"]["tested"])  # smaller rho ones failed
