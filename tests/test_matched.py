@@ -139,3 +139,17 @@ def test_the_lift_variant_walks_on_after_the_push_that_fells_the_matched_person(
     chosen = [t for t in stored["robustness"]["tested"] if t["pass"]]
     assert len(chosen) == 1 and stored["rho"] < 1.0 and stored["fixed_point_residual"] < 1e-6
     assert all(t["rho"] <= chosen[0]["rho"] for t in stored["robustness"]["tested"])  # smaller rho ones failed
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not (GAITS / f"{LIFT}.json").exists(), reason=f"no {LIFT}")
+def test_leashed_lift_pair_locks_three_to_one_at_a_tenth_of_the_gains():
+    """README "Theorem 1" (measured 40 s: drift +1e-4 per human stride, the dog's phase at the last 8
+    sections within 0.4938-0.4941): the leashed _lift pair with the gains x 0.1 and the stride
+    synchronisation walks 3 trot strides per human stride with a locked relative phase."""
+    from runtime.poincare import complex_setup
+
+    _, _, rep = complex_setup("leashed_matched_lift", 0.1, 40.0, log=lambda *a: None)
+    assert abs(rep["relative_phase_drift_per_human_stride"]) < 1e-3
+    assert np.ptp(rep["dog_phase_at_section_last"]) < 5e-3
+    assert rep["dog_strides_per_human_stride"] == pytest.approx(3.0, abs=0.01)
