@@ -169,8 +169,7 @@ class HeadingCBF:
     def _resolve(self, rows: list, nom: float, b_lo: float, b_hi: float) -> float:
         """The rows conflict with the full margins: the omega of the largest common fraction f of
         the margins (shrink_margins); when there is none even without them, the one violating the
-        worst row least with the full margins (measured: least-violating without the margins let
-        the person walk into obstacles near the path line in 3 of 20 runs of the 50 s campaign)."""
+        worst row least with the full margins, as without shrink_margins."""
         self.conflicts += 1
         if self.p.shrink_margins:
             f, lo, hi = _shrink(rows, b_lo, b_hi)
