@@ -82,6 +82,8 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     enabled = true                 #   of the leash angle by a CBF on the pair's planar kinematics
     margin = 0.1                   # m beyond h_min (person_margin = 0.12 for the person, who lags in turns);
                                    # k = 1.0 (urgency), lookahead = 5.0 m, a_min = 0.5 m, omega_max = 0.1 rad/s, psi_max = 0.1 rad
+    shrink_margins = true          # where the rows conflict: the margins scaled by the largest common fraction (false: the
+                                   #   rate that violates the worst row least with the full margins)
     k_psi = 1.0                    # 1/s and k_y = 0.5 (1/m): steer back to the line y = y_ref (0.0), or to the route:
     route = [[0, 0], [20, 0], [20, 30]]  # waypoints (m) the nominal steering follows (runtime/route.py); psi_max and
     turn_radius = 10.0             #   omega_max bound psi_ref around the route's heading; corners: arcs of this radius (m)
@@ -229,7 +231,7 @@ LEASH_SCHEMA = Table({  # LeashParams + enabled; agent names, r_min < r_max: _le
 HEADING_SCHEMA = Table({  # HeadingParams ([safety.heading])
     "enabled": Flag(), "margin": NONNEGATIVE, "person_margin": NONNEGATIVE, "k": POSITIVE, "lookahead": POSITIVE, "a_min": POSITIVE,
     "omega_max": POSITIVE, "psi_max": POSITIVE, "k_psi": POSITIVE, "k_y": POSITIVE, "y_ref": Number(doc="m"),
-    "person_rows": Flag(),
+    "person_rows": Flag(), "shrink_margins": Flag(doc="where the rows conflict, the largest common fraction of the margins"),
     "route": ListOf(ListOf(Number(doc="m"), min_len=2, max_len=2), doc="[[x, y], ...] waypoints of the route"),
     "turn_radius": POSITIVE,
 })
