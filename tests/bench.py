@@ -355,23 +355,10 @@ def bench_qp_kernels(quick: bool) -> None:
     """The safety QP's arithmetic per active tick: the compiled kernels (the fast path) against their
     numpy twins (the reference path; the same bits) on the QPs of an obstacle encounter."""
     from runtime import qp_cost, qp_exact, qp_kernels
-    from runtime.safety import SafetyQP
-    from test_fast_path import _captured_qps
+    from test_qp_kernels import encounter_costs
 
     print("\n[qp_kernels] the safety QP's cost, rows and exact optimum per active tick (ratio = compiled / numpy twin)")
-    costs = []
-    orig = SafetyQP._cost
-
-    def spy(self, dd, A, g0, G1E, Fb):
-        costs.append((A.copy(order="F"), self.W[dd].copy(), self.p.epsilon, G1E.copy(), g0.copy(), Fb.copy(),
-                      2.0 * self.p.leash_weight))
-        return orig(self, dd, A, g0, G1E, Fb)
-
-    SafetyQP._cost = spy
-    try:
-        qps = _captured_qps(1.0 if quick else 1.5)
-    finally:
-        SafetyQP._cost = orig
+    costs, qps = encounter_costs(1.0 if quick else 1.5)
     A, W, eps, G1E, g0, Fb, w2 = costs[len(costs) // 2]
     kern = qp_kernels.Cost(A.shape[1], G1E.shape[1], eps, False, w2)
     n = 200 if quick else 1000

@@ -115,9 +115,9 @@ def test_rows_and_exact_optimum_kernels_equal_their_numpy_twins_on_random_qps(rn
     assert found > 50
 
 
-@pytest.fixture(scope="module")
-def encounter():
-    """The QPs of an obstacle encounter with the inputs of their cost (reference path)."""
+def encounter_costs(duration: float) -> tuple[list, list]:
+    """The QPs of an obstacle encounter (test_fast_path._captured_qps) with the inputs of their cost
+    (A, W, eps, G1E, g0, F_b, 2 w_F), as the reference path's SafetyQP._cost received them."""
     from runtime.safety import SafetyQP
 
     costs = []
@@ -130,10 +130,16 @@ def encounter():
 
     SafetyQP._cost = spy
     try:
-        qps = _captured_qps(1.5)
+        qps = _captured_qps(duration)
     finally:
         SafetyQP._cost = orig
     return costs, qps
+
+
+@pytest.fixture(scope="module")
+def encounter():
+    """The QPs of an obstacle encounter with the inputs of their cost (reference path)."""
+    return encounter_costs(1.5)
 
 
 def test_kernels_on_the_qps_of_an_obstacle_encounter(encounter):
