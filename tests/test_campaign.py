@@ -253,12 +253,12 @@ def _rows(path):
 
 @pytest.fixture(scope="module")
 def campaign(tmp_path_factory):
-    """20 runs of 3 s on the LocalCluster, interrupted by SIGINT after a few rows, then resumed."""
+    """20 runs of 3 s on the LocalCluster, interrupted by SIGINT after its first row (the compiled tick finishes 20 short runs within a second or two: after 4 rows the SIGINT sometimes came too late), then resumed."""
     out = tmp_path_factory.mktemp("campaign") / "c"
     cmd = [sys.executable, "-m", "runtime.campaign", *CI_ARGS, "--out", str(out)]
     p = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 600
-    while len(_rows(out)) < 4 and p.poll() is None and time.monotonic() < deadline:
+    while len(_rows(out)) < 1 and p.poll() is None and time.monotonic() < deadline:
         time.sleep(0.2)
     assert p.poll() is None, p.communicate()
     p.send_signal(signal.SIGINT)
@@ -276,7 +276,7 @@ def test_interrupt_keeps_the_finished_rows(campaign):
     assert first["returncode"] == 130, first["stderr"]
     assert "interrupted" in first["stderr"] and "--resume" in first["stderr"]
     k = len(first["rows"])
-    assert 4 <= k < 20
+    assert 1 <= k < 20
     assert first["summary"]["runs"] == k and first["summary"]["complete"] is False
 
 
