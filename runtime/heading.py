@@ -117,7 +117,7 @@ class HeadingCBF:
         beside it (ll, less the offset delta for the person), on the obstacles near enough to
         count (usually none or one); who: "dog" or "person" (its clearances R).  Each row is
         (c, b, g, side, R, M, 0) floats with b = g (side^2 - R^2), M the margin inside R (the
-        rows' form of _rows_at)."""
+        form _shrink reads)."""
         P = self.p
         R, R1 = self._R[who]
         M = self._M[who]
@@ -184,17 +184,13 @@ class HeadingCBF:
 _F = np.linspace(1.0, 0.0, 21)  # the fractions of the margins tried, largest first
 
 
-def _rows_at(rows: list, f: float) -> list:
-    """The rows (c, b, g, side, R, M, b_x), b = g (side^2 - R^2) + b_x, with the fraction f of
-    their margins M: b = g (side^2 - (R - (1 - f) M)^2) + b_x, as (c, b) pairs."""
-    return [(r[0], r[2] * (r[3] * r[3] - (r[4] - (1.0 - f) * r[5]) ** 2) + r[6]) for r in rows]
-
-
 def _shrink(rows: list, b_lo: float, b_hi: float) -> tuple:
-    """The largest fraction f in _F of the margins (every row's margin scaled by f; f = 0: the
-    clearance h_min + the critical points' offset alone) at which the rows c omega >= b have a
-    common omega in [b_lo, b_hi]: (f, lo, hi), or (None, ...) when there is none even at f = 0.
-    Each row's bound b / c grows with R, so the common interval shrinks monotonically with f."""
+    """The largest fraction f in _F of the margins at which the rows c omega >= b have a common
+    omega in [b_lo, b_hi]: (f, lo, hi), or (None, ...) when there is none even at f = 0 (the
+    clearance h_min + the critical points' offset alone).  Rows (c, b, g, side, R, M, b_x) with
+    b = g (side^2 - R^2) + b_x; at the fraction f of their margins M, b = g (side^2 - (R - (1 - f)
+    M)^2) + b_x.  Each row's bound b / c grows with R, so the common interval shrinks monotonically
+    with f."""
     c, _, g, side, R, M, bx = np.array([r[:7] for r in rows], dtype=float).T
     keep = np.abs(c) >= 1e-12
     c, g, side, R, M, bx = c[keep], g[keep], side[keep], R[keep], M[keep], bx[keep]

@@ -7,8 +7,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from runtime.heading import _F, HeadingCBF, HeadingParams, _intersect, _rows_at, _shrink
+from runtime.heading import _F, HeadingCBF, HeadingParams, _intersect, _shrink
 from runtime.scenario import load_scenario
+
+
+def _rows_at(rows: list, f: float) -> list:
+    """The rows (c, b, g, side, R, M, b_x) with the fraction f of their margins M, as (c, b) pairs:
+    b = g (side^2 - (R - (1 - f) M)^2) + b_x (written out here, apart from _shrink's arrays)."""
+    return [(r[0], r[2] * (r[3] * r[3] - (r[4] - (1.0 - f) * r[5]) ** 2) + r[6]) for r in rows]
 
 
 def _common(rows: list, b_lo: float, b_hi: float) -> tuple[float, float]:
