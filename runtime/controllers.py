@@ -25,6 +25,24 @@ class JointPD:
         return u
 
 
+def notify_reset(controller, agent: str, domain: str, x: np.ndarray, kind: str) -> None:
+    """Tell a controller (or a wrapper of one) that `agent` entered `domain` at the state x, by
+    `kind` = "start" (a run's initial state), "touchdown" (after an impact) or "liftoff":
+    controllers with a discrete state updated at the plant's events take it in
+    `on_reset(agent, domain, x, kind)` (e.g. the HZD laws' post-impact correction,
+    runtime/hzd.py: HZDController.enter)."""
+    hook = getattr(controller, "on_reset", None)
+    if hook is not None:
+        hook(agent, domain, x, kind)
+
+
+def enter_laws(laws: dict, agent: str, domain: str, x: np.ndarray, kind: str) -> None:
+    """`on_reset` of a controller made of per-agent laws: the agent's law, if it keeps such a state."""
+    enter = getattr(laws.get(agent), "enter", None)
+    if enter is not None:
+        enter(domain, x, kind)
+
+
 class PerAgent:
     """Per-agent feedback laws u_i = law_i(domain_i, x_i, F) with the leash force F: a constant
     (default 0: unleashed), or, with a `Leash`, the leash baseline F_b(r, dr, theta, dtheta,
@@ -44,6 +62,9 @@ class PerAgent:
         if leash is not None:
             self.channels, self.values = leash.channels()
             self.head, self.hand = leash.params.head, leash.params.hand
+
+    def on_reset(self, agent: str, domain: str, x: np.ndarray, kind: str) -> None:
+        enter_laws(self.laws, agent, domain, x, kind)
 
     def force(self, x: dict) -> np.ndarray:
         """The leash force for the states x (F_b with a leash, else the constant)."""

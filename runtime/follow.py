@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .controllers import notify_reset
+
 
 class HarnessFollow:
     """Shifts the person's swing hip-roll references by delta(t) (module docstring)."""
@@ -37,16 +39,15 @@ class HarnessFollow:
         self.gain, self.tau = float(gain), float(tau)
         model = hzd.model
         roll = {c: model.coordinates.index(c) for c in model.coordinates if c.endswith("hip_roll")}
-        self.rows = []  # (alpha buffer, row, designed coefficients)
+        self.hzd = hzd
+        self.rows = []  # (domain, row)
         for dom, p in hzd.params.items():
-            fn = hzd._fn[dom]
-            buf = fn.inputs[fn.input_names.index("alpha")]
             stance = set(model.contact_sets[p.contact_set])
             for i, r in enumerate(p.H0):
                 for c, j in roll.items():
                     leg = c[:-len("_hip_roll")].rstrip("_")
                     if abs(r[j] - 1.0) < 1e-12 and leg not in stance and (p.H1 is None or not np.any(p.H1[i])):
-                        self.rows.append((buf, i, p.alpha[i].copy()))
+                        self.rows.append((dom, i))
         if not self.rows:
             raise ValueError(f"follow: agent '{agent}' has no swing hip-roll output to shift")
         self.delta = 0.0
@@ -62,8 +63,8 @@ class HarnessFollow:
             a = min((t - self.t) / self.tau, 1.0)
             self.delta += a * (-self.gain * F_lat - self.delta)
         self.t = t
-        for buf, i, a0 in self.rows:
-            buf[i, :] = a0 + self.delta
+        for dom, i in self.rows:
+            self.hzd.shift_rows(dom, i, self.delta)
         self.value[0] = self.delta
 
 
@@ -77,6 +78,10 @@ class Following:
         self.leash = getattr(inner, "leash", None)
         self.channels = {**(getattr(inner, "channels", None) or {}), "follow/delta": 1}
         self.values = {**(getattr(inner, "values", None) or {}), "follow/delta": follow.value}
+
+    def on_reset(self, agent: str, domain: str, x: np.ndarray, kind: str) -> None:
+        """A domain entry of `agent` (runtime/controllers.py: notify_reset), to the wrapped controller."""
+        notify_reset(self.inner, agent, domain, x, kind)
 
     def __call__(self, t, domains, x):
         self.follow(t, x[self.follow.agent])

@@ -5,12 +5,44 @@ Per domain the controller holds its parameters (H0, Bezier coefficients of the o
 phase rate and of the feed-forward torques, theta_plus / theta_minus, gains) in the private
 input buffers of its compiled function, so one control tick writes only (q, dq) and reads
 Gamma0 (m) and Gamma1 (m x 3): u = sat(Gamma0 + Gamma1 F).  Saturations are counted.
+
+The Bezier coefficients in the buffers are composed, row by row, of three parts:
+
+    alpha = alpha* (the gait's) + s 1^T (a per-row shift) + alpha_c (the post-impact correction)
+
+* the shift moves a whole output curve: the yaw rows by the reference heading psi_ref
+  (`set_heading`), the swing hip-roll rows by the harness following (runtime/follow.py);
+* the post-impact correction (`enter`, called at every domain entry: after each reset and at the
+  start of a run) makes the new domain's outputs start where the state is, y = dy = 0, and blends
+  the difference out over the time `correction` (T_c), i.e. over the first fraction
+  c = T_c dtau/dt(x+) of the domain's phase:
+
+      alpha_c = a phi^T + b psi^T,   phi_0 = phi_1 = 1, phi_k = 1 - smoothstep(k / (M c)) (k >= 2),
+                                     psi_k = (k / M) phi_k,
+
+  so that Phi(tau) = phi . B(tau) starts at 1 with zero slope, Psi(tau) = psi . B(tau) at 0 with
+  slope 1, both (nearly) vanish after tau = c and exactly at tau = 1 with their first
+  M - ceil(M c) derivatives; per row (a, b) solves [Phi Psi; Phi' Psi'](tau+) [a; b] =
+  [y(x+); dy(x+) / dtau(x+)], and the velocity output's curve gets a Phi with a = y1(x+).  On the
+  periodic orbit y(x+) = dy(x+) = 0, so alpha_c = 0: the orbit and its fixed points are unchanged,
+  only the transients after an off-orbit impact are (the correction polynomial of B. Morris and
+  J. W. Grizzle, "Hybrid invariant manifolds in systems with impulse effects with application to
+  periodic locomotion in bipedal robots", IEEE TAC 54(8), 2009; recalled, not checked against the
+  paper's text).  Without it the impact's output error is removed by the PD terms of the law
+  (kp = 2500, kd = 100: within ~20 ms), whose torque transient pulled the person's stance foot
+  off the ground after every off-orbit heel strike (README "Controllers and stability").
+  A domain shorter than the blend (tau+ + c > 1, the dog's 20-200 ms trot domains at T_c =
+  0.25 s) is not corrected: the correction must vanish by the domain's end, so it would remove
+  the error faster than the PD terms do (measured: a 5 deg yaw error corrected within 10 ms of
+  a 20 ms domain asks ~10 kN m of hip torque).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from codegen.control import bezier as bz
 
 
 @dataclass
@@ -32,12 +64,51 @@ class ControlStats:
     saturated_ticks: int = 0
     saturated_joints: dict = field(default_factory=dict)
     min_sigma_A: float = np.inf
+    corrections: int = 0  # domain entries with a post-impact correction
+    correction_skipped: int = 0  # entries outside the correction's phase window (no correction)
+    correction_max: float = 0.0  # largest |y(x+)| corrected (rad or m)
+    correction_max_rate: float = 0.0  # largest |dy(x+)| corrected (rad/s or m/s)
+
+
+def correction_profiles(M: int, c: float) -> tuple[np.ndarray, np.ndarray]:
+    """(phi, psi): the Bezier coefficients of the correction's two curves (module docstring)."""
+    k = np.arange(M + 1, dtype=float)
+    x = np.clip(k / (M * c), 0.0, 1.0) if c > 0 else np.ones(M + 1)
+    phi = 1.0 - x * x * (3.0 - 2.0 * x)
+    phi[:2] = 1.0
+    psi = k / M * phi
+    return phi, psi
+
+
+def bezier_value_slope(coef: np.ndarray, tau: float) -> tuple[float, float]:
+    """b(tau), db/dtau of one Bezier curve, continued outside [0, 1] as the generated controller
+    does (codegen/control/virtual_constraints.py: bezier) before 0, by the second-order Taylor
+    polynomial at 0 (the correction is only made near a domain's start; after 1 this returns
+    the tangent at 1, not the generated continuation)."""
+    M = len(coef) - 1
+    if tau < 0.0:
+        d1 = M * (coef[1] - coef[0])
+        d2 = M * (M - 1) * (coef[2] - 2 * coef[1] + coef[0]) if M >= 2 else 0.0
+        return coef[0] + d1 * tau + 0.5 * d2 * tau * tau, d1 + d2 * tau
+    if tau > 1.0:
+        d1 = M * (coef[-1] - coef[-2])
+        return coef[-1] + d1 * (tau - 1.0), d1
+    B = bz.basis_matrix(np.array([tau]), M)[0]
+    dB = bz.derivative_basis_matrix(np.array([tau]), M)[0]
+    return float(coef @ B), float(coef @ dB)
 
 
 class HZDController:
     """Gamma_v(x, F) = Gamma0(x) + Gamma1(x) F for every domain of one agent."""
 
-    def __init__(self, model, params: dict[str, DomainParams], saturate: bool = True) -> None:
+    def __init__(self, model, params: dict[str, DomainParams], saturate: bool = True,
+                 correction: float = 0.0) -> None:
+        """`correction`: the time (s) over which the post-impact correction blends the entry's
+        output error out (module docstring); 0 = off."""
+        if not correction >= 0.0:
+            raise ValueError(f"correction must be a time >= 0 s (0: off), got {correction}")
+        self.correction = float(correction)
+        self.correct_on = ("start", "touchdown", "liftoff")
         self.model = model
         self.params = params
         self.n, self.m = model.n, model.m
@@ -63,17 +134,27 @@ class HZDController:
             self._ig0, self._ig1 = fn.output_names.index("Gamma0"), fn.output_names.index("Gamma1")
             self._iA = fn.output_names.index("A")
         self._u = np.zeros(self.m)
+        # the composed coefficients (module docstring): alpha* + shift + alpha_c, per domain
+        self._alpha = {}  # dom -> (buffer, alpha*, shift (rows), alpha_c)
+        self._alpha_v = {}  # dom -> (buffer, alpha_v*, its correction) for domains with a velocity output
+        for dom, p in params.items():
+            fn = self._fn[dom]
+            a = np.array(p.alpha, dtype=float)
+            self._alpha[dom] = (fn.inputs[fn.input_names.index("alpha")], a, np.zeros(a.shape[0]), np.zeros_like(a))
+            if p.alpha_v is not None and "alpha_v" in fn.input_names:
+                av = np.array(p.alpha_v, dtype=float).reshape(1, -1)
+                self._alpha_v[dom] = (fn.inputs[fn.input_names.index("alpha_v")], av, np.zeros_like(av))
+        self._corrected = set()  # domains whose alpha_c is not zero
         # heading reference: the Bezier rows of the yaw output are shifted by psi_ref (a Bezier
         # curve with every coefficient + c is the curve + c), so the trot walks along psi_ref
         iyaw = model.coordinate_index("yaw") if "yaw" in model.coordinates else None
         self._yaw_rows = {}
         for dom, p in params.items():
-            fn = self._fn[dom]
             rows = [i for i, r in enumerate(p.H0) if iyaw is not None and r[iyaw] == 1.0 and np.count_nonzero(r) == 1
                     and (p.H1 is None or not np.any(p.H1[i]))]
             if rows:
                 ix = slice(rows[0], rows[-1] + 1) if rows == list(range(rows[0], rows[-1] + 1)) else rows
-                self._yaw_rows[dom] = (fn.inputs[fn.input_names.index("alpha")], ix, p.alpha[rows].copy())
+                self._yaw_rows[dom] = ix
         self.psi_ref = 0.0
         self._applied = {dom: 0.0 for dom in self._yaw_rows}  # psi_ref each domain's yaw rows hold
 
@@ -86,17 +167,87 @@ class HZDController:
         self.psi_ref = psi
         if lazy:
             return
-        for dom, (buf, rows, a0) in self._yaw_rows.items():
-            buf[rows, :] = a0 + psi
+        for dom, rows in self._yaw_rows.items():
+            self.shift_rows(dom, rows, psi)
             self._applied[dom] = psi
 
     def apply_heading(self, domain: str) -> None:
         """Write the current psi_ref into `domain`'s yaw rows if a lazy set_heading left them behind."""
-        e = self._yaw_rows.get(domain)
-        if e is not None and self._applied[domain] != self.psi_ref:
-            buf, rows, a0 = e
-            buf[rows, :] = a0 + self.psi_ref
+        rows = self._yaw_rows.get(domain)
+        if rows is not None and self._applied[domain] != self.psi_ref:
+            self.shift_rows(domain, rows, self.psi_ref)
             self._applied[domain] = self.psi_ref
+
+    def shift_rows(self, domain: str, rows, value: float) -> None:
+        """Shift the output curves of `rows` (an index, slice or list) of `domain` by `value` (rad
+        or m; absolute, not cumulative) and write them into the compiled function's buffer."""
+        buf, a0, shift, corr = self._alpha[domain]
+        shift[rows] = value
+        if domain in self._corrected:
+            buf[rows, :] = a0[rows] + corr[rows] + value
+        else:
+            buf[rows, :] = a0[rows] + value
+
+    def _write(self, domain: str) -> None:
+        buf, a0, shift, corr = self._alpha[domain]
+        np.add(a0, corr, out=buf)
+        buf += shift[:, None]
+        v = self._alpha_v.get(domain)
+        if v is not None:
+            np.add(v[1], v[2], out=v[0])
+
+    def enter(self, domain: str, x: np.ndarray, kind: str = "touchdown") -> None:
+        """A domain entry at the state x by `kind` ("start", "touchdown", "liftoff"): the
+        post-impact correction of `domain`'s outputs (module docstring) if `correction` > 0 and
+        `kind` is in `correct_on`."""
+        if self.correction <= 0.0 or kind not in self.correct_on:
+            return
+        self.apply_heading(domain)
+        _, a0, _, corr = self._alpha[domain]
+        v = self._alpha_v.get(domain)
+        if domain in self._corrected:
+            corr[...] = 0.0
+            if v is not None:
+                v[2][...] = 0.0
+            self._corrected.discard(domain)
+            self._write(domain)
+        out = self.evaluate(domain, x)
+        tau, dtau = float(out["tau"][0]), float(out["dtau"][0])
+        st = self.stats
+        c = self.correction * dtau  # the blend's share of the domain's phase at the entry's phase rate
+        if not (dtau > 0.0 and -0.25 <= tau <= 0.25 and tau + c <= 1.0):
+            # not at a domain's start, or the domain is too short for the blend: the correction
+            # would have to vanish before the domain's end (the orbit's invariance), i.e. remove
+            # the error faster than the PD terms would
+            st.correction_skipped += 1
+            return
+        M = a0.shape[1] - 1
+        phi, psi = correction_profiles(M, c)
+        (P, dP), (S, dS) = bezier_value_slope(phi, tau), bezier_value_slope(psi, tau)
+        y, dy = out["y"].reshape(-1), out["dy"].reshape(-1)
+        nv = 1 if v is not None else 0
+        y2 = y[nv:]
+        rhs = np.stack([y2, dy / dtau])  # 2 x rows
+        ab = np.linalg.solve(np.array([[P, S], [dP, dS]]), rhs)
+        corr[...] = np.outer(ab[0], phi) + np.outer(ab[1], psi)
+        if v is not None:
+            v[2][...] = (y[0] / P) * phi
+        self._corrected.add(domain)
+        self._write(domain)
+        st.corrections += 1
+        st.correction_max = max(st.correction_max, float(np.max(np.abs(y2), initial=0.0)))
+        st.correction_max_rate = max(st.correction_max_rate, float(np.max(np.abs(dy), initial=0.0)))
+
+    def clear_corrections(self) -> None:
+        """Every domain back to its uncorrected outputs (the shifts stay)."""
+        for dom in list(self._corrected):
+            _, _, _, corr = self._alpha[dom]
+            corr[...] = 0.0
+            v = self._alpha_v.get(dom)
+            if v is not None:
+                v[2][...] = 0.0
+            self._write(dom)
+        self._corrected.clear()
 
     def terms(self, domain: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(A_v, Gamma0, Gamma1) views at x (valid until the next call for this domain)."""

@@ -45,6 +45,7 @@ import numpy as np
 import piqp
 
 from . import qp_cost, qp_exact, qp_kernels
+from .controllers import enter_laws
 from .ordered_sums import matmul, matvec
 from .heading import HeadingCBF, HeadingParams, TrackHeadingCBF
 from .obstacles import MovingObstacle, ObstacleTrack
@@ -234,6 +235,10 @@ class SafetyQP:
         swing = {self.dog.model.coordinates[j] for f in self.dog.model.feet if f not in contacts
                  for j in leg_joints(self.dog.model, f)}
         return float(w["swing"] if name in swing else w["stance"])
+
+    def on_reset(self, agent: str, domain: str, x: np.ndarray, kind: str) -> None:
+        """A domain entry (runtime/controllers.py: notify_reset): the agent's HZD law takes it."""
+        enter_laws(self.laws, agent, domain, x, kind)
 
     def set_fast(self, on: bool) -> None:
         """Use the fast path (runtime/safety_fast.py: fused generated terms, no per-tick allocation,

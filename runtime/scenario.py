@@ -34,6 +34,8 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     design = "auto"                # hzd outputs: "auto" (generated/controllers/<gait>.json if present, else the
                                    # default selection of runtime/outputs.py), "default", or a JSON path
     saturate = true                # hzd: clip to the URDF effort limits (counted in the summary)
+    correction = 0.25              # hzd: post-impact correction of the outputs, blended out over this
+                                   # time (s) in every domain long enough for it (runtime/hzd.py); 0 = off
 
     [leash]                        # the actuated leash between two agents (runtime/leash.py, codegen/control/leash.py)
     enabled = true                 # false: no leash (F = 0); the table's presence enables it
@@ -131,6 +133,7 @@ class ControllerSpec:
     kd: float = 3.0
     design: str = "auto"
     saturate: bool = True
+    correction: float = 0.25
 
 
 @dataclass
@@ -194,6 +197,8 @@ CONTROLLER_SCHEMA = Table({
     "kd": Number(min=0.0, doc="joint_pd damping"),
     "design": Text(doc="'auto', 'default' or a JSON path"),
     "saturate": Flag(doc="clip to the URDF effort limits"),
+    "correction": Number(min=0.0, doc="hzd: post-impact correction of the outputs, blended out over this time (s) "
+                         "in every domain long enough for it (0 = off)"),
 })
 AGENT_SCHEMA = Table({
     "model": Text(required=True, doc="a generated model name"),
@@ -699,6 +704,7 @@ def _hzd(agent: str, spec: AgentSpec, model, gait):
             raise ScenarioError(f"[agents.{agent}.controller]: design file {path} not found")
     ctl, _ = gait_controller(model, gait, H0s)
     ctl.saturate = bool(spec.controller.saturate)
+    ctl.correction = float(spec.controller.correction)
     ctl.design = "default" if H0s is None else (path.name if design == "auto" else str(design))
     ctl.gait = gait
     return ctl

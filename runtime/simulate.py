@@ -37,6 +37,9 @@ def add_results(built, log) -> None:
         log.diagnostics.setdefault("controller", {})[n] = {
             "type": "hzd", "design": getattr(c, "design", "default"), "saturated_ticks": c.stats.saturated_ticks,
             "saturated_joints": c.stats.saturated_joints,
+            "correction_time": c.correction, "corrections": c.stats.corrections,
+            "correction_skipped": c.stats.correction_skipped, "correction_max": c.stats.correction_max,
+            "correction_max_rate": c.stats.correction_max_rate,
             "walk": walk_metrics(log.t, a.q, coords, c.gait.period)}
         log.results.setdefault("walk_last_5s", {})[n] = window_metrics(log.t, a.q, coords, c.gait.period, 5.0)
     if built.leash is not None:
@@ -119,7 +122,10 @@ def main(argv: list[str] | None = None) -> int:
           f"({s['real_time_factor'] or 0:.2f}x real time), {s['n_events']} events: {json.dumps(s['events'])}")
     print(f"  max contact drift {s['max_constraint_drift']:.2e} m, projections {s['diagnostics']['projections']}")
     for n, c in s["diagnostics"].get("controller", {}).items():
-        print(f"  {n}: hzd outputs '{c['design']}', torque saturated in {c['saturated_ticks']} ticks")
+        corr = (f"; post-impact corrections: {c['corrections']} (largest |y| {c['correction_max']:.3g}, |dy| "
+                f"{c['correction_max_rate']:.3g}), {c['correction_skipped']} entries too short for "
+                f"{c['correction_time']:g} s" if c.get("correction_time") else "; post-impact correction off")
+        print(f"  {n}: hzd outputs '{c['design']}', torque saturated in {c['saturated_ticks']} ticks{corr}")
         w = c.get("walk", {})
         if "yaw_last_stride_deg" in w:
             print(f"  {n}: yaw {w['yaw_start_deg']:.2f} deg at the start; stride-averaged {w['yaw_first_stride_deg']:.2f} "

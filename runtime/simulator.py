@@ -26,6 +26,7 @@ from scipy.optimize import brentq
 
 from common.progress import Progress
 
+from .controllers import notify_reset
 from .hybrid import Edge, ProductGraph, product_of
 from .log import SimulationLog
 from .plant import Plant
@@ -175,12 +176,17 @@ class Simulator:
     # ------------------------------------------------------------------ main loop
     def run(self, initial: dict[str, AgentState], duration: float, meta: dict | None = None,
             log_every: float = 10.0, stop_on: Callable[[dict], bool] | None = None,
-            grid_offset: float = 0.0) -> SimulationLog:
+            grid_offset: float = 0.0, enter: bool | tuple = True) -> SimulationLog:
         """Simulate `duration` seconds (or until `stop_on(event)` is true for an event).
 
         The controller is sampled at t = 0 and then on the grid k dt - grid_offset (0 <= offset
         < dt; the first control period is dt - grid_offset long).  A return map uses the offset
-        to keep the designed section event away from a sample instant (runtime/poincare.py)."""
+        to keep the designed section event away from a sample instant (runtime/poincare.py).
+
+        The controller is told of every domain entry (`on_reset(agent, domain, x, kind)`, after each
+        reset) and, for the agents in `enter` (True: all), of the initial states as entries; an
+        agent that starts mid-domain with its controller's discrete state carried over (a return
+        map's section) is left out."""
         opt = self.opt
         self._stop_on = stop_on
         set_fast = getattr(self.controller, "set_fast", None)
@@ -219,6 +225,9 @@ class Simulator:
             self._domains = domains
             if not 0.0 <= grid_offset < dt:
                 raise ValueError(f"grid_offset must be in [0, {dt}), got {grid_offset}")
+            for n in names:
+                if enter is True or (enter and n in enter):
+                    notify_reset(self.controller, n, states[n].domain, states[n].x, "start")
             for k in range(n_ticks + 1):
                 t = k * dt - grid_offset if k else 0.0
                 us, F = self._sample(t, domains, xs)
@@ -436,6 +445,7 @@ class Simulator:
         old_swing = np.array([f not in p.graph.domains[e.source].contacts for f in p.feet])
         st.rearm(p, fp[2], self.opt.arm_height, keep=old_swing)
         st.theta = p.theta(st.domain, st.x)
+        notify_reset(self.controller, n, e.target, st.x, e.kind)
         ev = {"time": tau, "agent": n, "edge": e.name, "kind": e.kind, "feet": list(e.feet),
               "complex_edge": cedge, "domain_after": e.target,
               "x_minus": x_minus.tolist(), "x_plus": st.x.tolist()}

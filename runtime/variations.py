@@ -42,6 +42,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .controllers import notify_reset
+
 KINDS = ("obstacles", "push", "mass", "noise", "variant")
 
 
@@ -256,6 +258,9 @@ class Disturbed:
         f = getattr(self.inner, "set_fast", None)
         if f is not None:
             f(on)
+
+    def on_reset(self, agent: str, domain: str, x: np.ndarray, kind: str) -> None:
+        notify_reset(self.inner, agent, domain, x, kind)
 
     def __call__(self, t, domains, x):
         on = self.t0 - 1e-9 <= t < self.t1 - 1e-9  # samples on the 1 ms grid: exactly duration / dt ticks

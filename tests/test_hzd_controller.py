@@ -21,13 +21,23 @@ def _bez_in(alpha, tau, d=0):
     return a @ np.array([comb(M, k) * tau ** k * (1 - tau) ** (M - k) for k in range(M + 1)])
 
 
-def bez(alpha, tau):
-    """b(tau), continued before 0 by the second-order Taylor polynomial at 0 and after 1 by the
-    tangent line at 1 (codegen/control/virtual_constraints.py: bezier)."""
+def bez(alpha, tau, fade=0.05):
+    """b(tau), continued before 0 by the second-order Taylor polynomial at 0 and after 1 by
+    b'' = b''(1) max(0, 1 - s / fade), s = tau - 1, integrated twice from b(1), b'(1)
+    (codegen/control/virtual_constraints.py: bezier), written here piecewise: the cubic up to
+    s = fade, then the line through its end with its end slope."""
     if 0.0 <= tau <= 1.0:
         return _bez_in(alpha, tau)
     if tau > 1.0:
-        return _bez_in(alpha, 1.0) + _bez_in(alpha, 1.0, 1) * (tau - 1.0)
+        b1, d1, dd1 = (_bez_in(alpha, 1.0, k) for k in range(3))
+        s = tau - 1.0
+
+        def cubic(s):
+            return b1 + d1 * s + dd1 * (s * s / 2 - s ** 3 / (6 * fade))
+
+        if s <= fade:
+            return cubic(s)
+        return cubic(fade) + (d1 + dd1 * fade / 2) * (s - fade)
     return _bez_in(alpha, 0.0) + _bez_in(alpha, 0.0, 1) * tau + 0.5 * _bez_in(alpha, 0.0, 2) * tau * tau
 
 

@@ -43,28 +43,43 @@ PHASE_DEFINITION = ("theta(q) = cos(q_yaw) (q_x - xs) + sin(q_yaw) (q_y - ys), (
                     "feet; tau = (theta - theta_plus) / (theta_minus - theta_plus)")
 
 
-def bezier(alpha: ca.SX, tau: ca.SX, M: int) -> tuple[ca.SX, ca.SX, ca.SX]:
+OVERDUE_FADE = 0.05  # share of the phase after tau = 1 over which b'' fades to 0 (bezier)
+
+
+def bezier(alpha: ca.SX, tau: ca.SX, M: int, fade: float = OVERDUE_FADE) -> tuple[ca.SX, ca.SX, ca.SX]:
     """b(tau), db/dtau, d2b/dtau2 for coefficients alpha (rows x (M+1)) on [0, 1], continued
     outside the interval:
       * before tau = 0 (a domain entered a little early) by the second-order Taylor polynomial
         at 0, so that b is C2 there;
-      * after tau = 1 (a late touchdown) by the tangent line at 1 (C1: b'' drops to 0).  The C2
-        continuation turned a landing foot back up: its height decelerates into the touchdown
-        (d2z/dtau2 > 0, dz/dtau < 0 small), so the parabola rises again within a few per cent of
-        the domain (a 20 ms trot domain: 1.6 ms) and the foot hovered until the overdue stop.
-        The tangent keeps every output moving as it did at the designed touchdown, so a late
-        foot keeps descending at its touchdown speed.  On the orbit the touchdown is at tau = 1
-        exactly, so the designed orbit and its return map are unchanged; off it the controller
-        is C1 in the state (the return map stays differentiable)."""
+      * after tau = 1 (a late touchdown, s = tau - 1 > 0) with b'' fading linearly from its
+        value at 1 to 0 over s in [0, w], w = `fade`, then the straight line (b is C2 at 1):
+
+            b''(s) = b''(1) max(0, 1 - s / w),   b'(s) = b'(1) + b''(1) (s_w - s_w^2 / (2 w)),
+            b(s) = b(1) + b'(1) s + b''(1) (s_w^2 / 2 - s_w^3 / (6 w) + w (s - s_w) / 2),  s_w = min(s, w).
+
+        Why both limits matter: the full C2 continuation (the parabola) turned a landing foot
+        back up (its height decelerates into the touchdown, d2z/dtau2 > 0 with dz/dtau < 0
+        small, so the parabola's minimum comes within a few per cent of the domain: a 20 ms trot
+        domain, 1.6 ms, i.e. s ~ 0.08) and the foot hovered until the overdue stop; the tangent
+        line (b'' = 0 at once, C1) kept a late foot descending but made the desired accelerations,
+        hence the torques, jump at tau = 1: a person's stance-foot normal force fell from 562 N
+        to 82 N within one tick of a 4 ms late heel strike (the slipping ticks of the leashed
+        runs).  With w = 0.05 the landing foot still descends at 1 - w / (2 s*) = 69 % of its
+        touchdown speed after the fade (s* = 0.08) and nothing jumps.  On the orbit the touchdown
+        is at tau = 1 exactly, so the designed orbit and its return map are unchanged."""
     b, db, ddb = _bezier_inside(alpha, tau, M)
     b0, d0, dd0 = _bezier_inside(alpha, ca.SX(0.0), M)
-    b1, d1, _ = _bezier_inside(alpha, ca.SX(1.0), M)
+    b1, d1, dd1 = _bezier_inside(alpha, ca.SX(1.0), M)
     after, before = tau > 1, tau < 0
     s1, s0 = tau - 1, tau
-    zero = ca.SX.zeros(alpha.shape[0])
-    b = ca.if_else(after, b1 + d1 * s1, ca.if_else(before, b0 + d0 * s0 + 0.5 * dd0 * s0 ** 2, b))
-    db = ca.if_else(after, d1, ca.if_else(before, d0 + dd0 * s0, db))
-    ddb = ca.if_else(after, zero, ca.if_else(before, dd0, ddb))
+    w = float(fade)
+    sw = ca.fmin(s1, w)
+    b_after = b1 + d1 * s1 + dd1 * (0.5 * sw ** 2 - sw ** 3 / (6 * w) + 0.5 * w * (s1 - sw))
+    db_after = d1 + dd1 * (sw - sw ** 2 / (2 * w))
+    ddb_after = dd1 * ca.fmax(0.0, 1.0 - s1 / w)
+    b = ca.if_else(after, b_after, ca.if_else(before, b0 + d0 * s0 + 0.5 * dd0 * s0 ** 2, b))
+    db = ca.if_else(after, db_after, ca.if_else(before, d0 + dd0 * s0, db))
+    ddb = ca.if_else(after, ddb_after, ca.if_else(before, dd0, ddb))
     return b, db, ddb
 
 
