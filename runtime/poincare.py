@@ -499,6 +499,7 @@ def setup(agent: str, gait_name: str | None = None, liftoff: str = "phase", desi
                model, gait)
     plant, edge, yaw_free = gait_section(agent, gait, model, liftoff)
     rm = ReturnMap(plant, lambda d, x: ctl(d, x), edge, yaw_invariant=yaw_free, period=gait.period)
+    rm.sim.controller.on_reset = lambda agent, d, x, kind: ctl.enter(d, x, kind)  # the post-impact correction
     rm.controller = ctl
     return rm, gait
 
