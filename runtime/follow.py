@@ -79,6 +79,13 @@ class Following:
         self.channels = {**(getattr(inner, "channels", None) or {}), "follow/delta": 1}
         self.values = {**(getattr(inner, "values", None) or {}), "follow/delta": follow.value}
 
+    def set_fast(self, on: bool) -> None:
+        """The wrapped controller's fast path switch (runtime/simulator.py: SimOptions.fast); without
+        it a run with `follow_gain` > 0 took the reference path (about 9x slower in a campaign)."""
+        f = getattr(self.inner, "set_fast", None)
+        if f is not None:
+            f(on)
+
     def on_reset(self, agent: str, domain: str, x: np.ndarray, kind: str) -> None:
         """A domain entry of `agent` (runtime/controllers.py: notify_reset), to the wrapped controller."""
         notify_reset(self.inner, agent, domain, x, kind)

@@ -276,6 +276,9 @@ def _assert_equivalent(ref, fast) -> None:
     for n, c in br.controllers.items():
         assert (c.stats.saturated_ticks, c.stats.saturated_joints) == \
             (bf.controllers[n].stats.saturated_ticks, bf.controllers[n].stats.saturated_joints)
+        assert (c.stats.corrections, c.stats.correction_skipped, c.stats.correction_max) == \
+            (bf.controllers[n].stats.corrections, bf.controllers[n].stats.correction_skipped,
+             bf.controllers[n].stats.correction_max)
 
 
 def _near_obstacles(sc):
@@ -309,6 +312,12 @@ def _route_turn(sc):
     sc.safety.heading.turn_radius = 20.0
 
 
+def _near_obstacles_follow(sc):
+    """The person stepping into the harness's pull (runtime/follow.py: a wrapper around the QP)."""
+    _near_obstacles(sc)
+    sc.leash.follow_gain = 0.002
+
+
 def _dog_with_qp(sc):
     sc.safety = SafetyParams(obstacles=[[1.5, 0.36], [2.6, -0.3, 0.05]])
 
@@ -323,6 +332,7 @@ def _dog_with_qp(sc):
     ("dog", 2.0, _dog_with_qp),
     ("obstacles", 3.0, _crossing_soon),
     ("obstacles", 2.0, _route_turn),
+    ("obstacles", 2.0, _near_obstacles_follow),
 ])
 def test_fast_path_equals_reference_path(name, duration, mutate):
     ref = _run(name, duration, False, mutate)
@@ -330,6 +340,8 @@ def test_fast_path_equals_reference_path(name, duration, mutate):
     _assert_equivalent(ref, fast)
     log = fast[1]
     assert len(log.events) > 0
+    if fast[0].safety is not None:
+        assert fast[0].safety.fast and not ref[0].safety.fast  # each path was the one asked for
     if fast[0].safety is not None and mutate is not None:
         assert fast[0].safety.summary()["ticks_with_active_row"] > 0  # the QP acted in the window
 
