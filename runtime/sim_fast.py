@@ -21,7 +21,7 @@ from .plant import Plant
 
 class _Domain:
     __slots__ = ("fn", "x", "u", "F", "h", "anchors", "res", "guards", "plant", "domain", "desc", "a_desc", "gv",
-                 "a_gv")
+                 "a_gv", "timed", "report")
 
     def __init__(self, plant, domain: str) -> None:
         self.plant, self.domain = plant, domain
@@ -57,10 +57,19 @@ class _Domain:
             for kind, idx, _ in guards:
                 ix = list(idx or [])
                 d += [kind, len(ix)] + ix + [0] * (4 - len(ix))
-            self.desc = np.array(d, dtype=np.int64)
-            self.a_desc = self.desc.ctypes.data
             self.gv = np.array([val for _, _, val in guards] or [0.0])
             self.a_gv = self.gv.ctypes.data
+            # the edges whose designed touchdown can be overdue (AgentState.rearm's list for this domain)
+            timed = [e for e in plant.graph.out_edges(domain)
+                     if e.guard == "height" and e.phase_end is not None and e.phase_start is not None]
+            self.timed = np.array([len(timed)] + [float(v) for e in timed for v in (e.phase_start, e.phase_end)])
+            # the contacts Simulator._report skips for a pulling normal force (the feet a force guard lifts)
+            leaving = {f for e in plant.graph.out_edges(domain) if e.guard == "force" for f in e.feet}
+            self.report = np.array([len(contacts)] + [1.0 if f in leaving else 0.0 for f in contacts])
+            d += [fn.outputs[0].ctypes.data, self.a_gv, self.timed.ctypes.data, self.report.ctypes.data]
+            # (gd_tick_agents: x_end, gv, timed, report)
+            self.desc = np.array(d, dtype=np.int64)
+            self.a_desc = self.desc.ctypes.data
 
 
 class FastLoop:
@@ -69,8 +78,26 @@ class FastLoop:
     def __init__(self, sim) -> None:
         self.sim = sim
         self.table = {n: {v: _Domain(p, v) for v in p.graph.vertices} for n, p in sim.plants.items()}
-        self._step = qp_kernels.library().gd_step_guards
+        lib = qp_kernels.library()
+        self._step = lib.gd_step_guards
         self._addr = {}  # per agent: (state, anchors, log) arrays and their addresses (the same arrays every tick)
+        # every agent's step, guard tests and acceptance in one compiled call (gd_tick_agents)
+        self._all = lib.gd_tick_agents
+        self.fused = all(dm.desc is not None for tab in self.table.values() for dm in tab.values())
+        opt = sim.opt
+        na = len(sim.names)
+        self.rec = np.zeros((na, 10), dtype=np.int64)
+        self.dv = np.zeros((na, 2))
+        for i, n in enumerate(sim.names):
+            fall = opt.fall_height.get(n)
+            self.dv[i, 1] = -np.inf if fall is None else float(fall)
+        self.gp = np.array([0.0, opt.negative_force_tol, opt.friction_mu, opt.penetration_tol, opt.drift_tol,
+                            1.0 if opt.project else 0.0, opt.max_speed, opt.arm_height, opt.slip_tol,
+                            opt.ground_stop])
+        self.theta = np.zeros(na)
+        self._a = (self.rec.ctypes.data, self.dv.ctypes.data, self.gp.ctypes.data, self.theta.ctypes.data)
+        self._arrays = [None] * na  # per agent: the (x, anchors, armed, lam log, drift log) arrays in rec
+        self._dom = [None] * na  # per agent: the domain whose descriptor is in rec
 
     def tick(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log, k: int) -> None:
         prof = self.sim.profile
@@ -86,6 +113,68 @@ class FastLoop:
             - (prof.get("_controller", 0.0) - c0)
 
     def _tick(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log, k: int, prof=None):
+        if self.fused:
+            return self._tick_fused(t, dt, states, us, F, log, k, prof)
+        return self._tick_agents(t, dt, states, us, F, log, k, prof)
+
+    def _tick_fused(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log, k: int, prof=None):
+        """Every agent's step, guard tests and acceptance in one compiled call (gd_tick_agents); a tick
+        whose guard may fire is redone by the reference tick, a step the reference's _accept would
+        do more with than take is taken by _accept itself."""
+        sim = self.sim
+        rec, dv = self.rec, self.dv
+        names = sim.names
+        for i, n in enumerate(names):
+            st = states[n]
+            dm = self.table[n][st.domain]
+            dm.u[...] = us[n]
+            dm.F[...] = F
+            arr = self._arrays[i]
+            a = log.agents[n]
+            if arr is None or arr[0] is not st.x or arr[1] is not st.anchors or arr[2] is not st.armed \
+                    or arr[3] is not a.lam or arr[4] is not a.drift:
+                self._bind(i, st, a)
+            if self._dom[i] is not st.domain:
+                rec[i, 0] = dm.a_desc
+                self._dom[i] = st.domain
+            dv[i, 0] = t - st.t_enter
+        self.gp[0] = dt
+        if prof is not None:
+            t1 = time.perf_counter()
+        rc = self._all(len(names), self._a[0], self._a[1], self._a[2], self._a[3], k)
+        if prof is not None:
+            t2 = time.perf_counter() - t1
+            key = "simulator: RK4 steps + guard tests + acceptance (one compiled call)"
+            prof[key] = prof.get(key, 0.0) + t2
+            prof["_steps"] = prof.get("_steps", 0.0) + t2
+        sim._last_inputs = (us, F, t)
+        if rc == 0:
+            th = self.theta.tolist()
+            for i, n in enumerate(names):
+                states[n].theta = th[i]
+            return False
+        if rc < 0:
+            dm = self.table[names[-1 - rc]][states[names[-1 - rc]].domain]
+            raise RuntimeError(f"generated function {dm.fn.name} returned an error")
+        if rc == 1:
+            sim._tick(t, dt, states, us, F, log, k)  # a guard may fire: the reference locates the event
+            return True
+        tau_end = t + dt
+        for n in names:  # a report, an overdue touchdown, a projection, a stop: the reference's acceptance
+            st = states[n]
+            sim._accept(n, st, self.table[n][st.domain].res, tau_end, log, k)
+        return False
+
+    def _bind(self, i: int, st, a) -> None:
+        """Agent i's arrays into its row of rec (states are updated in place; a new array after a copy)."""
+        an, lam, armed, drift = st.anchors, a.lam, st.armed, a.drift
+        if armed.dtype != np.bool_ or not armed.flags.c_contiguous or drift.strides[0] != 8 or st.x.strides[0] != 8:
+            raise RuntimeError("fast path: unexpected state or log layout")
+        self.rec[i, 1:] = (st.x.ctypes.data, an.ctypes.data, an.strides[0] // 8, an.strides[1] // 8,
+                           lam.ctypes.data, lam.strides[0], armed.ctypes.data, drift.ctypes.data, drift.size)
+        self._arrays[i] = (st.x, an, armed, lam, drift)
+
+    def _tick_agents(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log, k: int, prof=None):
         sim = self.sim
         results = []
         tau_end = t + dt

@@ -569,3 +569,104 @@ int gd_step_guards(const long long *d, const double *gv, const double *x, const 
     }
     return 0;
 }
+
+/* The whole simulator tick without an event, every agent (runtime/sim_fast.py: FastLoop._tick):
+ *   1. per agent, gd_step_guards (its step, the start-of-step forces into the log row k, its guard
+ *      tests); a guard that may have fired ends the call (return 1: the reference tick redoes it);
+ *   2. per agent, the tests by which the reference's Simulator._accept does nothing but take the step:
+ *      no report (the lowest swing foot above -penetration_tol and -ground_stop, and the smallest stance
+ *      normal force and the largest friction ratio within their tolerances, or else no stance foot that
+ *      _report would note: would_report), no designed touchdown overdue (tau <= 1 on every timed edge), no
+ *      projection (drift <= drift_tol, or projection off), a finite state, the base above its fall
+ *      height, the speed within its limit; when one fails for any agent nothing is taken (return 2:
+ *      the reference's _accept takes every agent's step, in order);
+ *   3. otherwise every agent's step is taken as _accept takes it: x <- the step's end state, armed |=
+ *      the feet above arm_height, the drift into its log slot (row min(k + 1, N - 1)); theta into out.
+ * The comparisons are the reference's, in the same form (a NaN fails them as it does in Python).
+ * rec (na x 10): desc (the agent's domain, gd_step_guards' layout followed by x_end, gv, timed: doubles
+ *   n, then (phase_start, phase_end) x n, rep: would_report's), x, anchors, a_rs, a_cs, lam log, its row stride (bytes),
+ *   armed (bytes), drift log, its length.
+ * dv (na x 2): t - t_enter, fall height (-inf: none).
+ * gp: h, negative_force_tol, friction_mu, penetration_tol, drift_tol, project, max_speed, arm_height,
+ *   slip_tol, ground_stop.
+ * Returns 0, 1, 2, or -1 - the index of the agent whose generated step failed. */
+/* Whether Simulator._report notes a stance foot (its loop over the contacts, the same tests):
+ * a foot that is not leaving pulling harder than negative_force_tol, or slipping (f_z > 0 and
+ * hypot(f_x, f_y) > mu f_z + slip_tol).  rep: n contacts, then 1.0 per leaving foot (a force guard). */
+static int would_report(const double *rep, const double *lam, const double *gp)
+{
+    int nc = (int)rep[0];
+    for (int i = 0; i < nc; ++i) {
+        double fz = lam[3 * i + 2];
+        if (rep[1 + i] == 0.0 && fz < -gp[1])
+            return 1;
+        double ft = hypot(lam[3 * i], lam[3 * i + 1]);
+        if (fz > 0 && ft > gp[2] * fz + gp[8])
+            return 1;
+    }
+    return 0;
+}
+
+int gd_tick_agents(int na, const long long *rec, const double *dv, const double *gp, double *out, long k)
+{
+    double h = gp[0];
+    for (int a = 0; a < na; ++a) {
+        const long long *r = rec + 10 * a;
+        const long long *d = (const long long *)(size_t)r[0];
+        const long long *tail = d + 16 + 6 * d[15];
+        int rc = gd_step_guards(d, (const double *)(size_t)tail[1], (const double *)(size_t)r[1],
+                                (const double *)(size_t)r[2], (long)r[3], (long)r[4], h, dv[2 * a],
+                                (double *)((char *)(size_t)r[5] + (ptrdiff_t)k * r[6]));
+        if (rc < 0)
+            return -1 - a;
+        if (rc)
+            return 1;
+    }
+    for (int a = 0; a < na; ++a) {
+        const long long *r = rec + 10 * a;
+        const long long *d = (const long long *)(size_t)r[0];
+        const long long *tail = d + 16 + 6 * d[15];
+        const double *stats = (const double *)(size_t)d[13], *x_end = (const double *)(size_t)tail[0];
+        double drift = stats[0], fmin = stats[1], ratio = stats[2], zmin = stats[3], sx = stats[4], vmax = stats[5];
+        double theta = stats[6];
+        if (zmin < -gp[3] || zmin < -gp[9])
+            return 2;
+        if ((fmin < -gp[1] || ratio > gp[2]) && would_report((const double *)(size_t)tail[3],
+                                                             (const double *)(size_t)d[14], gp))
+            return 2;
+        const double *tm = (const double *)(size_t)tail[2];
+        int nt = (int)tm[0];
+        for (int e = 0; e < nt; ++e) {
+            double ps = tm[1 + 2 * e], pe = tm[2 + 2 * e];
+            if ((theta - ps) / (pe - ps) > 1.0)
+                return 2;
+        }
+        if (gp[5] != 0.0 && drift > gp[4])
+            return 2;
+        if (!isfinite(sx))
+            return 2;
+        if (x_end[2] < dv[2 * a + 1])
+            return 2;
+        if (vmax > gp[6])
+            return 2;
+    }
+    for (int a = 0; a < na; ++a) {
+        const long long *r = rec + 10 * a;
+        const long long *d = (const long long *)(size_t)r[0];
+        const long long *tail = d + 16 + 6 * d[15];
+        const double *stats = (const double *)(size_t)d[13], *feet_p = (const double *)(size_t)d[12];
+        const double *x_end = (const double *)(size_t)tail[0];
+        double *x = (double *)(size_t)r[1];
+        unsigned char *armed = (unsigned char *)(size_t)r[7];
+        int nx = (int)d[6], nf = (int)d[8];
+        for (int i = 0; i < nx; ++i)
+            x[i] = x_end[i];
+        for (int f = 0; f < nf; ++f)
+            if (feet_p[2 + 3 * f] > gp[7])
+                armed[f] = 1;
+        long nd = (long)r[9], slot = k + 1 < nd - 1 ? k + 1 : nd - 1;
+        ((double *)(size_t)r[8])[slot] = stats[0];
+        out[a] = stats[6];
+    }
+    return 0;
+}
