@@ -11,7 +11,8 @@ What changes (each checked bitwise by tests/test_fast_path.py):
     place) instead of one call per obstacle, the distances noted vectorised;
   * the leash coordinates and F_b in one call (`leash_terms`), writing the reference's buffers;
   * the person's HZD law from the terms already evaluated (the reference evaluates it twice);
-  * the heading reference psi_ref written into the current domain's yaw rows only (lazy);
+  * the heading reference psi_ref written into the current domain's yaw rows only (lazy), and the
+    fixed-obstacle heading layer's tick in C (runtime/heading_fast.py);
   * the QP's rows written into preallocated buffers of the reference's shapes (every BLAS
     product is taken on arrays of the same shape and layout as in the reference: OpenBLAS'
     gemv rounds differently for different row counts, measured);
@@ -25,6 +26,7 @@ import time
 import numpy as np
 
 from . import qp_exact, qp_kernels
+from .heading_fast import HeadingKernel
 from .hzd import HZDController
 
 
@@ -238,6 +240,10 @@ class FastTick:
             self._head_lib = d.model._lib
             self._hand_lib = hu.model._lib if hu is not None else None
             self._hand_lp = hu is None or L.params.hand != hu.name  # the hand agent has no terms: its leash_point
+        # the heading layer's tick in C (runtime/heading_fast.py) when it is the fixed-obstacle layer
+        self._hk = None
+        if qp.heading is not None and not qp._track_heading and HeadingKernel.supported(qp.heading):
+            self._hk = HeadingKernel(qp.heading, qp._psi, L._geo_in[4] if L is not None else None)
 
     # ------------------------------------------------------------------ helpers
     def _leash(self, L, x: dict, head_p, head_v, hand) -> None:
@@ -346,7 +352,10 @@ class FastTick:
         xh = x[hu.name] if hu is not None else None
         L = qp.leash
         obs = qp.track.at(t) if qp.track.moves else qp.obstacles  # the reference's obstacles at t
-        if qp.heading is not None:
+        if self._hk is not None:  # the fixed-obstacle layer in C: psi into the log channel and the leash's input
+            psi = self._hk(t, xd, d.model.n, xh)
+            d.hzd.set_heading(psi, lazy=True)
+        elif qp.heading is not None:
             nd = d.model.n
             args = (t, xd[:2], xd[nd:nd + 2], xh[:2] if xh is not None else None)
             psi = qp.heading(*args, obs) if qp._track_heading else qp.heading(*args)

@@ -13,7 +13,8 @@ from pathlib import Path
 
 from .emit import CODEGEN_DIR, DEFAULT_CFLAGS, DEFAULT_OUT, load_manifest, log
 
-KERNELS = {"qp_kernels": "library/qp_kernels.c"}  # library name -> its C source in codegen/
+KERNELS = {"qp_kernels": "library/qp_kernels.c",  # library name -> its C source in codegen/
+           "heading_rate": "library/heading_rate.c"}
 
 
 def generate_kernels(out_dir: Path = DEFAULT_OUT, force: bool = False,

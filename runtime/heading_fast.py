@@ -1,0 +1,149 @@
+"""The heading layer's tick on the fast path (issue 11): HeadingCBF.__call__ (runtime/heading.py,
+fixed obstacles along y = y_ref) in compiled C (codegen/library/heading_rate.c), with the same bits
+(tests/test_heading_rate.py); the layer's own Python on the ticks whose rows conflict (its
+margins shrink, or the least violating rate), which the C leaves untouched.
+
+The C reproduces numpy's arithmetic, including two things that depend on the machine: the C
+library's cos, sin, atan (numpy's scalar ufuncs on baseline builds) and the order in which numpy's
+BLAS forms the (K, 2) rows' products d @ e (one row: a0 b0 + a1 b1; OpenBLAS on more rows:
+fma(a0, b0, a1 b1)).  `HeadingKernel.supported` compares both with numpy on sample values of the
+layer's own size and says no when they differ: the fast path then calls the Python layer.
+"""
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+
+import numpy as np
+
+from .heading import HeadingCBF
+
+_P = ctypes.c_void_p
+_I = ctypes.c_int
+_D = ctypes.c_double
+_LIB = None
+
+
+def library() -> ctypes.CDLL:
+    """generated/libheading_rate.so (GeneratedLibraryMissing when `make codegen` has not built it)."""
+    global _LIB
+    if _LIB is None:
+        import generated
+
+        path = Path(generated.__file__).resolve().parent / "libheading_rate.so"
+        if not path.exists():
+            raise generated.GeneratedLibraryMissing(f"{path} not found: run `make codegen`")
+        lib = ctypes.CDLL(str(path))
+        lib.gd_heading.argtypes = [_I, _P, _P, _P, _D, _P, _I, _P, _P, _P, _P, _P]
+        lib.gd_heading.restype = _I
+        lib.gd_heading_check.argtypes = [_I, _P, _D, _D, _D, _D, _I, _P, _I, _P, _P]
+        lib.gd_heading_check.restype = None
+        _LIB = lib
+    return _LIB
+
+
+def rows_order(K: int, ob: np.ndarray, trials: int = 200, seed: int = 0) -> int | None:
+    """Which of the C's two orders of d @ e gives numpy's bits for (K, 2) offsets d = ob - p
+    (0: a0 b0 + a1 b1, 1: fma(a0, b0, a1 b1)), on sample positions and headings; None: neither.
+    Also checks the C library's cos, sin, atan against numpy's on sample angles (None if they differ)."""
+    lib = library()
+    rng = np.random.default_rng(seed)
+    x = np.concatenate([rng.uniform(-0.4, 0.4, 400), rng.normal(size=100) * 1e-3, rng.uniform(-40, 40, 100)])
+    trig = np.zeros(3 * x.size)
+    out = np.zeros(max(K, 1))
+    lib.gd_heading_check(0, None, 0.0, 0.0, 0.0, 0.0, 0, out.ctypes.data, x.size, x.ctypes.data, trig.ctypes.data)
+    xs = x.tolist()
+    if not all(np.cos(v) == trig[3 * i] and np.sin(v) == trig[3 * i + 1] and np.arctan(v) == trig[3 * i + 2]
+               for i, v in enumerate(xs)):
+        return None
+    if K == 0:
+        return 0
+    ok = [True, True]
+    for k in range(trials):
+        o = np.ascontiguousarray(ob[:, :2]) if k % 2 == 0 else rng.normal(size=(K, 2)) * 10.0 ** rng.uniform(-1, 2)
+        p = rng.normal(size=2) * 10.0 ** rng.uniform(-1, 2)
+        psi = float(rng.uniform(-0.5, 0.5))
+        e = np.array([np.cos(psi), np.sin(psi)])
+        for e_ in (e, np.array([-e[1], e[0]])):
+            ref = (o - p) @ e_
+            for mode in (0, 1):
+                if ok[mode]:
+                    lib.gd_heading_check(K, o.ctypes.data, float(p[0]), float(p[1]), float(e_[0]), float(e_[1]), mode,
+                                         out.ctypes.data, 0, None, None)
+                    ok[mode] = bool(np.array_equal(out[:K], ref))
+    return 0 if ok[0] else 1 if ok[1] else None
+
+
+class HeadingKernel:
+    """HeadingCBF.__call__ of `layer` in C, its state kept in the layer (module docstring)."""
+
+    def __init__(self, layer: HeadingCBF, psi_out: np.ndarray | None = None, geo_out: np.ndarray | None = None) -> None:
+        if type(layer) is not HeadingCBF:
+            raise TypeError("HeadingKernel: the fixed-obstacle layer (HeadingCBF) only")
+        order = rows_order(len(layer.ob), layer.ob)
+        if order is None:
+            raise RuntimeError("HeadingKernel: the C arithmetic does not reproduce numpy's on this machine")
+        self.layer = layer
+        P = layer.p
+        K = len(layer.ob)
+        self.K = K
+        self.ob = np.ascontiguousarray(layer.ob[:, :2])
+        self.R = np.array([layer._R["dog"][0], layer._R["dog"][1], layer._R["person"][0], layer._R["person"][1]],
+                          dtype=float).reshape(4, K)
+        self.par = np.array([P.a_min, P.lookahead, P.k, P.omega_max, P.psi_max, P.k_psi, P.k_y, P.y_ref,
+                             1.0 if P.person_rows else 0.0, float(order)], dtype=float)
+        self.st = np.zeros(7)
+        self.work = np.zeros(3 * max(K, 1))
+        self._last = None  # the layer's (psi, omega, t, delta) as this object last wrote them
+        self._fn = library().gd_heading
+        self._keep = (psi_out, geo_out)
+        self._a = (self.ob.ctypes.data, self.R.ctypes.data, self.par.ctypes.data, self.st.ctypes.data,
+                   self.work.ctypes.data, psi_out.ctypes.data if psi_out is not None else None,
+                   geo_out.ctypes.data if geo_out is not None else None)
+        self._x = {}  # state arrays' addresses by identity (the simulator updates them in place)
+        self.fallbacks = 0  # ticks left to the Python layer (its rows conflicted)
+
+    @staticmethod
+    def supported(layer) -> bool:
+        """The layer is the fixed-obstacle HeadingCBF and this machine's C gives numpy's bits."""
+        try:
+            return type(layer) is HeadingCBF and rows_order(len(layer.ob), layer.ob) is not None
+        except OSError:
+            return False
+
+    def _addr(self, x: np.ndarray) -> int:
+        e = self._x.get(id(x))
+        if e is None or e[0] is not x:
+            if x.dtype != np.float64 or not x.flags.c_contiguous:
+                raise ValueError("HeadingKernel: float64 contiguous states expected")
+            e = self._x[id(x)] = (x, x.ctypes.data)
+        return e[1]
+
+    def __call__(self, t: float, xd: np.ndarray, nd: int, xh: np.ndarray | None) -> float:
+        """layer(t, xd[:2], xd[nd:nd + 2], xh[:2] or None): psi_ref, the layer's state advanced (and
+        psi, (psi, omega) written into psi_out, geo_out when the C decided the tick)."""
+        L = self.layer
+        if self._last is None or self._last != (L.psi, L.omega, L.t, L.delta):
+            st = self.st
+            st[0], st[1] = L.psi, L.omega
+            st[2], st[3] = (0.0, 0.0) if L.t is None else (L.t, 1.0)
+            st[4], st[5] = (0.0, 0.0) if L.delta is None else (L.delta, 1.0)
+        a = self._a
+        if self._fn(self.K, a[0], a[1], a[2], t, self._addr(xd), nd, self._addr(xh) if xh is not None else None,
+                    a[3], a[4], a[5], a[6]):
+            # the rows conflict: the layer's own call (margins shrink / least violating), from the same state
+            psi = L(t, xd[:2], xd[nd:nd + 2], xh[:2] if xh is not None else None)
+            self.fallbacks += 1
+            self._last = None
+            po, go = self._keep
+            if po is not None:
+                po[0] = psi
+            if go is not None:
+                go[0], go[1] = psi, L.omega
+            return psi
+        psi, om, _, _, delta, hd, act = self.st.tolist()
+        L.psi, L.omega, L.t, L.active = psi, om, t, int(act)
+        if hd:
+            L.delta = delta
+        self._last = (psi, om, t, L.delta)
+        return psi
