@@ -48,6 +48,8 @@ def library() -> ctypes.CDLL:
         lib.gd_step_guards.restype = _I
         lib.gd_tick_agents.argtypes = [_I, _P, _P, _P, _P, _L]
         lib.gd_tick_agents.restype = _I
+        lib.gd_tick_terms.argtypes = [_P, _P, _P]
+        lib.gd_tick_terms.restype = _I
         _LIB = lib
     return _LIB
 
@@ -198,3 +200,46 @@ def kkt_point(P: np.ndarray, c: np.ndarray, rows: qp_exact.Rows, W: list[int]) -
                               _addr(K), _addr(s)):
         return None
     return s[:n], s[n:]
+
+
+_PRODUCTS: dict = {}
+
+
+def products_match(m: int, mh: int, limit: np.ndarray, trials: int = 300, seed: int = 0) -> bool:
+    """Whether gd_tick_terms' products (codegen/library/qp_kernels.c: G1E = Gamma1 E, Gamma0 + G1E F_b,
+    F = E z_F, the person's Gamma1 F + Gamma0) give numpy's bits here, on sample arrays of the tick's
+    shapes and layouts (numpy's BLAS chooses its order by shape and machine); False: the fast path
+    keeps numpy's products."""
+    key = (m, mh)
+    if key in _PRODUCTS:
+        return _PRODUCTS[key]
+    lib = library()
+    lib.gd_products_check.argtypes = [_I, _I] + [_P] * 13
+    lib.gd_products_check.restype = None
+    rng = np.random.default_rng(seed)
+    G1E, zb, F, u = np.zeros((m, 2)), np.zeros(m + 2), np.zeros(3), np.zeros(mh)
+    lim = np.full(mh, np.inf)
+    ok = True
+    for _ in range(trials):
+        s = 10.0 ** rng.uniform(-2, 3)
+        g1 = np.asfortranarray(rng.normal(size=(m, 3)) * s)
+        E = np.asfortranarray(rng.normal(size=(3, 2)))
+        g0 = rng.normal(size=m) * s
+        Fb = rng.normal(size=2) * 10.0
+        z = rng.normal(size=m + 2) * s
+        g0h = rng.normal(size=mh) * s
+        g1h = np.asfortranarray(rng.normal(size=(mh, 3)) * s)
+        Fh = rng.normal(size=3) * 10.0
+        a = _addr
+        lib.gd_products_check(m, mh, a(g1), a(E), a(g0), a(Fb), a(z[m:]), a(g0h), a(g1h), a(Fh), a(lim), a(G1E), a(zb),
+                              a(F), a(u))
+        ref = g1 @ E
+        uh = np.zeros(mh)
+        np.dot(g1h, Fh, out=uh)
+        uh += g0h
+        if not (np.array_equal(G1E, ref) and np.array_equal(zb, np.concatenate([g0 + ref @ Fb, Fb]))
+                and np.array_equal(F, E @ z[m:]) and np.array_equal(u, uh)):
+            ok = False
+            break
+    _PRODUCTS[key] = ok
+    return ok

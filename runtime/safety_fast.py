@@ -21,6 +21,7 @@ What changes (each checked bitwise by tests/test_fast_path.py):
 """
 from __future__ import annotations
 
+import ctypes
 import time
 
 import numpy as np
@@ -240,6 +241,17 @@ class FastTick:
             self._head_lib = d.model._lib
             self._hand_lib = hu.model._lib if hu is not None else None
             self._hand_lp = hu is None or L.params.hand != hu.name  # the hand agent has no terms: its leash_point
+        # the leashed pair's terms, leash, z_b and checks (and a shortcut tick's F and person's law) in
+        # one compiled call (gd_tick_terms) when the tick has that form and this machine's products match
+        self._fused = None
+        self.G1E = np.zeros((qp.m, 2))
+        self._F = np.zeros(3)
+        self._uh = np.zeros(hu.m if hu is not None else 1)
+        self._addr = qp_kernels._ADDR
+        if L is not None and hu is not None and qp.nF == 2 and not self._hand_lp and set(qp.laws) == {d.name, hu.name} \
+                and isinstance(qp.laws[hu.name], HZDController) and qp.laws[hu.name] is hu.hzd \
+                and qp_kernels.products_match(qp.m, hu.m, hu.hzd.limit):
+            self._fused = qp_kernels.library().gd_tick_terms
         # the heading layer's tick in C (runtime/heading_fast.py) when it is the fixed-obstacle layer
         self._hk = None
         if qp.heading is not None and not qp._track_heading and HeadingKernel.supported(qp.heading):
@@ -333,6 +345,26 @@ class FastTick:
         lay.chk = np.array(chk, dtype=np.int64)
         lay.a_chk = lay.chk.ctypes.data
         lay.a_desc = lay.desc.ctypes.data
+        if self._fused is not None:  # gd_tick_terms' descriptor (its layout is documented there)
+            L, hu = qp.leash, qp.human
+            od, oh = self.dog.fn[dd], self.hum.fn[dh]
+            idd, idh = self.dog.idx, self.hum.idx
+            tm = []
+            for f in (od, oh):
+                tm += qp_kernels.call_address(f) + [f.inputs[0].ctypes.data, f.inputs[1].ctypes.data, f.inputs[0].size]
+            tm += qp_kernels.call_address(self._lt) + [ctypes.addressof(self._lt._arg)]
+            tm += [od.outputs[idd["leash_p"]].ctypes.data, od.outputs[idd["leash_v"]].ctypes.data,
+                   oh.outputs[idh["leash_p"]].ctypes.data, oh.outputs[idh["leash_v"]].ctypes.data]
+            if L.E.strides != (8, 24) or od.outputs[idd["Gamma1"]].strides != (8, 8 * m) \
+                    or oh.outputs[idh["Gamma1"]].strides != (8, 8 * hu.m):
+                raise RuntimeError("fast path: unexpected layout of Gamma1 or E")
+            tm += [od.outputs[idd["Gamma1"]].ctypes.data, L.E.ctypes.data, L.F_polar.ctypes.data,
+                   od.outputs[idd["Gamma0"]].ctypes.data, m, self.G1E.ctypes.data, self.zb.ctypes.data]
+            tm += [lay.chk.ctypes.data, self._chk_c, self._a_chk_out]
+            tm += [1 if qp.p.qp else 0, oh.outputs[idh["Gamma0"]].ctypes.data, oh.outputs[idh["Gamma1"]].ctypes.data,
+                   hu.hzd.limit.ctypes.data, hu.m, self._uh.ctypes.data, self._F.ctypes.data]
+            lay.terms = np.array(tm, dtype=np.int64)
+            lay.a_terms = lay.terms.ctypes.data
         lay.a = (lay.G.ctypes.data, lay.h.ctypes.data, self.zb.ctypes.data, qp.x_l.ctypes.data, qp.x_u.ctypes.data)
 
     # ------------------------------------------------------------------ one tick
@@ -371,41 +403,67 @@ class FastTick:
         if prof is not None:
             t1 = time.perf_counter()
         T = self.dog
-        od = T.eval(dd, xd)
-        ix = T.idx
-        A, g0, g1 = od[ix["A"]], od[ix["Gamma0"]], od[ix["Gamma1"]]
-        if hu is not None:
-            oh = self.hum.eval(dh, xh)
+        K = len(qp.obstacles)
+        fused = self._fused is not None and "measure" not in L.__dict__ and "baseline" not in L.__dict__ \
+            and L._head.library is self._head_lib and L._hand.library is self._hand_lib
+        if fused:
+            # both agents' terms, the leash, G1E, z_b and the checks (and on a shortcut tick F and the
+            # person's law) in one compiled call (gd_tick_terms), the same operations as below
+            if K and qp.track.moves:
+                T.move(dd, obs)
+                self.hum.move(dh, obs)
+            lay = self._layout(dd, dh)
+            rc = self._fused(lay.a_terms, self._addr(xd), self._addr(xh))
+            self._lt_src = None  # the leash's inputs were pointed at this domain pair's terms
+            if rc < 0:
+                raise RuntimeError(f"fast path: generated call {-1 - rc} of the tick returned an error")
+            od = T.fn[dd].outputs
+            ix = T.idx
+            A, g0, g1 = od[ix["A"]], od[ix["Gamma0"]], od[ix["Gamma1"]]
+            oh = self.hum.fn[dh].outputs
             ih = self.hum.idx
-        if L is not None:
-            if "measure" in L.__dict__ or "baseline" in L.__dict__:
-                # a wrapped measurement (runtime/variations.py: sensor noise): the reference's calls
-                L.measure(x[L.params.head], x[L.params.hand])
-                L.baseline()
-            else:
-                self._leash(L, x, od[ix["leash_p"]], od[ix["leash_v"]],
-                            (oh[ih["leash_p"]], oh[ih["leash_v"]]) if not self._hand_lp else None)
             E = L.E
             Fb = L.F_polar.copy()
-            G1E = g1 @ E
+            G1E = self.G1E
+            zb = self.zb.copy()
+            if prof is not None:
+                t2 = time.perf_counter()
         else:
-            E = qp.E
-            Fb = np.zeros(0)
-            G1E = np.zeros((m, 0))
-        zb = np.concatenate([g0 + G1E @ Fb, Fb])
-        self.zb[...] = zb
-        if prof is not None:
-            t2 = time.perf_counter()
-        K = len(qp.obstacles)
-        if K and qp.track.moves:
-            T.move(dd, obs)
+            rc = 0
+            od = T.eval(dd, xd)
+            ix = T.idx
+            A, g0, g1 = od[ix["A"]], od[ix["Gamma0"]], od[ix["Gamma1"]]
             if hu is not None:
-                self.hum.move(dh, obs)
-        lay = self._layout(dd, dh)
-        # the ECBF blocks (rows, distances) and contact checks of both agents, the exact shortcut's
-        # smallest margin, the distances' minima and the bounds test, in one compiled call
-        if self.kern.checks(lay.a_chk, self._chk_c, self._a_chk_out):
-            raise RuntimeError("fast path: a generated ECBF block or contact check returned an error")
+                oh = self.hum.eval(dh, xh)
+                ih = self.hum.idx
+            if L is not None:
+                if "measure" in L.__dict__ or "baseline" in L.__dict__:
+                    # a wrapped measurement (runtime/variations.py: sensor noise): the reference's calls
+                    L.measure(x[L.params.head], x[L.params.hand])
+                    L.baseline()
+                else:
+                    self._leash(L, x, od[ix["leash_p"]], od[ix["leash_v"]],
+                                (oh[ih["leash_p"]], oh[ih["leash_v"]]) if not self._hand_lp else None)
+                E = L.E
+                Fb = L.F_polar.copy()
+                G1E = g1 @ E
+            else:
+                E = qp.E
+                Fb = np.zeros(0)
+                G1E = np.zeros((m, 0))
+            zb = np.concatenate([g0 + G1E @ Fb, Fb])
+            self.zb[...] = zb
+            if prof is not None:
+                t2 = time.perf_counter()
+            if K and qp.track.moves:
+                T.move(dd, obs)
+                if hu is not None:
+                    self.hum.move(dh, obs)
+            lay = self._layout(dd, dh)
+            # the ECBF blocks (rows, distances) and contact checks of both agents, the exact shortcut's
+            # smallest margin, the distances' minima and the bounds test, in one compiled call
+            if self.kern.checks(lay.a_chk, self._chk_c, self._a_chk_out):
+                raise RuntimeError("fast path: a generated ECBF block or contact check returned an error")
         o = self._chk_out.tolist()
         worst, inside = o[0], o[1] > 0.0
         mind = np.inf
@@ -450,7 +508,10 @@ class FastTick:
             t4 = time.perf_counter()
         qp._status[0] = status
         ud = z[:m]
-        F = E @ z[m:] if nF else np.zeros(3)
+        if rc >= 1:  # the compiled call's F = E z_b[m:] (and the person's law)
+            F = self._F.copy()
+        else:
+            F = E @ z[m:] if nF else np.zeros(3)
         if z is zb:  # the reference's norm of (z_b - z_b, G1E (F_b - F_b)): exactly 0
             qp._u_change[0] = 0.0
         else:
@@ -459,14 +520,17 @@ class FastTick:
         us = {d.name: ud}
         for n, law in qp.laws.items():
             if n != d.name:
-                if hu is not None and n == hu.name and isinstance(law, HZDController) and law is hu.hzd:
+                if rc == 1 and n == hu.name:  # u = Gamma1 F + Gamma0 within the limits (gd_tick_terms)
+                    us[n] = self._uh.copy()
+                elif hu is not None and n == hu.name and isinstance(law, HZDController) and law is hu.hzd:
                     us[n] = law.law(oh[ih["Gamma0"]], oh[ih["Gamma1"]], F)
                 else:
                     us[n] = law(domains[n], x[n], F)
         if prof is not None:
             t5 = time.perf_counter()
             for k, v in (("controller: sync + heading layer", t1 - t0),
-                         ("controller: HZD/affine terms + leash (generated) + z_b", t2 - t1),
+                         ("controller: HZD/affine terms + leash (generated) + z_b" + (" + checks (one compiled call)"
+                                                                                      if fused else ""), t2 - t1),
                          ("ECBF rows + distances + exact shortcut test", t3 - t2), ("QP: shortcut bookkeeping", t4 - tq),
                          ("controller: person's law, output", t5 - t4)):
                 prof[k] = prof.get(k, 0.0) + v

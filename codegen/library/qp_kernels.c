@@ -670,3 +670,119 @@ int gd_tick_agents(int na, const long long *rec, const double *dv, const double 
     }
     return 0;
 }
+
+/* ------------------------------------------------------------------ the safety tick's terms, in one call */
+/* numpy's products of the tick (runtime/safety_fast.py), in the order this machine's OpenBLAS forms
+ * them for these shapes and layouts (checked against numpy at start by FastTick: gd_products_check):
+ *   G1E = Gamma1 @ E   (m x 3 and 3 x 2, column-major; G1E row-major): fma chain over k;
+ *   G1E @ F_b          (m x 2 row-major): fma(g0, f0, g1 f1);
+ *   F = E @ z_F        (3 x 2 column-major): e0 z0 + e1 z1;
+ *   Gamma1^h @ F       (m_h x 3 column-major, np.dot): ((g0 f0 + g1 f1) + g2 f2). */
+static void g1e_product(int m, const double *g1, const double *E, double *G1E)
+{
+    for (int i = 0; i < m; ++i)
+        for (int j = 0; j < 2; ++j) {
+            double s = g1[i] * E[3 * j];
+            s = fma(g1[i + m], E[1 + 3 * j], s);
+            s = fma(g1[i + 2 * m], E[2 + 3 * j], s);
+            G1E[2 * i + j] = s;
+        }
+}
+
+static void zb_from(int m, const double *g0, const double *G1E, const double *Fb, double *zb)
+{
+    double f0 = Fb[0], f1 = Fb[1];
+    for (int i = 0; i < m; ++i)
+        zb[i] = g0[i] + fma(G1E[2 * i], f0, G1E[2 * i + 1] * f1);
+    zb[m] = f0;
+    zb[m + 1] = f1;
+}
+
+static void force_from(const double *E, const double *zF, double *F)
+{
+    for (int r = 0; r < 3; ++r)
+        F[r] = E[r] * zF[0] + E[r + 3] * zF[1];
+}
+
+/* HZDController.law without its saturation: u = Gamma1 F + Gamma0; returns 1 when a joint is over its
+ * limit (the Python law then counts and clips) */
+static int hzd_law(int mh, const double *g0, const double *g1, const double *F, const double *limit, double *u)
+{
+    int over = 0;
+    for (int i = 0; i < mh; ++i) {
+        double s = g1[i] * F[0] + g1[i + mh] * F[1];
+        s += g1[i + 2 * mh] * F[2];
+        u[i] = s + g0[i];
+        if (fabs(u[i]) > limit[i])
+            over = 1;
+    }
+    return over;
+}
+
+/* The products above on given arrays (FastTick compares them with numpy's before using gd_tick_terms) */
+void gd_products_check(int m, int mh, const double *g1, const double *E, const double *g0, const double *Fb,
+                       const double *zF, const double *g0h, const double *g1h, const double *Fh, const double *limit,
+                       double *G1E, double *zb, double *F, double *u)
+{
+    g1e_product(m, g1, E, G1E);
+    zb_from(m, g0, G1E, Fb, zb);
+    force_from(E, zF, F);
+    hzd_law(mh, g0h, g1h, Fh, limit, u);
+}
+
+static int call_fn(const long long *c)
+{
+    casadi_fn fn = (casadi_fn)(size_t)c[0];
+    return fn((const double **)(size_t)c[1], (double **)(size_t)c[2], (long long *)(size_t)c[3], (double *)(size_t)c[4], 0);
+}
+
+/* One safety tick of the leashed pair up to the QP (runtime/safety_fast.py: FastTick, the same
+ * operations): the dog's and the person's fused terms at their states, the leash coordinates and F_b
+ * (leash_terms, its points read from the terms' outputs), G1E = Gamma1 E, z_b = (Gamma0 + G1E F_b, F_b),
+ * then gd_tick_checks; when its exact shortcut test decides the tick (worst > 0 and z_b inside) and
+ * `law` is set, also F = E F_b and the person's u = Gamma1^h F + Gamma0^h.
+ * d: dog terms (fn, arg, res, iw, w), q_in, dq_in, n_d; person terms (5), q_in, dq_in, n_h;
+ *    leash_terms (5), its argument array, head_p, head_v, hand_p, hand_v;
+ *    Gamma1, E, F_polar, Gamma0, m, G1E, zb; checks (d, c, out); law, Gamma0^h, Gamma1^h, limit^h, m_h, u^h, F.
+ * Returns -1 - k when the k-th generated call failed (0 dog, 1 person, 2 leash, 3 + j the checks' j-th),
+ * 0 (the rows are needed), 1 (the shortcut: z = z_b, F and u^h written), 2 (the shortcut, the person's
+ * u over a limit: its law's saturation is left to Python). */
+int gd_tick_terms(const long long *d, const double *xd, const double *xh)
+{
+    const long long *p = d;
+    for (int a = 0; a < 2; ++a, p += 8) {
+        const double *x = a ? xh : xd;
+        double *q = (double *)(size_t)p[5], *dq = (double *)(size_t)p[6];
+        int n = (int)p[7];
+        for (int i = 0; i < n; ++i) {
+            q[i] = x[i];
+            dq[i] = x[n + i];
+        }
+        if (call_fn(p))
+            return -1 - a;
+    }
+    const double **larg = (const double **)(size_t)p[5];
+    for (int k = 0; k < 4; ++k)
+        larg[k] = (const double *)(size_t)p[6 + k];
+    if (call_fn(p))
+        return -3;
+    p += 10;
+    const double *g1 = (const double *)(size_t)p[0], *E = (const double *)(size_t)p[1],
+                 *Fp = (const double *)(size_t)p[2], *g0 = (const double *)(size_t)p[3];
+    int m = (int)p[4];
+    double *G1E = (double *)(size_t)p[5], *zb = (double *)(size_t)p[6];
+    g1e_product(m, g1, E, G1E);
+    zb_from(m, g0, G1E, Fp, zb);
+    p += 7;
+    double *out = (double *)(size_t)p[2];
+    int rc = gd_tick_checks((const long long *)(size_t)p[0], (const double *)(size_t)p[1], out);
+    if (rc)
+        return -3 - rc;
+    p += 3;
+    if (!p[0] || !(out[0] > 0.0 && out[1] > 0.0))
+        return 0;
+    double *F = (double *)(size_t)p[6];
+    force_from(E, zb + m, F);
+    return 1 + hzd_law((int)p[4], (const double *)(size_t)p[1], (const double *)(size_t)p[2], F,
+                       (const double *)(size_t)p[3], (double *)(size_t)p[5]);
+}
