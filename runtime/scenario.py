@@ -106,7 +106,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .controllers import JointPD, PerAgent
+from .controllers import JointPD
+from .per_agent_fast import FastPerAgent
 from .hybrid import graph_from_sequence
 from .leash import Leash, LeashParams
 from .sync import StrideSync, SyncParams
@@ -619,7 +620,7 @@ def _build(sc: Scenario) -> Built:
         if head not in controllers or hand not in controllers:
             raise ScenarioError("[leash] stride_sync: both leashed agents need hzd controllers (their gaits' phases)")
         sync = StrideSync(controllers[head], controllers[hand], head, hand, sc.leash.sync)
-    ctrl = PerAgent(laws, leash=leash, sync=sync)
+    ctrl = FastPerAgent(laws, leash=leash, sync=sync)  # PerAgent with a fast path (the same results)
     if sc.safety is not None:
         ctrl = _safety_controller(sc, plants, laws, controllers, leash)
         ctrl.sync = sync

@@ -330,8 +330,30 @@ def test_fast_path_equals_reference_path(name, duration, mutate):
     _assert_equivalent(ref, fast)
     log = fast[1]
     assert len(log.events) > 0
+    _assert_compiled_parts_ran(name, fast[0], mutate)
     if fast[0].safety is not None and mutate is not None:
         assert fast[0].safety.summary()["ticks_with_active_row"] > 0  # the QP acted in the window
+
+
+def _assert_compiled_parts_ran(name: str, b, mutate) -> None:
+    """The fast path's compiled parts were the ones that ran (not their Python fallbacks): the
+    simulator's one call per tick, PerAgent's HZD ticks, the safety tick's terms call and the
+    fixed-obstacle heading layer in C."""
+    from runtime import qp_kernels
+    from runtime.heading_fast import rows_order
+    from runtime.sim_fast import FastLoop
+
+    assert FastLoop(b.simulator).fused
+    ctrl = b.simulator.controller
+    if b.safety is None:
+        assert ctrl.fast and set(ctrl._table) == {n for n, c in b.controllers.items()}
+        return
+    ft = b.safety._fast_tick
+    if b.safety.human is not None and b.safety.leash is not None:
+        assert (ft._fused is not None) == qp_kernels.products_match(b.safety.m, b.safety.human.m,
+                                                                   b.safety.human.hzd.limit)
+    if b.safety.heading is not None and not b.safety._track_heading:
+        assert (ft._hk is not None) == (rows_order(len(b.safety.obstacles), b.safety.heading.ob) is not None)
 
 
 def test_fast_path_equals_reference_path_with_campaign_variations():

@@ -786,3 +786,22 @@ int gd_tick_terms(const long long *d, const double *xd, const double *xh)
     return 1 + hzd_law((int)p[4], (const double *)(size_t)p[1], (const double *)(size_t)p[2], F,
                        (const double *)(size_t)p[3], (double *)(size_t)p[5]);
 }
+
+/* ------------------------------------------------------------------ an HZD controller's tick */
+/* HZDController.__call__(domain, x, F) after its apply_heading (runtime/per_agent_fast.py): the state
+ * into its control_<set> function, the call, u = Gamma1 F + Gamma0 (hzd_law, numpy's np.dot order).
+ * d: control fn (fn, arg, res, iw, w), q_in, dq_in, n, Gamma0, Gamma1, limit, m, u.
+ * Returns -1 (the generated call failed), 0, or 1 (a joint over its limit: the Python law saturates). */
+int gd_hzd_tick(const long long *d, const double *x, const double *F)
+{
+    double *q = (double *)(size_t)d[5], *dq = (double *)(size_t)d[6];
+    int n = (int)d[7];
+    for (int i = 0; i < n; ++i) {
+        q[i] = x[i];
+        dq[i] = x[n + i];
+    }
+    if (call_fn(d))
+        return -1;
+    return hzd_law((int)d[11], (const double *)(size_t)d[8], (const double *)(size_t)d[9], F,
+                   (const double *)(size_t)d[10], (double *)(size_t)d[12]);
+}
