@@ -52,6 +52,8 @@ def library() -> ctypes.CDLL:
         lib.gd_tick_terms.restype = _I
         lib.gd_hzd_tick.argtypes = [_P, _P, _P]
         lib.gd_hzd_tick.restype = _I
+        lib.gd_active_tick.argtypes = [_P, _P]
+        lib.gd_active_tick.restype = _I
         _LIB = lib
     return _LIB
 

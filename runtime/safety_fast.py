@@ -176,6 +176,7 @@ class _Layout:
         self.HB = np.zeros((5 * kh, nz))  # the person's contact block as its own array (its gemv with z_b)
         self.Lzh = np.zeros((3 * kh, nz))  # hstack([0, hLam[:, mh:] E])
         self.Th = np.zeros((kh, nz))
+        self.active = None  # FastTick._active: gd_active_tick's descriptor and buffers
 
 
 def contact_rows(mu: float, f_min: float, lam0: np.ndarray, Lz: np.ndarray, G: np.ndarray, h: np.ndarray,
@@ -248,6 +249,11 @@ class FastTick:
         self._F = np.zeros(3)
         self._uh = np.zeros(hu.m if hu is not None else 1)
         self._addr = qp_kernels._ADDR
+        self._active_fn = qp_kernels.library().gd_active_tick
+        self._dv = np.array([qp.mu_p, qp.p.f_min, qp.p.epsilon, 2.0 * qp.p.leash_weight, qp_exact.PRIMAL_TOL,
+                             qp_exact.DUAL_TOL, qp_exact.CONDITION_LIMIT])
+        self._a_dv = self._dv.ctypes.data
+        self._warm_mine = self._warm_lay = None  # the exact optimum gd_active_tick left in a layout's buffer
         if L is not None and hu is not None and qp.nF == 2 and not self._hand_lp and set(qp.laws) == {d.name, hu.name} \
                 and isinstance(qp.laws[hu.name], HZDController) and qp.laws[hu.name] is hu.hzd \
                 and qp_kernels.products_match(qp.m, hu.m, hu.hzd.limit):
@@ -494,6 +500,13 @@ class FastTick:
             qp._active[0] = 0
             self.cheap += 1
             z, status = zb, 0
+        elif fused and p.exact and self._active(lay, dd) is not None:
+            # rows, shortcut test, cost and the exact optimum from the last active set: one compiled call
+            z, status = self._solve_fused(t, lay, zb)
+            if prof is not None:
+                tq = time.perf_counter()
+                key = "QP on active ticks: rows, shortcut test, cost, exact solve (one compiled call; PIQP if needed)"
+                prof[key] = prof.get(key, 0.0) + tq - t3
         else:
             self.kern.rows(lay.a_desc, qp.mu_p, p.f_min)  # the rows G, h (SafetyQP.__call__'s operations)
             if prof is not None:
@@ -548,6 +561,61 @@ class FastTick:
                              np.zeros(1))
         cost, paper, one = cc
         return cost(A, one if paper else qp.W[dd], G1E, g0, Fb)
+
+    def _active(self, lay: _Layout, dd: str):
+        """gd_active_tick's descriptor and buffers for the layout (built once the exact QP's rows exist
+        for its shape: the first active tick of a layout takes _solve), or None."""
+        qp = self.qp
+        rows = qp._rows_cache.get(lay.R)
+        act = lay.active
+        if act is not None and act[5] is rows:
+            return act
+        if rows is None or not rows.fits(lay.G, qp.x_l, qp.x_u) or self._cc is None:
+            return None
+        cost, paper, one = self._cc
+        od = self.dog.fn[dd].outputs
+        A, g0 = od[self.dog.idx["A"]], od[self.dog.idx["Gamma0"]]
+        W = one if paper else qp.W[dd]
+        nr, nz = rows.b.size, qp.nz
+        nviol, k = np.zeros(1, dtype=np.intc), np.zeros(1, dtype=np.intc)
+        Wb = np.zeros(nr + 1, dtype=np.intc)
+        work, z = np.zeros((nz + nr) * (nz + nr) + 2 * (nz + nr)), np.zeros(nz)
+        if not (W.flags.c_contiguous and g0.flags.c_contiguous and W.dtype == np.float64):
+            return None
+        d = [lay.a_desc, lay.R, nz, lay.G.ctypes.data, lay.h.ctypes.data, self.zb.ctypes.data, qp.x_l.ctypes.data,
+             qp.x_u.ctypes.data, nviol.ctypes.data,
+             qp.m, qp.nF, A.shape[0], A.ctypes.data, A.strides[0] // 8, A.strides[1] // 8, W.ctypes.data, int(paper),
+             self.G1E.ctypes.data, 2, 1, g0.ctypes.data, qp.leash.F_polar.ctypes.data, cost.work.ctypes.data,
+             cost.P.ctypes.data, cost.c.ctypes.data,
+             nr, rows.A.ctypes.data, rows.b.ctypes.data, rows.scale.ctypes.data, rows.rowabs.ctypes.data,
+             Wb.ctypes.data, k.ctypes.data, 8, work.ctypes.data, z.ctypes.data]
+        desc = np.array(d, dtype=np.int64)
+        lay.active = act = (desc, desc.ctypes.data, nviol, k, Wb, rows, z, (W, A, g0, work), cost)
+        return act
+
+    def _solve_fused(self, t: float, lay: _Layout, zb: np.ndarray):
+        """_solve in one compiled call (gd_active_tick), the same calls in the same order; when the exact
+        optimum is not found from the last active set, SafetyQP._solve_active goes on (PIQP, polish)."""
+        qp = self.qp
+        desc, a_desc, nviol, k, Wb, rows, z, _, cost = lay.active
+        if not (self._warm_mine is not None and qp._warm is self._warm_mine and self._warm_lay is lay):
+            g = qp._guess(lay.keys) if qp.p.exact else None  # SafetyQP._guess (its buffer holds it otherwise)
+            if g is None or len(g) > rows.b.size or (g and (min(g) < 0 or max(g) >= rows.b.size)):
+                k[0] = -1  # no guess (or one the Python path rejects): PIQP, as there
+            else:
+                g = sorted(g)
+                Wb[:len(g)] = g
+                k[0] = len(g)
+        rc = self._active_fn(a_desc, self._a_dv)
+        if qp._note_shortcut(lay.R, rc == 1, int(nviol[0])):
+            return zb, 0
+        if rc == 2:
+            qp.stats["warm"] += 1
+            out = qp._exact_found((z.copy(), Wb[:k[0]].tolist()), lay.keys)
+            self._warm_mine, self._warm_lay = qp._warm, lay
+            return out
+        self._warm_mine = None  # the C may have moved W: the next guess is written again
+        return qp._solve_active(t, cost.P, cost.c, lay.G, lay.h, lay.blocks, lay.keys, fast=True)
 
     def _solve(self, t: float, dd: str, lay: _Layout, A, g0, G1E, Fb, zb):
         """SafetyQP._solve on the preallocated rows, the exact QP warm-started."""

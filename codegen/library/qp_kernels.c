@@ -805,3 +805,37 @@ int gd_hzd_tick(const long long *d, const double *x, const double *F)
     return hzd_law((int)d[11], (const double *)(size_t)d[8], (const double *)(size_t)d[9], F,
                    (const double *)(size_t)d[10], (double *)(size_t)d[12]);
 }
+
+/* ------------------------------------------------------------------ an active tick of the safety QP */
+/* The QP of a tick whose rows the checks could not rule out (runtime/safety_fast.py: FastTick._solve
+ * with SafetyQP._solve_active, the same calls in the same order): the rows (gd_qp_rows), the exact
+ * shortcut test (gd_qp_shortcut), the cost (gd_qp_cost), the canonical rows (gd_rows_load) and the
+ * exact optimum from the working-set guess W (gd_from_working_set; none when *k < 0).
+ * d: rows descriptor; R, nz, G, h, zb, xl, xu, n_viol (int *); m, nF, nout, A, a_rs, a_cs, W, paper,
+ *    G1E, g_rs, g_cs, g0, Fb, cost work, P, c; nr, rows A, b, scale, rowabs; W (int *), k (int *),
+ *    max_iter, work, z.
+ * dv: mu, f_min, eps, w2, primal_tol, dual_tol, condition_limit.
+ * Returns 1 (z_b is the solution), 2 (the optimum from W: z, W, k written), 3 (P, c and the rows are
+ * written, the optimum is not found from W: the caller goes on with PIQP). */
+int gd_active_tick(const long long *d, const double *dv)
+{
+#define PD(i) ((const double *)(size_t)d[i])
+#define WD(i) ((double *)(size_t)d[i])
+    gd_qp_rows((const long long *)(size_t)d[0], dv[0], dv[1]);
+    int R = (int)d[1], nz = (int)d[2];
+    if (gd_qp_shortcut(R, nz, PD(3), PD(4), PD(5), PD(6), PD(7), (int *)(size_t)d[8]))
+        return 1;
+    gd_qp_cost((int)d[9], (int)d[10], (int)d[11], PD(12), (long)d[13], (long)d[14], PD(15), dv[2], (int)d[16],
+               PD(17), (long)d[18], (long)d[19], PD(20), PD(21), dv[3], WD(22), WD(23), WD(24));
+    int nr = (int)d[25];
+    gd_rows_load(nz, R, PD(3), nz, 1, PD(4), PD(6), PD(7), WD(26), WD(27), WD(28), WD(29));
+    int *k = (int *)(size_t)d[31];
+    if (*k < 0)
+        return 3;
+    if (gd_from_working_set(nz, PD(23), PD(24), nr, PD(26), PD(27), PD(28), PD(29), (int *)(size_t)d[30], k,
+                            (int)d[32], dv[4], dv[5], dv[6], WD(33), WD(34)))
+        return 2;
+    return 3;
+#undef PD
+#undef WD
+}
