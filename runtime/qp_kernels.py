@@ -54,6 +54,8 @@ def library() -> ctypes.CDLL:
         lib.gd_hzd_tick.restype = _I
         lib.gd_active_tick.argtypes = [_P, _P]
         lib.gd_active_tick.restype = _I
+        lib.gd_tick_output.argtypes = [_P]
+        lib.gd_tick_output.restype = _I
         _LIB = lib
     return _LIB
 
@@ -210,15 +212,15 @@ _PRODUCTS: dict = {}
 
 
 def products_match(m: int, mh: int, limit: np.ndarray, trials: int = 300, seed: int = 0) -> bool:
-    """Whether gd_tick_terms' products (codegen/library/qp_kernels.c: G1E = Gamma1 E, Gamma0 + G1E F_b,
-    F = E z_F, the person's Gamma1 F + Gamma0) give numpy's bits here, on sample arrays of the tick's
+    """Whether gd_tick_terms' and gd_tick_output's products (codegen/library/qp_kernels.c: G1E = Gamma1 E,
+    Gamma0 + G1E F_b, F = E z_F, the person's Gamma1 F + Gamma0, the torque change's norm) give numpy's bits here, on sample arrays of the tick's
     shapes and layouts (numpy's BLAS chooses its order by shape and machine); False: the fast path
     keeps numpy's products."""
     key = (m, mh)
     if key in _PRODUCTS:
         return _PRODUCTS[key]
     lib = library()
-    lib.gd_products_check.argtypes = [_I, _I] + [_P] * 13
+    lib.gd_products_check.argtypes = [_I, _I] + [_P] * 15
     lib.gd_products_check.restype = None
     rng = np.random.default_rng(seed)
     G1E, zb, F, u = np.zeros((m, 2)), np.zeros(m + 2), np.zeros(3), np.zeros(mh)
@@ -235,14 +237,17 @@ def products_match(m: int, mh: int, limit: np.ndarray, trials: int = 300, seed: 
         g1h = np.asfortranarray(rng.normal(size=(mh, 3)) * s)
         Fh = rng.normal(size=3) * 10.0
         a = _addr
+        uc = np.zeros(1)
         lib.gd_products_check(m, mh, a(g1), a(E), a(g0), a(Fb), a(z[m:]), a(g0h), a(g1h), a(Fh), a(lim), a(G1E), a(zb),
-                              a(F), a(u))
+                              a(F), a(u), a(z), a(uc))
         ref = g1 @ E
         uh = np.zeros(mh)
         np.dot(g1h, Fh, out=uh)
         uh += g0h
-        if not (np.array_equal(G1E, ref) and np.array_equal(zb, np.concatenate([g0 + ref @ Fb, Fb]))
-                and np.array_equal(F, E @ z[m:]) and np.array_equal(u, uh)):
+        zb_ref = np.concatenate([g0 + ref @ Fb, Fb])
+        uc_ref = float(np.linalg.norm(z[:m] - zb_ref[:m] - ref @ (z[m:] - Fb)))  # SafetyQP's torque change
+        if not (np.array_equal(G1E, ref) and np.array_equal(zb, zb_ref) and np.array_equal(F, E @ z[m:])
+                and np.array_equal(u, uh) and uc[0] == uc_ref):
             ok = False
             break
     _PRODUCTS[key] = ok

@@ -250,6 +250,8 @@ class FastTick:
         self._uh = np.zeros(hu.m if hu is not None else 1)
         self._addr = qp_kernels._ADDR
         self._active_fn = qp_kernels.library().gd_active_tick
+        self._out_fn = qp_kernels.library().gd_tick_output
+        self._zout = np.zeros(qp.nz)
         self._dv = np.array([qp.mu_p, qp.p.f_min, qp.p.epsilon, 2.0 * qp.p.leash_weight, qp_exact.PRIMAL_TOL,
                              qp_exact.DUAL_TOL, qp_exact.CONDITION_LIMIT])
         self._a_dv = self._dv.ctypes.data
@@ -371,6 +373,12 @@ class FastTick:
                    hu.hzd.limit.ctypes.data, hu.m, self._uh.ctypes.data, self._F.ctypes.data]
             lay.terms = np.array(tm, dtype=np.int64)
             lay.a_terms = lay.terms.ctypes.data
+            lay.out = np.array([L.E.ctypes.data, m, hu.m, self._zout.ctypes.data, self.zb.ctypes.data,
+                                self.G1E.ctypes.data, L.F_polar.ctypes.data, qp._u_change.ctypes.data,
+                                self._F.ctypes.data, oh.outputs[idh["Gamma0"]].ctypes.data,
+                                oh.outputs[idh["Gamma1"]].ctypes.data, hu.hzd.limit.ctypes.data,
+                                self._uh.ctypes.data], dtype=np.int64)  # gd_tick_output's descriptor
+            lay.a_out = lay.out.ctypes.data
         lay.a = (lay.G.ctypes.data, lay.h.ctypes.data, self.zb.ctypes.data, qp.x_l.ctypes.data, qp.x_u.ctypes.data)
 
     # ------------------------------------------------------------------ one tick
@@ -521,19 +529,24 @@ class FastTick:
             t4 = time.perf_counter()
         qp._status[0] = status
         ud = z[:m]
+        out = None
         if rc >= 1:  # the compiled call's F = E z_b[m:] (and the person's law)
+            F = self._F.copy()
+        elif fused:  # F, the torque change and the person's law in one compiled call (gd_tick_output)
+            self._zout[...] = z
+            out = self._out_fn(lay.a_out)
             F = self._F.copy()
         else:
             F = E @ z[m:] if nF else np.zeros(3)
         if z is zb:  # the reference's norm of (z_b - z_b, G1E (F_b - F_b)): exactly 0
             qp._u_change[0] = 0.0
-        else:
+        elif out is None:
             qp._u_change[0] = float(np.linalg.norm(ud - zb[:m] - G1E @ (z[m:] - Fb))) if nF else \
                 float(np.linalg.norm(ud - zb[:m]))
         us = {d.name: ud}
         for n, law in qp.laws.items():
             if n != d.name:
-                if rc == 1 and n == hu.name:  # u = Gamma1 F + Gamma0 within the limits (gd_tick_terms)
+                if (rc == 1 or out == 0) and n == hu.name:  # u = Gamma1 F + Gamma0 within the limits (compiled)
                     us[n] = self._uh.copy()
                 elif hu is not None and n == hu.name and isinstance(law, HZDController) and law is hu.hzd:
                     us[n] = law.law(oh[ih["Gamma0"]], oh[ih["Gamma1"]], F)

@@ -183,7 +183,7 @@ def _rows_of_both_paths(duration: float = 1.5):
 
     got = {False: {}, True: {}}
     blas = {}
-    o_ref, o_fast = SafetyQP._solve, FastTick._solve
+    o_ref, o_fast, o_fused = SafetyQP._solve, FastTick._solve, FastTick._solve_fused
 
     def spy_ref(self, t, dd, A, g0, G1E, Fb, zb, rows, lo, kinds):
         if not self.fast:
@@ -191,6 +191,15 @@ def _rows_of_both_paths(duration: float = 1.5):
         return o_ref(self, t, dd, A, g0, G1E, Fb, zb, rows, lo, kinds)
 
     def spy_fast(self, t, dd, lay, A, g0, G1E, Fb, zb):
+        record(self, t, dd, lay, zb)
+        return o_fast(self, t, dd, lay, A, g0, G1E, Fb, zb)
+
+    def spy_fused(self, t, lay, zb):  # the rows are built inside the compiled call: read them after it
+        res = o_fused(self, t, lay, zb)
+        record(self, t, [k for k in self.layouts if self.layouts[k] is lay][0][0], lay, zb)
+        return res
+
+    def record(self, t, dd, lay, zb):
         qp = self.qp
         m, E = qp.m, self.E
         G, h = np.zeros_like(lay.G), np.zeros_like(lay.h)
@@ -214,9 +223,8 @@ def _rows_of_both_paths(duration: float = 1.5):
                     h[r0:r0 + nv * P] = -bb
         got[True][round(t, 9)] = (lay.G.copy(), lay.h.copy())
         blas[round(t, 9)] = (G, h)
-        return o_fast(self, t, dd, lay, A, g0, G1E, Fb, zb)
 
-    SafetyQP._solve, FastTick._solve = spy_ref, spy_fast
+    SafetyQP._solve, FastTick._solve, FastTick._solve_fused = spy_ref, spy_fast, spy_fused
     try:
         for fast in (False, True):
             sc = load_scenario("obstacles")
@@ -226,7 +234,7 @@ def _rows_of_both_paths(duration: float = 1.5):
             b.simulator.opt.progress = False
             b.simulator.run(b.initial, duration)
     finally:
-        SafetyQP._solve, FastTick._solve = o_ref, o_fast
+        SafetyQP._solve, FastTick._solve, FastTick._solve_fused = o_ref, o_fast, o_fused
     return got, blas
 
 

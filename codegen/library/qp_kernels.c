@@ -719,15 +719,28 @@ static int hzd_law(int mh, const double *g0, const double *g1, const double *F, 
     return over;
 }
 
+/* SafetyQP's logged torque change |u^d - z_b[:m] - G1E (z_F - F_b)| (np.linalg.norm: the squares summed
+ * in order, then sqrt) */
+static double torque_change(int m, const double *z, const double *zb, const double *G1E, const double *Fb)
+{
+    double dz0 = z[m] - Fb[0], dz1 = z[m + 1] - Fb[1], s = 0.0;
+    for (int i = 0; i < m; ++i) {
+        double x = (z[i] - zb[i]) - fma(G1E[2 * i], dz0, G1E[2 * i + 1] * dz1);
+        s = i ? s + x * x : x * x;
+    }
+    return sqrt(s);
+}
+
 /* The products above on given arrays (FastTick compares them with numpy's before using gd_tick_terms) */
 void gd_products_check(int m, int mh, const double *g1, const double *E, const double *g0, const double *Fb,
                        const double *zF, const double *g0h, const double *g1h, const double *Fh, const double *limit,
-                       double *G1E, double *zb, double *F, double *u)
+                       double *G1E, double *zb, double *F, double *u, const double *z, double *uc)
 {
     g1e_product(m, g1, E, G1E);
     zb_from(m, g0, G1E, Fb, zb);
     force_from(E, zF, F);
     hzd_law(mh, g0h, g1h, Fh, limit, u);
+    uc[0] = torque_change(m, z, zb, G1E, Fb);
 }
 
 static int call_fn(const long long *c)
@@ -838,4 +851,19 @@ int gd_active_tick(const long long *d, const double *dv)
     return 3;
 #undef PD
 #undef WD
+}
+
+/* The output of a tick whose QP was solved (runtime/safety_fast.py: FastTick, the same operations):
+ * F = E z_F, SafetyQP's torque change, the person's u = Gamma1^h F + Gamma0^h (hzd_law).
+ * d: E, m, m_h, z, zb, G1E, F_b, torque change (out), F (out), Gamma0^h, Gamma1^h, limit^h, u^h (out).
+ * Returns 1 when a joint of the person is over its limit (its Python law saturates), else 0. */
+int gd_tick_output(const long long *d)
+{
+#define PD(i) ((const double *)(size_t)d[i])
+    int m = (int)d[1], mh = (int)d[2];
+    double *F = (double *)(size_t)d[8];
+    force_from(PD(0), PD(3) + m, F);
+    *(double *)(size_t)d[7] = torque_change(m, PD(3), PD(4), PD(5), PD(6));
+    return hzd_law(mh, PD(9), PD(10), F, PD(11), (double *)(size_t)d[12]);
+#undef PD
 }
