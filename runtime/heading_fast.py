@@ -1,7 +1,8 @@
 """The heading layer's tick on the fast path (issue 11): HeadingCBF.__call__ (runtime/heading.py,
 fixed obstacles along y = y_ref) in compiled C (codegen/library/heading_rate.c), with the same bits
-(tests/test_heading_rate.py); the layer's own Python on the ticks whose rows conflict (its
-margins shrink, or the least violating rate), which the C leaves untouched.
+(tests/test_heading_rate.py), conflicting rows included (the margins shrunk); the layer's own
+Python on the ticks whose rows conflict even without the margins (the least violating rate), which
+the C leaves untouched.
 
 The C reproduces numpy's arithmetic, including two things that depend on the machine: the C
 library's cos, sin, atan (numpy's scalar ufuncs on baseline builds) and the order in which numpy's
@@ -16,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .heading import HeadingCBF
+from .heading import _F, HeadingCBF
 
 _P = ctypes.c_void_p
 _I = ctypes.c_int
@@ -90,10 +91,13 @@ class HeadingKernel:
         self.ob = np.ascontiguousarray(layer.ob[:, :2])
         self.R = np.array([layer._R["dog"][0], layer._R["dog"][1], layer._R["person"][0], layer._R["person"][1]],
                           dtype=float).reshape(4, K)
-        self.par = np.array([P.a_min, P.lookahead, P.k, P.omega_max, P.psi_max, P.k_psi, P.k_y, P.y_ref,
-                             1.0 if P.person_rows else 0.0, float(order)], dtype=float)
-        self.st = np.zeros(7)
-        self.work = np.zeros(3 * max(K, 1))
+        self.par = np.concatenate([[P.a_min, P.lookahead, P.k, P.omega_max, P.psi_max, P.k_psi, P.k_y, P.y_ref,
+                                    1.0 if P.person_rows else 0.0, float(order), layer._M["dog"], layer._M["person"],
+                                    1.0 if P.shrink_margins else 0.0], _F]).astype(float)
+        if _F.size != 21:
+            raise RuntimeError("HeadingKernel: heading._F has changed size (codegen/library/heading_rate.c)")
+        self.st = np.zeros(8)
+        self.work = np.zeros(15 * max(K, 1))
         self._last = None  # the layer's (psi, omega, t, delta) as this object last wrote them
         self._fn = library().gd_heading
         self._keep = (psi_out, geo_out)
@@ -101,7 +105,7 @@ class HeadingKernel:
                    self.work.ctypes.data, psi_out.ctypes.data if psi_out is not None else None,
                    geo_out.ctypes.data if geo_out is not None else None)
         self._x = {}  # state arrays' addresses by identity (the simulator updates them in place)
-        self.fallbacks = 0  # ticks left to the Python layer (its rows conflicted)
+        self.fallbacks = 0  # ticks left to the Python layer (rows conflicting even without the margins)
 
     @staticmethod
     def supported(layer) -> bool:
@@ -129,8 +133,9 @@ class HeadingKernel:
             st[2], st[3] = (0.0, 0.0) if L.t is None else (L.t, 1.0)
             st[4], st[5] = (0.0, 0.0) if L.delta is None else (L.delta, 1.0)
         a = self._a
-        if self._fn(self.K, a[0], a[1], a[2], t, self._addr(xd), nd, self._addr(xh) if xh is not None else None,
-                    a[3], a[4], a[5], a[6]):
+        rc = self._fn(self.K, a[0], a[1], a[2], t, self._addr(xd), nd, self._addr(xh) if xh is not None else None,
+                      a[3], a[4], a[5], a[6])
+        if rc == 1:
             # the rows conflict: the layer's own call (margins shrink / least violating), from the same state
             psi = L(t, xd[:2], xd[nd:nd + 2], xh[:2] if xh is not None else None)
             self.fallbacks += 1
@@ -141,8 +146,12 @@ class HeadingKernel:
             if go is not None:
                 go[0], go[1] = psi, L.omega
             return psi
-        psi, om, _, _, delta, hd, act = self.st.tolist()
+        psi, om, _, _, delta, hd, act, f = self.st.tolist()
         L.psi, L.omega, L.t, L.active = psi, om, t, int(act)
+        if rc == 2:  # HeadingCBF._resolve's counts: the rows conflicted, solved with the margins shrunk
+            L.conflicts += 1
+            L.shrunk += 1
+            L.margin_min = min(L.margin_min, f)
         if hd:
             L.delta = delta
         self._last = (psi, om, t, L.delta)

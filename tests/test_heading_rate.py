@@ -2,7 +2,7 @@
 bits of the Python layer (runtime/heading.py: HeadingCBF), tick by tick, on planar walks through
 obstacle fields: the rows of the dog and of the person (its filtered offset delta), obstacles dead
 ahead (the side of the reference line), one obstacle (numpy's other product order), no person, and
-conflicting rows (the Python layer's own call, shrunk margins or least violating)."""
+conflicting rows (the margins shrunk in C; the least violating rate by the Python layer's own call)."""
 from __future__ import annotations
 
 import copy
@@ -57,7 +57,7 @@ def _lockstep(ob: np.ndarray, params: HeadingParams, person: float | None, T: fl
         path[k + 1], s[k + 1] = p, s[k] + v * dt
     assert (H.conflicts, H.shrunk, H.infeasible, H.margin_min) == (H2.conflicts, H2.shrunk, H2.infeasible,
                                                                    H2.margin_min)
-    assert K.fallbacks == H.conflicts  # the C decided every other tick
+    assert K.fallbacks == H.infeasible if params.shrink_margins else K.fallbacks == H.conflicts
     return H, H2, active
 
 

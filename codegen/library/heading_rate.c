@@ -15,8 +15,9 @@
  * Compiled with the project's portable flags (x86-64 baseline: no FMA instructions, so no contraction
  * of a*b + c; fma() is the C library's correctly rounded one).
  *
- * A tick whose rows conflict (no common omega with the full margins: the margins shrink, or the least
- * violating rate) is left to the Python layer: nothing is written and 1 is returned. */
+ * A tick whose rows conflict (no common omega with the full margins) is solved here with the margins
+ * shrunk as _shrink does (numpy's elementwise operations and max / min reductions: no sums); the least
+ * violating rate (no common omega even without the margins) is left to the Python layer. */
 #include <math.h>
 
 static double py_max(double a, double b) { return b > a ? b : a; }
@@ -28,10 +29,11 @@ static double clip(double a, double lo, double hi)
 }
 static double np_sign(double x) { return x > 0.0 ? 1.0 : x < 0.0 ? -1.0 : x == 0.0 ? 0.0 : x; }
 
-/* HeadingCBF._rows of one agent (aa, ll: along and lateral, R, R1: its clearances and R + 1) narrowed
- * into [lo, hi] as _intersect does */
-static void rows(int K, const double *aa, const double *ll, const double *R, const double *R1, double v,
-                 const double *par, double yside, double *lo, double *hi)
+/* HeadingCBF._rows of one agent (aa, ll: along and lateral, R, R1: its clearances and R + 1, M: its
+ * margin) narrowed into [lo, hi] as _intersect does; every row (c, b, g, side, R, M) appended to
+ * `worst` (as _intersect appends them), *nw rows so far */
+static void rows(int K, const double *aa, const double *ll, const double *R, const double *R1, double M, double v,
+                 const double *par, double yside, double *lo, double *hi, double *worst, int *nw)
 {
     double a_min = par[0], look = par[1], k = par[2];
     int have_s = 0;
@@ -52,6 +54,8 @@ static void rows(int K, const double *aa, const double *ll, const double *R, con
         }
         double g = -k * v / py_max(a, a_min);
         double c = -2 * side * a, b = g * (side * side - R[j] * R[j]);
+        double *w = worst + 6 * (*nw)++;
+        w[0] = c, w[1] = b, w[2] = g, w[3] = side, w[4] = R[j], w[5] = M;
         if (fabs(c) < 1e-12)
             continue;
         if (c > 0)
@@ -59,6 +63,41 @@ static void rows(int K, const double *aa, const double *ll, const double *R, con
         else
             *hi = py_min(*hi, b / c);
     }
+}
+
+/* numpy's maximum / minimum (a NaN propagates) */
+static double np_max(double a, double b) { return (a >= b || isnan(a)) ? a : b; }
+static double np_min(double a, double b) { return (a <= b || isnan(a)) ? a : b; }
+
+/* runtime/heading.py: _shrink on the rows (c, b, g, side, R, M) with b_x = 0 (HeadingCBF's rows), the
+ * fractions F (nf, largest first): the first fraction whose rows have a common omega in [b_lo, b_hi];
+ * returns its index (lo, hi written) or -1. */
+static int shrink(int nw, const double *worst, const double *F, int nf, double b_lo, double b_hi, double *lo_out,
+                  double *hi_out)
+{
+    for (int i = 0; i < nf; ++i) {
+        double lo = -INFINITY, hi = INFINITY;
+        for (int r = 0; r < nw; ++r) {
+            const double *w = worst + 6 * r;
+            double c = w[0];
+            if (!(fabs(c) >= 1e-12))
+                continue;
+            double Rf = w[4] - (1.0 - F[i]) * w[5];
+            double bound = (w[2] * (w[3] * w[3] - Rf * Rf) + 0.0) / c;
+            if (c > 0)
+                lo = np_max(lo, bound);
+            if (c < 0)
+                hi = np_min(hi, bound);
+        }
+        lo = np_max(lo, b_lo);
+        hi = np_min(hi, b_hi);
+        if (lo <= hi) {
+            *lo_out = lo;
+            *hi_out = hi;
+            return i;
+        }
+    }
+    return -1;
 }
 
 /* The rows' along and lateral offsets d @ e (numpy's BLAS order, fma_rows) and the C library's
@@ -79,11 +118,15 @@ void gd_heading_check(int K, const double *ob, double p0, double p1, double e0, 
 
 /* One call of HeadingCBF.__call__ at time t, the dog's state xd (base x, y at 0, 1; their rates at
  * nd, nd + 1) and the person's xh (NULL: none; x, y at 0, 1).
- * par: a_min, lookahead, k, omega_max, psi_max, k_psi, k_y, y_ref, person_rows, fma_rows.
+ * par: a_min, lookahead, k, omega_max, psi_max, k_psi, k_y, y_ref, person_rows, fma_rows, margin,
+ *      person_margin, shrink_margins, then the 21 fractions of runtime/heading.py: _F.
  * ob: K x 2 obstacle positions (row-major); R: 4 x K (R_d, R_d + 1, R_h, R_h + 1).
- * st: psi, omega, t_last, has_t, delta, has_delta, active (read; written on success).
+ * st: psi, omega, t_last, has_t, delta, has_delta, active (read; written on success), f (the fraction
+ *     of the margins used, on return 2).
  * psi_out (or NULL): psi;  geo_out (or NULL): psi, omega (the leash coordinates' reference).
- * work: 3 K doubles.  Returns 0 (st updated), 1 (the rows conflict: nothing written). */
+ * work: 3 K + 12 K doubles.  Returns 0 (st updated), 2 (st updated, the rows conflicted and were solved
+ * with the margins shrunk: the caller counts it), 1 (they conflict even without the margins, or
+ * shrink_margins is off: nothing written, the Python layer takes the tick). */
 int gd_heading(int K, const double *ob, const double *R, const double *par, double t, const double *xd, int nd,
                const double *xh, double *st, double *work, double *psi_out, double *geo_out)
 {
@@ -99,6 +142,8 @@ int gd_heading(int K, const double *ob, const double *R, const double *par, doub
     double lo = b_lo, hi = b_hi;
     double delta = st[4], has_delta = st[5];
     int fma_rows = par[9] != 0.0;
+    double *worst = work + 3 * K;
+    int nw = 0;
     if (K) {
         double *aa = work, *lat = work + K, *lh = work + 2 * K;
         for (int j = 0; j < K; ++j) {
@@ -112,7 +157,7 @@ int gd_heading(int K, const double *ob, const double *R, const double *par, doub
             }
         }
         double yside = p1 - par[7] + 1e-9;
-        rows(K, aa, lat, R, R + K, v, par, yside, &lo, &hi);
+        rows(K, aa, lat, R, R + K, par[10], v, par, yside, &lo, &hi, worst, &nw);
         if (par[8] != 0.0 && xh) {
             double off = (xh[0] - p0) * ep0 + (xh[1] - p1) * ep1;
             if (has_delta == 0.0) {
@@ -123,14 +168,26 @@ int gd_heading(int K, const double *ob, const double *R, const double *par, doub
             }
             for (int j = 0; j < K; ++j)
                 lh[j] = lat[j] - delta;
-            rows(K, aa, lh, R + 2 * K, R + 3 * K, v, par, yside, &lo, &hi);
+            rows(K, aa, lh, R + 2 * K, R + 3 * K, par[11], v, par, yside, &lo, &hi, worst, &nw);
         }
     }
     double psi_goal = -atan(par[6] * (p1 - par[7]));
     double nom = clip(par[5] * (clip(psi_goal, -psi_max, psi_max) - psi), -om_max, om_max);
-    if (!(lo <= hi))
-        return 1;
-    double w = clip(nom, lo, hi);
+    int rc = 0;
+    double w;
+    if (lo <= hi) {
+        w = clip(nom, lo, hi);
+    } else {
+        /* HeadingCBF._resolve: the margins shrunk (shrink_margins); without a common omega even at
+         * f = 0 the Python layer takes the tick (the least violating rate) */
+        double slo, shi;
+        int i = par[12] != 0.0 ? shrink(nw, worst, par + 13, 21, b_lo, py_max(b_lo, b_hi), &slo, &shi) : -1;
+        if (i < 0)
+            return 1;
+        w = clip(nom, slo, shi);
+        st[7] = par[13 + i];
+        rc = 2;
+    }
     st[0] = psi;
     st[1] = w;
     st[2] = t;
@@ -144,5 +201,5 @@ int gd_heading(int K, const double *ob, const double *R, const double *par, doub
         geo_out[0] = psi;
         geo_out[1] = w;
     }
-    return 0;
+    return rc;
 }
