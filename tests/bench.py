@@ -347,6 +347,10 @@ def bench_safety(quick: bool) -> None:
     row("safety", "active ticks solved from the previous active set (no PIQP)",
         100 * s["warm_started"] / max(s["ticks_with_active_row"], 1), "%")
     row("safety", "PIQP solves, fast path", s["solves"], "", note=f"reference path: {sr['solves']}")
+    hk = bf.safety._fast_tick._hk
+    if hk is not None:
+        row("safety", "heading layer ticks decided in C (runtime/heading_fast.py)",
+            100 * (1 - hk.fallbacks / max(s["ticks"], 1)), "%", note=f"{hk.fallbacks} left to the Python layer")
     row("safety", "PIQP solve median (reference path)", sr["solve_time_median_us"],
         note=f"p99 {sr['solve_time_p99_us']:.0f} us, iterations median {sr['iterations_median']:g}")
 
@@ -379,6 +383,24 @@ def bench_qp_kernels(quick: bool) -> None:
         median_us(lambda: solve_c(P, c, rows, W, max_iter=8), n, 7), baseline=tn)
 
 
+def summary() -> None:
+    """The real-time factors of issue 11's three loops, reference path against fast path (this run)."""
+    rows = [("dog", "closed_loop", "dog: real-time factor, {} path", "60x"),
+            ("leashed (contact QP)", "cooperative", "scenario leashed (contact-feasibility QP): real-time factor, {} path",
+             ""),
+            ("obstacles", "safety", "real-time factor, {} path", "25x (issue 10: 10x)")]
+    out = [(lbl, RESULTS[sec][key.format("reference")]["value"], RESULTS[sec][key.format("fast")]["value"], tgt)
+           for lbl, sec, key, tgt in rows if key.format("fast") in RESULTS.get(sec, {})]
+    if not out:
+        return
+    import os
+
+    print(f"\n[summary] real-time factors (simulated s per wall s), load average {os.getloadavg()[0]:.2f} at the end")
+    for lbl, ref, fast, tgt in out:
+        print(f"  {lbl:<24s} reference {ref:6.1f}x   fast {fast:6.1f}x   ({fast / ref:4.2f}x faster)"
+              + (f"   target {tgt}" if tgt else ""))
+
+
 SECTIONS = {"dynamics": bench_dynamics, "simulation": bench_simulation, "closed_loop": bench_closed_loop,
             "cooperative": bench_cooperative, "qp_kernels": bench_qp_kernels, "safety": bench_safety, "codegen": bench_codegen,
             "codegen_real": bench_codegen_real}
@@ -400,6 +422,7 @@ def main() -> int:
           f"numpy {np.__version__}")
     for s in chosen:
         SECTIONS[s](args.quick)
+    summary()
     if args.json:
         args.json.write_text(json.dumps(RESULTS, indent=1))
     return 0
