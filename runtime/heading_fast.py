@@ -43,10 +43,20 @@ def library() -> ctypes.CDLL:
     return _LIB
 
 
-def rows_order(K: int, ob: np.ndarray, trials: int = 200, seed: int = 0) -> int | None:
+_ORDER: dict = {}
+
+
+def rows_order(K: int, ob: np.ndarray, trials: int = 60, seed: int = 0) -> int | None:
     """Which of the C's two orders of d @ e gives numpy's bits for (K, 2) offsets d = ob - p
     (0: a0 b0 + a1 b1, 1: fma(a0, b0, a1 b1)), on sample positions and headings; None: neither.
-    Also checks the C library's cos, sin, atan against numpy's on sample angles (None if they differ)."""
+    Also checks the C library's cos, sin, atan against numpy's on sample angles (None if they differ).
+    Decided once per process and K (a few ms)."""
+    if K not in _ORDER:
+        _ORDER[K] = _rows_order(K, ob, trials, seed)
+    return _ORDER[K]
+
+
+def _rows_order(K: int, ob: np.ndarray, trials: int, seed: int) -> int | None:
     lib = library()
     rng = np.random.default_rng(seed)
     x = np.concatenate([rng.uniform(-0.4, 0.4, 400), rng.normal(size=100) * 1e-3, rng.uniform(-40, 40, 100)])

@@ -211,11 +211,11 @@ def kkt_point(P: np.ndarray, c: np.ndarray, rows: qp_exact.Rows, W: list[int]) -
 _PRODUCTS: dict = {}
 
 
-def products_match(m: int, mh: int, limit: np.ndarray, trials: int = 300, seed: int = 0) -> bool:
+def products_match(m: int, mh: int, limit: np.ndarray, trials: int = 60, seed: int = 0) -> bool:
     """Whether gd_tick_terms' and gd_tick_output's products (codegen/library/qp_kernels.c: G1E = Gamma1 E,
     Gamma0 + G1E F_b, F = E z_F, the person's Gamma1 F + Gamma0, the torque change's norm) give numpy's bits here, on sample arrays of the tick's
     shapes and layouts (numpy's BLAS chooses its order by shape and machine); False: the fast path
-    keeps numpy's products."""
+    keeps numpy's products.  Decided once per process and shape (~20 ms)."""
     key = (m, mh)
     if key in _PRODUCTS:
         return _PRODUCTS[key]

@@ -280,6 +280,8 @@ def _compare(section: str, label: str, name: str, duration: float, repeats: int,
     row(section, f"{label}: one tick, fast path", tf, baseline=tr, note="ratio = fast / reference")
     row(section, f"{label}: CPU time per tick, reference / fast", statistics.median(cref),
         note=f"fast path {statistics.median(cfast):.1f} us")
+    row(section, f"{label}: CPU time per tick, fast path", statistics.median(cfast), baseline=statistics.median(cref),
+        note="less sensitive to the machine's other users than the wall time")
     row(section, f"{label}: real-time factor, reference path", 1e3 / tr, "x")
     row(section, f"{label}: real-time factor, fast path", 1e3 / tf, "x")
     return {"reference_us": tr, "fast_us": tf, "built": b, "log": log}
@@ -323,6 +325,7 @@ def bench_safety(quick: bool) -> None:
     row("safety", "real-time factor, reference path", 1e3 / tr, "x")
     row("safety", "real-time factor, fast path", 1e3 / tf, "x", note="issue 11: >= 25x (stretch 50x)")
     row("safety", "CPU time per tick, reference / fast", br.cpu_us, note=f"fast path {bf.cpu_us:.1f} us")
+    row("safety", "CPU time per tick, fast path", bf.cpu_us, baseline=br.cpu_us)
     same = bool(np.array_equal(lr.agents["dog"].x, lf.agents["dog"].x) and np.array_equal(lr.F, lf.F)
                 and [e["time"] for e in lr.events] == [e["time"] for e in lf.events])
     print(f"  the two runs' states, leash forces and events are {'identical' if same else 'DIFFERENT'}")
@@ -385,20 +388,25 @@ def bench_qp_kernels(quick: bool) -> None:
 
 def summary() -> None:
     """The real-time factors of issue 11's three loops, reference path against fast path (this run)."""
-    rows = [("dog", "closed_loop", "dog: real-time factor, {} path", "60x"),
-            ("leashed (contact QP)", "cooperative", "scenario leashed (contact-feasibility QP): real-time factor, {} path",
-             ""),
-            ("obstacles", "safety", "real-time factor, {} path", "25x (issue 10: 10x)")]
-    out = [(lbl, RESULTS[sec][key.format("reference")]["value"], RESULTS[sec][key.format("fast")]["value"], tgt)
-           for lbl, sec, key, tgt in rows if key.format("fast") in RESULTS.get(sec, {})]
+    rows = [("dog", "closed_loop", "dog: ", "60x"),
+            ("leashed (contact QP)", "cooperative", "scenario leashed (contact-feasibility QP): ", ""),
+            ("obstacles", "safety", "", "25x (issue 10: 10x)")]
+    out = []
+    for lbl, sec, pre, tgt in rows:
+        r = RESULTS.get(sec, {})
+        if pre + "real-time factor, fast path" in r:
+            out.append((lbl, r[pre + "real-time factor, reference path"]["value"], r[pre + "real-time factor, fast path"]["value"],
+                        1e3 / r[pre + "CPU time per tick, reference / fast"]["value"],
+                        1e3 / r[pre + "CPU time per tick, fast path"]["value"], tgt))
     if not out:
         return
     import os
 
-    print(f"\n[summary] real-time factors (simulated s per wall s), load average {os.getloadavg()[0]:.2f} at the end")
-    for lbl, ref, fast, tgt in out:
-        print(f"  {lbl:<24s} reference {ref:6.1f}x   fast {fast:6.1f}x   ({fast / ref:4.2f}x faster)"
-              + (f"   target {tgt}" if tgt else ""))
+    print(f"\n[summary] real-time factors (simulated s per wall s; by CPU time in brackets), load average "
+          f"{os.getloadavg()[0]:.2f} at the end")
+    for lbl, ref, fast, cref, cfast, tgt in out:
+        print(f"  {lbl:<22s} reference {ref:5.1f}x ({cref:5.1f}x)   fast {fast:5.1f}x ({cfast:5.1f}x)   "
+              f"fast / reference {fast / ref:5.2f} ({cfast / cref:5.2f})" + (f"   target {tgt}" if tgt else ""))
 
 
 SECTIONS = {"dynamics": bench_dynamics, "simulation": bench_simulation, "closed_loop": bench_closed_loop,
