@@ -414,6 +414,8 @@ class FastTick:
                 g[0] = psi
                 g[1] = qp.heading.omega
         d.hzd.apply_heading(dd)
+        if hu is not None:  # as the reference's hu.hzd.gamma(dh, xh) does (HZDController: its buffers' state)
+            hu.hzd.apply_heading(dh)
         if prof is not None:
             t1 = time.perf_counter()
         T = self.dog
