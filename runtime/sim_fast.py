@@ -133,7 +133,8 @@ class FastLoop:
             a = log.agents[n]
             if arr is None or arr[0] is not st.x or arr[1] is not st.anchors or arr[2] is not st.armed \
                     or arr[3] is not a.lam or arr[4] is not a.drift:
-                self._bind(i, st, a)
+                if not self._bind(i, st, a):  # arrays the compiled call cannot take: the per-agent tick
+                    return self._tick_agents(t, dt, states, us, F, log, k, prof)
             if self._dom[i] is not st.domain:
                 rec[i, 0] = dm.a_desc
                 self._dom[i] = st.domain
@@ -165,14 +166,20 @@ class FastLoop:
             sim._accept(n, st, self.table[n][st.domain].res, tau_end, log, k)
         return False
 
-    def _bind(self, i: int, st, a) -> None:
-        """Agent i's arrays into its row of rec (states are updated in place; a new array after a copy)."""
-        an, lam, armed, drift = st.anchors, a.lam, st.armed, a.drift
-        if armed.dtype != np.bool_ or not armed.flags.c_contiguous or drift.strides[0] != 8 or st.x.strides[0] != 8:
-            raise RuntimeError("fast path: unexpected state or log layout")
-        self.rec[i, 1:] = (st.x.ctypes.data, an.ctypes.data, an.strides[0] // 8, an.strides[1] // 8,
+    def _bind(self, i: int, st, a) -> bool:
+        """Agent i's arrays into its row of rec (states are updated in place; a new array after a copy);
+        False when their types or layouts are not the ones the compiled call reads."""
+        an, lam, armed, drift, x = st.anchors, a.lam, st.armed, a.drift, st.x
+        if not all(isinstance(v, np.ndarray) for v in (an, lam, armed, drift, x)) or armed.dtype != np.bool_ \
+                or not armed.flags.c_contiguous or armed.size != an.shape[1] or drift.dtype != np.float64 \
+                or drift.strides[0] != 8 or x.dtype != np.float64 or not x.flags.c_contiguous \
+                or an.dtype != np.float64 or lam.dtype != np.float64 or lam.strides[1] != 8:
+            self._arrays[i] = None
+            return False
+        self.rec[i, 1:] = (x.ctypes.data, an.ctypes.data, an.strides[0] // 8, an.strides[1] // 8,
                            lam.ctypes.data, lam.strides[0], armed.ctypes.data, drift.ctypes.data, drift.size)
-        self._arrays[i] = (st.x, an, armed, lam, drift)
+        self._arrays[i] = (x, an, armed, lam, drift)
+        return True
 
     def _tick_agents(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log, k: int, prof=None):
         sim = self.sim

@@ -382,3 +382,23 @@ def test_fast_path_equals_reference_path_with_campaign_variations():
         q1.summary() | {"solves": 0, "iterations_median": 0, "iterations_max": 0, "solve_time_median_us": 0,
                         "solve_time_p99_us": 0, "warm_started": 0}
     assert np.count_nonzero(np.linalg.norm(l1.channels["push/force"], axis=1)) == 100
+
+
+def test_fast_loop_takes_arrays_it_cannot_read_on_the_per_agent_path():
+    """A state whose arrays the compiled tick does not read (here: the armed flags as a strided view,
+    which the reference's `armed |= ...` updates in place) runs the per-agent fast tick, with the
+    same results."""
+    runs = []
+    for fast in (False, True):
+        sc = load_scenario("dog")
+        sc.options = {**sc.options, "fast": fast}
+        b = build(sc)
+        b.simulator.opt.progress = False
+        init = {n: st for n, st in b.initial.items()}
+        for st in init.values():
+            view = np.zeros(2 * st.armed.size, dtype=bool)[::2]
+            view[...] = st.armed
+            st.armed = view
+        runs.append((b, b.simulator.run(init, 0.3)))
+    _assert_equivalent(runs[0], runs[1])
+    assert len(runs[1][1].events) > 0
