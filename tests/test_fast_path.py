@@ -384,21 +384,26 @@ def test_fast_path_equals_reference_path_with_campaign_variations():
     assert np.count_nonzero(np.linalg.norm(l1.channels["push/force"], axis=1)) == 100
 
 
-def test_fast_loop_takes_arrays_it_cannot_read_on_the_per_agent_path():
-    """A state whose arrays the compiled tick does not read (here: the armed flags as a strided view,
-    which the reference's `armed |= ...` updates in place) runs the per-agent fast tick, with the
-    same results."""
-    runs = []
-    for fast in (False, True):
-        sc = load_scenario("dog")
-        sc.options = {**sc.options, "fast": fast}
-        b = build(sc)
-        b.simulator.opt.progress = False
-        init = {n: st for n, st in b.initial.items()}
-        for st in init.values():
-            view = np.zeros(2 * st.armed.size, dtype=bool)[::2]
-            view[...] = st.armed
-            st.armed = view
-        runs.append((b, b.simulator.run(init, 0.3)))
-    _assert_equivalent(runs[0], runs[1])
-    assert len(runs[1][1].events) > 0
+def test_fast_loop_takes_arrays_it_cannot_read_on_the_per_agent_path(monkeypatch):
+    """Arrays the compiled tick does not read (a strided or non-float64 state, armed flags that are not
+    contiguous booleans) send the tick to the per-agent fast tick, with the same results: `_bind`
+    refuses them, and a run whose every `_bind` refuses equals the reference."""
+    import copy
+
+    from runtime.sim_fast import FastLoop
+
+    b = build(load_scenario("dog"))
+    loop = FastLoop(b.simulator)
+    st = copy.deepcopy(b.initial["dog"])
+    log = type("L", (), {"lam": np.zeros((4, 12)), "drift": np.zeros(4)})()
+    assert loop._bind(0, st, log)
+    view = np.zeros(2 * st.armed.size, dtype=bool)[::2]
+    st.armed = view
+    assert not loop._bind(0, st, log)
+    st.armed, st.x = st.armed.copy(), st.x.astype(np.float32)
+    assert not loop._bind(0, st, log)
+    ref = _run("dog", 0.3, False)
+    monkeypatch.setattr(FastLoop, "_bind", lambda self, i, st, a: False)
+    fast = _run("dog", 0.3, True)
+    _assert_equivalent(ref, fast)
+    assert len(fast[1].events) > 0
