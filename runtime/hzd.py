@@ -183,7 +183,14 @@ class HZDController:
         or m; absolute, not cumulative) and write them into the compiled function's buffer."""
         buf, a0, shift, corr = self._alpha[domain]
         shift[rows] = value
-        if domain in self._corrected:
+        if isinstance(rows, (slice, int)):  # views: written in place, no temporary (the per-tick heading)
+            b = buf[rows]
+            if domain in self._corrected:
+                np.add(a0[rows], corr[rows], out=b)
+                b += value
+            else:
+                np.add(a0[rows], value, out=b)
+        elif domain in self._corrected:
             buf[rows, :] = a0[rows] + corr[rows] + value
         else:
             buf[rows, :] = a0[rows] + value

@@ -11,7 +11,8 @@ What changes (each checked bitwise by tests/test_fast_path.py):
     place) instead of one call per obstacle, the distances noted vectorised;
   * the leash coordinates and F_b in one call (`leash_terms`), writing the reference's buffers;
   * the person's HZD law from the terms already evaluated (the reference evaluates it twice);
-  * the heading reference psi_ref written into the current domain's yaw rows only (lazy);
+  * the heading reference psi_ref written into the current domain's yaw rows only (lazy), and the
+    fixed-obstacle heading layer's tick in C (runtime/heading_fast.py);
   * the QP's rows written into preallocated buffers of the reference's shapes (every BLAS
     product is taken on arrays of the same shape and layout as in the reference: OpenBLAS'
     gemv rounds differently for different row counts, measured);
@@ -20,11 +21,13 @@ What changes (each checked bitwise by tests/test_fast_path.py):
 """
 from __future__ import annotations
 
+import ctypes
 import time
 
 import numpy as np
 
 from . import qp_exact, qp_kernels
+from .heading_fast import HeadingKernel
 from .hzd import HZDController
 
 
@@ -173,6 +176,7 @@ class _Layout:
         self.HB = np.zeros((5 * kh, nz))  # the person's contact block as its own array (its gemv with z_b)
         self.Lzh = np.zeros((3 * kh, nz))  # hstack([0, hLam[:, mh:] E])
         self.Th = np.zeros((kh, nz))
+        self.active = None  # FastTick._active: gd_active_tick's descriptor and buffers
 
 
 def contact_rows(mu: float, f_min: float, lam0: np.ndarray, Lz: np.ndarray, G: np.ndarray, h: np.ndarray,
@@ -238,6 +242,28 @@ class FastTick:
             self._head_lib = d.model._lib
             self._hand_lib = hu.model._lib if hu is not None else None
             self._hand_lp = hu is None or L.params.hand != hu.name  # the hand agent has no terms: its leash_point
+        # the leashed pair's terms, leash, z_b and checks (and a shortcut tick's F and person's law) in
+        # one compiled call (gd_tick_terms) when the tick has that form and this machine's products match
+        self._fused = None
+        self.G1E = np.zeros((qp.m, 2))
+        self._F = np.zeros(3)
+        self._uh = np.zeros(hu.m if hu is not None else 1)
+        self._addr = qp_kernels._ADDR
+        self._active_fn = qp_kernels.library().gd_active_tick
+        self._out_fn = qp_kernels.library().gd_tick_output
+        self._zout = np.zeros(qp.nz)
+        self._dv = np.array([qp.mu_p, qp.p.f_min, qp.p.epsilon, 2.0 * qp.p.leash_weight, qp_exact.PRIMAL_TOL,
+                             qp_exact.DUAL_TOL, qp_exact.CONDITION_LIMIT])
+        self._a_dv = self._dv.ctypes.data
+        self._warm_mine = self._warm_lay = None  # the exact optimum gd_active_tick left in a layout's buffer
+        if L is not None and hu is not None and qp.nF == 2 and not self._hand_lp and set(qp.laws) == {d.name, hu.name} \
+                and isinstance(qp.laws[hu.name], HZDController) and qp.laws[hu.name] is hu.hzd \
+                and qp_kernels.products_match(qp.m, hu.m, hu.hzd.limit):
+            self._fused = qp_kernels.library().gd_tick_terms
+        # the heading layer's tick in C (runtime/heading_fast.py) when it is the fixed-obstacle layer
+        self._hk = None
+        if qp.heading is not None and not qp._track_heading and HeadingKernel.supported(qp.heading):
+            self._hk = HeadingKernel(qp.heading, qp._psi, L._geo_in[4] if L is not None else None)
 
     # ------------------------------------------------------------------ helpers
     def _leash(self, L, x: dict, head_p, head_v, hand) -> None:
@@ -327,6 +353,32 @@ class FastTick:
         lay.chk = np.array(chk, dtype=np.int64)
         lay.a_chk = lay.chk.ctypes.data
         lay.a_desc = lay.desc.ctypes.data
+        if self._fused is not None:  # gd_tick_terms' descriptor (its layout is documented there)
+            L, hu = qp.leash, qp.human
+            od, oh = self.dog.fn[dd], self.hum.fn[dh]
+            idd, idh = self.dog.idx, self.hum.idx
+            tm = []
+            for f in (od, oh):
+                tm += qp_kernels.call_address(f) + [f.inputs[0].ctypes.data, f.inputs[1].ctypes.data, f.inputs[0].size]
+            tm += qp_kernels.call_address(self._lt) + [ctypes.addressof(self._lt._arg)]
+            tm += [od.outputs[idd["leash_p"]].ctypes.data, od.outputs[idd["leash_v"]].ctypes.data,
+                   oh.outputs[idh["leash_p"]].ctypes.data, oh.outputs[idh["leash_v"]].ctypes.data]
+            if L.E.strides != (8, 24) or od.outputs[idd["Gamma1"]].strides != (8, 8 * m) \
+                    or oh.outputs[idh["Gamma1"]].strides != (8, 8 * hu.m):
+                raise RuntimeError("fast path: unexpected layout of Gamma1 or E")
+            tm += [od.outputs[idd["Gamma1"]].ctypes.data, L.E.ctypes.data, L.F_polar.ctypes.data,
+                   od.outputs[idd["Gamma0"]].ctypes.data, m, self.G1E.ctypes.data, self.zb.ctypes.data]
+            tm += [lay.chk.ctypes.data, self._chk_c, self._a_chk_out]
+            tm += [1 if qp.p.qp else 0, oh.outputs[idh["Gamma0"]].ctypes.data, oh.outputs[idh["Gamma1"]].ctypes.data,
+                   hu.hzd.limit.ctypes.data, hu.m, self._uh.ctypes.data, self._F.ctypes.data]
+            lay.terms = np.array(tm, dtype=np.int64)
+            lay.a_terms = lay.terms.ctypes.data
+            lay.out = np.array([L.E.ctypes.data, m, hu.m, self._zout.ctypes.data, self.zb.ctypes.data,
+                                self.G1E.ctypes.data, L.F_polar.ctypes.data, qp._u_change.ctypes.data,
+                                self._F.ctypes.data, oh.outputs[idh["Gamma0"]].ctypes.data,
+                                oh.outputs[idh["Gamma1"]].ctypes.data, hu.hzd.limit.ctypes.data,
+                                self._uh.ctypes.data], dtype=np.int64)  # gd_tick_output's descriptor
+            lay.a_out = lay.out.ctypes.data
         lay.a = (lay.G.ctypes.data, lay.h.ctypes.data, self.zb.ctypes.data, qp.x_l.ctypes.data, qp.x_u.ctypes.data)
 
     # ------------------------------------------------------------------ one tick
@@ -346,7 +398,10 @@ class FastTick:
         xh = x[hu.name] if hu is not None else None
         L = qp.leash
         obs = qp.track.at(t) if qp.track.moves else qp.obstacles  # the reference's obstacles at t
-        if qp.heading is not None:
+        if self._hk is not None:  # the fixed-obstacle layer in C: psi into the log channel and the leash's input
+            psi = self._hk(t, xd, d.model.n, xh)
+            d.hzd.set_heading(psi, lazy=True)
+        elif qp.heading is not None:
             nd = d.model.n
             args = (t, xd[:2], xd[nd:nd + 2], xh[:2] if xh is not None else None)
             psi = qp.heading(*args, obs) if qp._track_heading else qp.heading(*args)
@@ -359,44 +414,72 @@ class FastTick:
                 g[0] = psi
                 g[1] = qp.heading.omega
         d.hzd.apply_heading(dd)
+        if hu is not None:  # as the reference's hu.hzd.gamma(dh, xh) does (HZDController: its buffers' state)
+            hu.hzd.apply_heading(dh)
         if prof is not None:
             t1 = time.perf_counter()
         T = self.dog
-        od = T.eval(dd, xd)
-        ix = T.idx
-        A, g0, g1 = od[ix["A"]], od[ix["Gamma0"]], od[ix["Gamma1"]]
-        if hu is not None:
-            oh = self.hum.eval(dh, xh)
+        K = len(qp.obstacles)
+        fused = self._fused is not None and "measure" not in L.__dict__ and "baseline" not in L.__dict__ \
+            and L._head.library is self._head_lib and L._hand.library is self._hand_lib
+        if fused:
+            # both agents' terms, the leash, G1E, z_b and the checks (and on a shortcut tick F and the
+            # person's law) in one compiled call (gd_tick_terms), the same operations as below
+            if K and qp.track.moves:
+                T.move(dd, obs)
+                self.hum.move(dh, obs)
+            lay = self._layout(dd, dh)
+            rc = self._fused(lay.a_terms, self._addr(xd), self._addr(xh))
+            self._lt_src = None  # the leash's inputs were pointed at this domain pair's terms
+            if rc < 0:
+                raise RuntimeError(f"fast path: generated call {-1 - rc} of the tick returned an error")
+            od = T.fn[dd].outputs
+            ix = T.idx
+            A, g0, g1 = od[ix["A"]], od[ix["Gamma0"]], od[ix["Gamma1"]]
+            oh = self.hum.fn[dh].outputs
             ih = self.hum.idx
-        if L is not None:
-            if "measure" in L.__dict__ or "baseline" in L.__dict__:
-                # a wrapped measurement (runtime/variations.py: sensor noise): the reference's calls
-                L.measure(x[L.params.head], x[L.params.hand])
-                L.baseline()
-            else:
-                self._leash(L, x, od[ix["leash_p"]], od[ix["leash_v"]],
-                            (oh[ih["leash_p"]], oh[ih["leash_v"]]) if not self._hand_lp else None)
             E = L.E
             Fb = L.F_polar.copy()
-            G1E = g1 @ E
+            G1E = self.G1E
+            zb = self.zb.copy()
+            if prof is not None:
+                t2 = time.perf_counter()
         else:
-            E = qp.E
-            Fb = np.zeros(0)
-            G1E = np.zeros((m, 0))
-        zb = np.concatenate([g0 + G1E @ Fb, Fb])
-        self.zb[...] = zb
-        if prof is not None:
-            t2 = time.perf_counter()
-        K = len(qp.obstacles)
-        if K and qp.track.moves:
-            T.move(dd, obs)
+            rc = 0
+            od = T.eval(dd, xd)
+            ix = T.idx
+            A, g0, g1 = od[ix["A"]], od[ix["Gamma0"]], od[ix["Gamma1"]]
             if hu is not None:
-                self.hum.move(dh, obs)
-        lay = self._layout(dd, dh)
-        # the ECBF blocks (rows, distances) and contact checks of both agents, the exact shortcut's
-        # smallest margin, the distances' minima and the bounds test, in one compiled call
-        if self.kern.checks(lay.a_chk, self._chk_c, self._a_chk_out):
-            raise RuntimeError("fast path: a generated ECBF block or contact check returned an error")
+                oh = self.hum.eval(dh, xh)
+                ih = self.hum.idx
+            if L is not None:
+                if "measure" in L.__dict__ or "baseline" in L.__dict__:
+                    # a wrapped measurement (runtime/variations.py: sensor noise): the reference's calls
+                    L.measure(x[L.params.head], x[L.params.hand])
+                    L.baseline()
+                else:
+                    self._leash(L, x, od[ix["leash_p"]], od[ix["leash_v"]],
+                                (oh[ih["leash_p"]], oh[ih["leash_v"]]) if not self._hand_lp else None)
+                E = L.E
+                Fb = L.F_polar.copy()
+                G1E = g1 @ E
+            else:
+                E = qp.E
+                Fb = np.zeros(0)
+                G1E = np.zeros((m, 0))
+            zb = np.concatenate([g0 + G1E @ Fb, Fb])
+            self.zb[...] = zb
+            if prof is not None:
+                t2 = time.perf_counter()
+            if K and qp.track.moves:
+                T.move(dd, obs)
+                if hu is not None:
+                    self.hum.move(dh, obs)
+            lay = self._layout(dd, dh)
+            # the ECBF blocks (rows, distances) and contact checks of both agents, the exact shortcut's
+            # smallest margin, the distances' minima and the bounds test, in one compiled call
+            if self.kern.checks(lay.a_chk, self._chk_c, self._a_chk_out):
+                raise RuntimeError("fast path: a generated ECBF block or contact check returned an error")
         o = self._chk_out.tolist()
         worst, inside = o[0], o[1] > 0.0
         mind = np.inf
@@ -427,6 +510,13 @@ class FastTick:
             qp._active[0] = 0
             self.cheap += 1
             z, status = zb, 0
+        elif fused and p.exact and self._active(lay, dd) is not None:
+            # rows, shortcut test, cost and the exact optimum from the last active set: one compiled call
+            z, status = self._solve_fused(t, lay, zb)
+            if prof is not None:
+                tq = time.perf_counter()
+                key = "QP on active ticks: rows, shortcut test, cost, exact solve (one compiled call; PIQP if needed)"
+                prof[key] = prof.get(key, 0.0) + tq - t3
         else:
             self.kern.rows(lay.a_desc, qp.mu_p, p.f_min)  # the rows G, h (SafetyQP.__call__'s operations)
             if prof is not None:
@@ -441,23 +531,34 @@ class FastTick:
             t4 = time.perf_counter()
         qp._status[0] = status
         ud = z[:m]
-        F = E @ z[m:] if nF else np.zeros(3)
+        out = None
+        if rc >= 1:  # the compiled call's F = E z_b[m:] (and the person's law)
+            F = self._F.copy()
+        elif fused:  # F, the torque change and the person's law in one compiled call (gd_tick_output)
+            self._zout[...] = z
+            out = self._out_fn(lay.a_out)
+            F = self._F.copy()
+        else:
+            F = E @ z[m:] if nF else np.zeros(3)
         if z is zb:  # the reference's norm of (z_b - z_b, G1E (F_b - F_b)): exactly 0
             qp._u_change[0] = 0.0
-        else:
+        elif out is None:
             qp._u_change[0] = float(np.linalg.norm(ud - zb[:m] - G1E @ (z[m:] - Fb))) if nF else \
                 float(np.linalg.norm(ud - zb[:m]))
         us = {d.name: ud}
         for n, law in qp.laws.items():
             if n != d.name:
-                if hu is not None and n == hu.name and isinstance(law, HZDController) and law is hu.hzd:
+                if (rc == 1 or out == 0) and n == hu.name:  # u = Gamma1 F + Gamma0 within the limits (compiled)
+                    us[n] = self._uh.copy()
+                elif hu is not None and n == hu.name and isinstance(law, HZDController) and law is hu.hzd:
                     us[n] = law.law(oh[ih["Gamma0"]], oh[ih["Gamma1"]], F)
                 else:
                     us[n] = law(domains[n], x[n], F)
         if prof is not None:
             t5 = time.perf_counter()
             for k, v in (("controller: sync + heading layer", t1 - t0),
-                         ("controller: HZD/affine terms + leash (generated) + z_b", t2 - t1),
+                         ("controller: HZD/affine terms + leash (generated) + z_b" + (" + checks (one compiled call)"
+                                                                                      if fused else ""), t2 - t1),
                          ("ECBF rows + distances + exact shortcut test", t3 - t2), ("QP: shortcut bookkeeping", t4 - tq),
                          ("controller: person's law, output", t5 - t4)):
                 prof[k] = prof.get(k, 0.0) + v
@@ -475,6 +576,61 @@ class FastTick:
                              np.zeros(1))
         cost, paper, one = cc
         return cost(A, one if paper else qp.W[dd], G1E, g0, Fb)
+
+    def _active(self, lay: _Layout, dd: str):
+        """gd_active_tick's descriptor and buffers for the layout (built once the exact QP's rows exist
+        for its shape: the first active tick of a layout takes _solve), or None."""
+        qp = self.qp
+        rows = qp._rows_cache.get(lay.R)
+        act = lay.active
+        if act is not None and act[5] is rows:
+            return act
+        if rows is None or not rows.fits(lay.G, qp.x_l, qp.x_u) or self._cc is None:
+            return None
+        cost, paper, one = self._cc
+        od = self.dog.fn[dd].outputs
+        A, g0 = od[self.dog.idx["A"]], od[self.dog.idx["Gamma0"]]
+        W = one if paper else qp.W[dd]
+        nr, nz = rows.b.size, qp.nz
+        nviol, k = np.zeros(1, dtype=np.intc), np.zeros(1, dtype=np.intc)
+        Wb = np.zeros(nr + 1, dtype=np.intc)
+        work, z = np.zeros((nz + nr) * (nz + nr) + 2 * (nz + nr)), np.zeros(nz)
+        if not (W.flags.c_contiguous and g0.flags.c_contiguous and W.dtype == np.float64):
+            return None
+        d = [lay.a_desc, lay.R, nz, lay.G.ctypes.data, lay.h.ctypes.data, self.zb.ctypes.data, qp.x_l.ctypes.data,
+             qp.x_u.ctypes.data, nviol.ctypes.data,
+             qp.m, qp.nF, A.shape[0], A.ctypes.data, A.strides[0] // 8, A.strides[1] // 8, W.ctypes.data, int(paper),
+             self.G1E.ctypes.data, 2, 1, g0.ctypes.data, qp.leash.F_polar.ctypes.data, cost.work.ctypes.data,
+             cost.P.ctypes.data, cost.c.ctypes.data,
+             nr, rows.A.ctypes.data, rows.b.ctypes.data, rows.scale.ctypes.data, rows.rowabs.ctypes.data,
+             Wb.ctypes.data, k.ctypes.data, 8, work.ctypes.data, z.ctypes.data]
+        desc = np.array(d, dtype=np.int64)
+        lay.active = act = (desc, desc.ctypes.data, nviol, k, Wb, rows, z, (W, A, g0, work), cost)
+        return act
+
+    def _solve_fused(self, t: float, lay: _Layout, zb: np.ndarray):
+        """_solve in one compiled call (gd_active_tick), the same calls in the same order; when the exact
+        optimum is not found from the last active set, SafetyQP._solve_active goes on (PIQP, polish)."""
+        qp = self.qp
+        desc, a_desc, nviol, k, Wb, rows, z, _, cost = lay.active
+        if not (self._warm_mine is not None and qp._warm is self._warm_mine and self._warm_lay is lay):
+            g = qp._guess(lay.keys) if qp.p.exact else None  # SafetyQP._guess (its buffer holds it otherwise)
+            if g is None or len(g) > rows.b.size or (g and (min(g) < 0 or max(g) >= rows.b.size)):
+                k[0] = -1  # no guess (or one the Python path rejects): PIQP, as there
+            else:
+                g = sorted(g)
+                Wb[:len(g)] = g
+                k[0] = len(g)
+        rc = self._active_fn(a_desc, self._a_dv)
+        if qp._note_shortcut(lay.R, rc == 1, int(nviol[0])):
+            return zb, 0
+        if rc == 2:
+            qp.stats["warm"] += 1
+            out = qp._exact_found((z.copy(), Wb[:k[0]].tolist()), lay.keys)
+            self._warm_mine, self._warm_lay = qp._warm, lay
+            return out
+        self._warm_mine = None  # the C may have moved W: the next guess is written again
+        return qp._solve_active(t, cost.P, cost.c, lay.G, lay.h, lay.blocks, lay.keys, fast=True)
 
     def _solve(self, t: float, dd: str, lay: _Layout, A, g0, G1E, Fb, zb):
         """SafetyQP._solve on the preallocated rows, the exact QP warm-started."""

@@ -342,8 +342,30 @@ def test_fast_path_equals_reference_path(name, duration, mutate):
     assert len(log.events) > 0
     if fast[0].safety is not None:
         assert fast[0].safety.fast and not ref[0].safety.fast  # each path was the one asked for
+    _assert_compiled_parts_ran(name, fast[0], mutate)
     if fast[0].safety is not None and mutate is not None:
         assert fast[0].safety.summary()["ticks_with_active_row"] > 0  # the QP acted in the window
+
+
+def _assert_compiled_parts_ran(name: str, b, mutate) -> None:
+    """The fast path's compiled parts were the ones that ran (not their Python fallbacks): the
+    simulator's one call per tick, PerAgent's HZD ticks, the safety tick's terms call and the
+    fixed-obstacle heading layer in C."""
+    from runtime import qp_kernels
+    from runtime.heading_fast import rows_order
+    from runtime.sim_fast import FastLoop
+
+    assert FastLoop(b.simulator).fused
+    ctrl = b.simulator.controller
+    if b.safety is None:
+        assert ctrl.fast and set(ctrl._table) == {n for n, c in b.controllers.items()}
+        return
+    ft = b.safety._fast_tick
+    if b.safety.human is not None and b.safety.leash is not None:
+        assert (ft._fused is not None) == qp_kernels.products_match(b.safety.m, b.safety.human.m,
+                                                                   b.safety.human.hzd.limit)
+    if b.safety.heading is not None and not b.safety._track_heading:
+        assert (ft._hk is not None) == (rows_order(len(b.safety.obstacles), b.safety.heading.ob) is not None)
 
 
 def test_fast_path_equals_reference_path_with_campaign_variations():
@@ -372,3 +394,28 @@ def test_fast_path_equals_reference_path_with_campaign_variations():
         q1.summary() | {"solves": 0, "iterations_median": 0, "iterations_max": 0, "solve_time_median_us": 0,
                         "solve_time_p99_us": 0, "warm_started": 0}
     assert np.count_nonzero(np.linalg.norm(l1.channels["push/force"], axis=1)) == 100
+
+
+def test_fast_loop_takes_arrays_it_cannot_read_on_the_per_agent_path(monkeypatch):
+    """Arrays the compiled tick does not read (a strided or non-float64 state, armed flags that are not
+    contiguous booleans) send the tick to the per-agent fast tick, with the same results: `_bind`
+    refuses them, and a run whose every `_bind` refuses equals the reference."""
+    import copy
+
+    from runtime.sim_fast import FastLoop
+
+    b = build(load_scenario("dog"))
+    loop = FastLoop(b.simulator)
+    st = copy.deepcopy(b.initial["dog"])
+    log = type("L", (), {"lam": np.zeros((4, 12)), "drift": np.zeros(4)})()
+    assert loop._bind(0, st, log)
+    view = np.zeros(2 * st.armed.size, dtype=bool)[::2]
+    st.armed = view
+    assert not loop._bind(0, st, log)
+    st.armed, st.x = st.armed.copy(), st.x.astype(np.float32)
+    assert not loop._bind(0, st, log)
+    ref = _run("dog", 0.3, False)
+    monkeypatch.setattr(FastLoop, "_bind", lambda self, i, st, a: False)
+    fast = _run("dog", 0.3, True)
+    _assert_equivalent(ref, fast)
+    assert len(fast[1].events) > 0

@@ -569,3 +569,301 @@ int gd_step_guards(const long long *d, const double *gv, const double *x, const 
     }
     return 0;
 }
+
+/* The whole simulator tick without an event, every agent (runtime/sim_fast.py: FastLoop._tick):
+ *   1. per agent, gd_step_guards (its step, the start-of-step forces into the log row k, its guard
+ *      tests); a guard that may have fired ends the call (return 1: the reference tick redoes it);
+ *   2. per agent, the tests by which the reference's Simulator._accept does nothing but take the step:
+ *      no report (the lowest swing foot above -penetration_tol and -ground_stop, and the smallest stance
+ *      normal force and the largest friction ratio within their tolerances, or else no stance foot that
+ *      _report would note: would_report), no designed touchdown overdue (tau <= 1 on every timed edge), no
+ *      projection (drift <= drift_tol, or projection off), a finite state, the base above its fall
+ *      height, the speed within its limit; when one fails for any agent nothing is taken (return 2:
+ *      the reference's _accept takes every agent's step, in order);
+ *   3. otherwise every agent's step is taken as _accept takes it: x <- the step's end state, armed |=
+ *      the feet above arm_height, the drift into its log slot (row min(k + 1, N - 1)); theta into out.
+ * The comparisons are the reference's, in the same form (a NaN fails them as it does in Python).
+ * rec (na x 10): desc (the agent's domain, gd_step_guards' layout followed by x_end, gv, timed: doubles
+ *   n, then (phase_start, phase_end) x n, rep: would_report's), x, anchors, a_rs, a_cs, lam log, its row stride (bytes),
+ *   armed (bytes), drift log, its length.
+ * dv (na x 2): t - t_enter, fall height (-inf: none).
+ * gp: h, negative_force_tol, friction_mu, penetration_tol, drift_tol, project, max_speed, arm_height,
+ *   slip_tol, ground_stop.
+ * Returns 0, 1, 2, or -1 - the index of the agent whose generated step failed. */
+/* Whether Simulator._report notes a stance foot (its loop over the contacts, the same tests):
+ * a foot that is not leaving pulling harder than negative_force_tol, or slipping (f_z > 0 and
+ * hypot(f_x, f_y) > mu f_z + slip_tol).  rep: n contacts, then 1.0 per leaving foot (a force guard). */
+static int would_report(const double *rep, const double *lam, const double *gp)
+{
+    int nc = (int)rep[0];
+    for (int i = 0; i < nc; ++i) {
+        double fz = lam[3 * i + 2];
+        if (rep[1 + i] == 0.0 && fz < -gp[1])
+            return 1;
+        double ft = hypot(lam[3 * i], lam[3 * i + 1]);
+        if (fz > 0 && ft > gp[2] * fz + gp[8])
+            return 1;
+    }
+    return 0;
+}
+
+int gd_tick_agents(int na, const long long *rec, const double *dv, const double *gp, double *out, long k)
+{
+    double h = gp[0];
+    for (int a = 0; a < na; ++a) {
+        const long long *r = rec + 10 * a;
+        const long long *d = (const long long *)(size_t)r[0];
+        const long long *tail = d + 16 + 6 * d[15];
+        int rc = gd_step_guards(d, (const double *)(size_t)tail[1], (const double *)(size_t)r[1],
+                                (const double *)(size_t)r[2], (long)r[3], (long)r[4], h, dv[2 * a],
+                                (double *)((char *)(size_t)r[5] + (ptrdiff_t)k * r[6]));
+        if (rc < 0)
+            return -1 - a;
+        if (rc)
+            return 1;
+    }
+    for (int a = 0; a < na; ++a) {
+        const long long *r = rec + 10 * a;
+        const long long *d = (const long long *)(size_t)r[0];
+        const long long *tail = d + 16 + 6 * d[15];
+        const double *stats = (const double *)(size_t)d[13], *x_end = (const double *)(size_t)tail[0];
+        double drift = stats[0], fmin = stats[1], ratio = stats[2], zmin = stats[3], sx = stats[4], vmax = stats[5];
+        double theta = stats[6];
+        if (zmin < -gp[3] || zmin < -gp[9])
+            return 2;
+        if ((fmin < -gp[1] || ratio > gp[2]) && would_report((const double *)(size_t)tail[3],
+                                                             (const double *)(size_t)d[14], gp))
+            return 2;
+        const double *tm = (const double *)(size_t)tail[2];
+        int nt = (int)tm[0];
+        for (int e = 0; e < nt; ++e) {
+            double ps = tm[1 + 2 * e], pe = tm[2 + 2 * e];
+            if ((theta - ps) / (pe - ps) > 1.0)
+                return 2;
+        }
+        if (gp[5] != 0.0 && drift > gp[4])
+            return 2;
+        if (!isfinite(sx))
+            return 2;
+        if (x_end[2] < dv[2 * a + 1])
+            return 2;
+        if (vmax > gp[6])
+            return 2;
+    }
+    for (int a = 0; a < na; ++a) {
+        const long long *r = rec + 10 * a;
+        const long long *d = (const long long *)(size_t)r[0];
+        const long long *tail = d + 16 + 6 * d[15];
+        const double *stats = (const double *)(size_t)d[13], *feet_p = (const double *)(size_t)d[12];
+        const double *x_end = (const double *)(size_t)tail[0];
+        double *x = (double *)(size_t)r[1];
+        unsigned char *armed = (unsigned char *)(size_t)r[7];
+        int nx = (int)d[6], nf = (int)d[8];
+        for (int i = 0; i < nx; ++i)
+            x[i] = x_end[i];
+        for (int f = 0; f < nf; ++f)
+            if (feet_p[2 + 3 * f] > gp[7])
+                armed[f] = 1;
+        long nd = (long)r[9], slot = k + 1 < nd - 1 ? k + 1 : nd - 1;
+        ((double *)(size_t)r[8])[slot] = stats[0];
+        out[a] = stats[6];
+    }
+    return 0;
+}
+
+/* ------------------------------------------------------------------ the safety tick's terms, in one call */
+/* numpy's products of the tick (runtime/safety_fast.py), in the order this machine's OpenBLAS forms
+ * them for these shapes and layouts (checked against numpy at start by FastTick: gd_products_check):
+ *   G1E = Gamma1 @ E   (m x 3 and 3 x 2, column-major; G1E row-major): fma chain over k;
+ *   G1E @ F_b          (m x 2 row-major): fma(g0, f0, g1 f1);
+ *   F = E @ z_F        (3 x 2 column-major): e0 z0 + e1 z1;
+ *   Gamma1^h @ F       (m_h x 3 column-major, np.dot): ((g0 f0 + g1 f1) + g2 f2). */
+static void g1e_product(int m, const double *g1, const double *E, double *G1E)
+{
+    for (int i = 0; i < m; ++i)
+        for (int j = 0; j < 2; ++j) {
+            double s = g1[i] * E[3 * j];
+            s = fma(g1[i + m], E[1 + 3 * j], s);
+            s = fma(g1[i + 2 * m], E[2 + 3 * j], s);
+            G1E[2 * i + j] = s;
+        }
+}
+
+static void zb_from(int m, const double *g0, const double *G1E, const double *Fb, double *zb)
+{
+    double f0 = Fb[0], f1 = Fb[1];
+    for (int i = 0; i < m; ++i)
+        zb[i] = g0[i] + fma(G1E[2 * i], f0, G1E[2 * i + 1] * f1);
+    zb[m] = f0;
+    zb[m + 1] = f1;
+}
+
+static void force_from(const double *E, const double *zF, double *F)
+{
+    for (int r = 0; r < 3; ++r)
+        F[r] = E[r] * zF[0] + E[r + 3] * zF[1];
+}
+
+/* HZDController.law without its saturation: u = Gamma1 F + Gamma0; returns 1 when a joint is over its
+ * limit (the Python law then counts and clips) */
+static int hzd_law(int mh, const double *g0, const double *g1, const double *F, const double *limit, double *u)
+{
+    int over = 0;
+    for (int i = 0; i < mh; ++i) {
+        double s = g1[i] * F[0] + g1[i + mh] * F[1];
+        s += g1[i + 2 * mh] * F[2];
+        u[i] = s + g0[i];
+        if (fabs(u[i]) > limit[i])
+            over = 1;
+    }
+    return over;
+}
+
+/* SafetyQP's logged torque change |u^d - z_b[:m] - G1E (z_F - F_b)| (np.linalg.norm: the squares summed
+ * in order, then sqrt) */
+static double torque_change(int m, const double *z, const double *zb, const double *G1E, const double *Fb)
+{
+    double dz0 = z[m] - Fb[0], dz1 = z[m + 1] - Fb[1], s = 0.0;
+    for (int i = 0; i < m; ++i) {
+        double x = (z[i] - zb[i]) - fma(G1E[2 * i], dz0, G1E[2 * i + 1] * dz1);
+        s = i ? s + x * x : x * x;
+    }
+    return sqrt(s);
+}
+
+/* The products above on given arrays (FastTick compares them with numpy's before using gd_tick_terms) */
+void gd_products_check(int m, int mh, const double *g1, const double *E, const double *g0, const double *Fb,
+                       const double *zF, const double *g0h, const double *g1h, const double *Fh, const double *limit,
+                       double *G1E, double *zb, double *F, double *u, const double *z, double *uc)
+{
+    g1e_product(m, g1, E, G1E);
+    zb_from(m, g0, G1E, Fb, zb);
+    force_from(E, zF, F);
+    hzd_law(mh, g0h, g1h, Fh, limit, u);
+    uc[0] = torque_change(m, z, zb, G1E, Fb);
+}
+
+static int call_fn(const long long *c)
+{
+    casadi_fn fn = (casadi_fn)(size_t)c[0];
+    return fn((const double **)(size_t)c[1], (double **)(size_t)c[2], (long long *)(size_t)c[3], (double *)(size_t)c[4], 0);
+}
+
+/* One safety tick of the leashed pair up to the QP (runtime/safety_fast.py: FastTick, the same
+ * operations): the dog's and the person's fused terms at their states, the leash coordinates and F_b
+ * (leash_terms, its points read from the terms' outputs), G1E = Gamma1 E, z_b = (Gamma0 + G1E F_b, F_b),
+ * then gd_tick_checks; when its exact shortcut test decides the tick (worst > 0 and z_b inside) and
+ * `law` is set, also F = E F_b and the person's u = Gamma1^h F + Gamma0^h.
+ * d: dog terms (fn, arg, res, iw, w), q_in, dq_in, n_d; person terms (5), q_in, dq_in, n_h;
+ *    leash_terms (5), its argument array, head_p, head_v, hand_p, hand_v;
+ *    Gamma1, E, F_polar, Gamma0, m, G1E, zb; checks (d, c, out); law, Gamma0^h, Gamma1^h, limit^h, m_h, u^h, F.
+ * Returns -1 - k when the k-th generated call failed (0 dog, 1 person, 2 leash, 3 + j the checks' j-th),
+ * 0 (the rows are needed), 1 (the shortcut: z = z_b, F and u^h written), 2 (the shortcut, the person's
+ * u over a limit: its law's saturation is left to Python). */
+int gd_tick_terms(const long long *d, const double *xd, const double *xh)
+{
+    const long long *p = d;
+    for (int a = 0; a < 2; ++a, p += 8) {
+        const double *x = a ? xh : xd;
+        double *q = (double *)(size_t)p[5], *dq = (double *)(size_t)p[6];
+        int n = (int)p[7];
+        for (int i = 0; i < n; ++i) {
+            q[i] = x[i];
+            dq[i] = x[n + i];
+        }
+        if (call_fn(p))
+            return -1 - a;
+    }
+    const double **larg = (const double **)(size_t)p[5];
+    for (int k = 0; k < 4; ++k)
+        larg[k] = (const double *)(size_t)p[6 + k];
+    if (call_fn(p))
+        return -3;
+    p += 10;
+    const double *g1 = (const double *)(size_t)p[0], *E = (const double *)(size_t)p[1],
+                 *Fp = (const double *)(size_t)p[2], *g0 = (const double *)(size_t)p[3];
+    int m = (int)p[4];
+    double *G1E = (double *)(size_t)p[5], *zb = (double *)(size_t)p[6];
+    g1e_product(m, g1, E, G1E);
+    zb_from(m, g0, G1E, Fp, zb);
+    p += 7;
+    double *out = (double *)(size_t)p[2];
+    int rc = gd_tick_checks((const long long *)(size_t)p[0], (const double *)(size_t)p[1], out);
+    if (rc)
+        return -3 - rc;
+    p += 3;
+    if (!p[0] || !(out[0] > 0.0 && out[1] > 0.0))
+        return 0;
+    double *F = (double *)(size_t)p[6];
+    force_from(E, zb + m, F);
+    return 1 + hzd_law((int)p[4], (const double *)(size_t)p[1], (const double *)(size_t)p[2], F,
+                       (const double *)(size_t)p[3], (double *)(size_t)p[5]);
+}
+
+/* ------------------------------------------------------------------ an HZD controller's tick */
+/* HZDController.__call__(domain, x, F) after its apply_heading (runtime/per_agent_fast.py): the state
+ * into its control_<set> function, the call, u = Gamma1 F + Gamma0 (hzd_law, numpy's np.dot order).
+ * d: control fn (fn, arg, res, iw, w), q_in, dq_in, n, Gamma0, Gamma1, limit, m, u.
+ * Returns -1 (the generated call failed), 0, or 1 (a joint over its limit: the Python law saturates). */
+int gd_hzd_tick(const long long *d, const double *x, const double *F)
+{
+    double *q = (double *)(size_t)d[5], *dq = (double *)(size_t)d[6];
+    int n = (int)d[7];
+    for (int i = 0; i < n; ++i) {
+        q[i] = x[i];
+        dq[i] = x[n + i];
+    }
+    if (call_fn(d))
+        return -1;
+    return hzd_law((int)d[11], (const double *)(size_t)d[8], (const double *)(size_t)d[9], F,
+                   (const double *)(size_t)d[10], (double *)(size_t)d[12]);
+}
+
+/* ------------------------------------------------------------------ an active tick of the safety QP */
+/* The QP of a tick whose rows the checks could not rule out (runtime/safety_fast.py: FastTick._solve
+ * with SafetyQP._solve_active, the same calls in the same order): the rows (gd_qp_rows), the exact
+ * shortcut test (gd_qp_shortcut), the cost (gd_qp_cost), the canonical rows (gd_rows_load) and the
+ * exact optimum from the working-set guess W (gd_from_working_set; none when *k < 0).
+ * d: rows descriptor; R, nz, G, h, zb, xl, xu, n_viol (int *); m, nF, nout, A, a_rs, a_cs, W, paper,
+ *    G1E, g_rs, g_cs, g0, Fb, cost work, P, c; nr, rows A, b, scale, rowabs; W (int *), k (int *),
+ *    max_iter, work, z.
+ * dv: mu, f_min, eps, w2, primal_tol, dual_tol, condition_limit.
+ * Returns 1 (z_b is the solution), 2 (the optimum from W: z, W, k written), 3 (P, c and the rows are
+ * written, the optimum is not found from W: the caller goes on with PIQP). */
+int gd_active_tick(const long long *d, const double *dv)
+{
+#define PD(i) ((const double *)(size_t)d[i])
+#define WD(i) ((double *)(size_t)d[i])
+    gd_qp_rows((const long long *)(size_t)d[0], dv[0], dv[1]);
+    int R = (int)d[1], nz = (int)d[2];
+    if (gd_qp_shortcut(R, nz, PD(3), PD(4), PD(5), PD(6), PD(7), (int *)(size_t)d[8]))
+        return 1;
+    gd_qp_cost((int)d[9], (int)d[10], (int)d[11], PD(12), (long)d[13], (long)d[14], PD(15), dv[2], (int)d[16],
+               PD(17), (long)d[18], (long)d[19], PD(20), PD(21), dv[3], WD(22), WD(23), WD(24));
+    int nr = (int)d[25];
+    gd_rows_load(nz, R, PD(3), nz, 1, PD(4), PD(6), PD(7), WD(26), WD(27), WD(28), WD(29));
+    int *k = (int *)(size_t)d[31];
+    if (*k < 0)
+        return 3;
+    if (gd_from_working_set(nz, PD(23), PD(24), nr, PD(26), PD(27), PD(28), PD(29), (int *)(size_t)d[30], k,
+                            (int)d[32], dv[4], dv[5], dv[6], WD(33), WD(34)))
+        return 2;
+    return 3;
+#undef PD
+#undef WD
+}
+
+/* The output of a tick whose QP was solved (runtime/safety_fast.py: FastTick, the same operations):
+ * F = E z_F, SafetyQP's torque change, the person's u = Gamma1^h F + Gamma0^h (hzd_law).
+ * d: E, m, m_h, z, zb, G1E, F_b, torque change (out), F (out), Gamma0^h, Gamma1^h, limit^h, u^h (out).
+ * Returns 1 when a joint of the person is over its limit (its Python law saturates), else 0. */
+int gd_tick_output(const long long *d)
+{
+#define PD(i) ((const double *)(size_t)d[i])
+    int m = (int)d[1], mh = (int)d[2];
+    double *F = (double *)(size_t)d[8];
+    force_from(PD(0), PD(3) + m, F);
+    *(double *)(size_t)d[7] = torque_change(m, PD(3), PD(4), PD(5), PD(6));
+    return hzd_law(mh, PD(9), PD(10), F, PD(11), (double *)(size_t)d[12]);
+#undef PD
+}
