@@ -155,6 +155,10 @@ class HZDController:
             if rows:
                 ix = slice(rows[0], rows[-1] + 1) if rows == list(range(rows[0], rows[-1] + 1)) else rows
                 self._yaw_rows[dom] = ix
+        self._yaw_views = {}  # dom -> views (buffer, alpha*, shift, alpha_c) of contiguous yaw rows
+        for dom, ix in self._yaw_rows.items():
+            if isinstance(ix, slice):
+                self._yaw_views[dom] = tuple(a[ix] for a in self._alpha[dom])
         self.psi_ref = 0.0
         self._applied = {dom: 0.0 for dom in self._yaw_rows}  # psi_ref each domain's yaw rows hold
 
@@ -173,6 +177,19 @@ class HZDController:
 
     def apply_heading(self, domain: str) -> None:
         """Write the current psi_ref into `domain`'s yaw rows if a lazy set_heading left them behind."""
+        v = self._yaw_views.get(domain)
+        if v is not None:  # shift_rows on the views kept for the per-tick heading
+            psi = self.psi_ref
+            if self._applied[domain] != psi:
+                b, a, s, c = v
+                s[...] = psi
+                if domain in self._corrected:
+                    np.add(a, c, out=b)
+                    b += psi
+                else:
+                    np.add(a, psi, out=b)
+                self._applied[domain] = psi
+            return
         rows = self._yaw_rows.get(domain)
         if rows is not None and self._applied[domain] != self.psi_ref:
             self.shift_rows(domain, rows, self.psi_ref)
