@@ -121,6 +121,7 @@ class Design:
         self.evaluations = 0
         self.history: list[dict] = []
         self.x_last: np.ndarray | None = None  # fixed point of the last candidate (continuation)
+        self.fixed_points: dict = {}  # rounded xi -> that candidate's located fixed point (document() starts there)
         self.warmup = 20  # map iterations before Newton
         self.residual_ok = 1e-6  # a located fixed point: |P(x) - x| below this
         self.grid = "designed"  # the analysis' sample grid (poincare.analyse); --robust re-measures on "auto"
@@ -158,6 +159,7 @@ class Design:
             raise RuntimeError("no return to the section from the gait state")
         if best.fixed_point_residual < self.residual_ok:
             self.x_last = best.fixed_point
+            self.fixed_points[tuple(np.round(xi, 12))] = best.fixed_point
         return best.spectral_radius, best.jacobian, best.fixed_point_residual, best.fixed_point
 
     def objective(self, xi: np.ndarray) -> float:
@@ -187,10 +189,26 @@ class Design:
         opt = minimize(self.objective, xi0, method="Nelder-Mead",
                        options={"maxfev": iterations, "initial_simplex": _simplex(xi0, 0.3), "xatol": 1e-3,
                                 "fatol": 1e-4})
-        return self.document(opt.x, r0, t0)
+        return self.document(self.best_candidate(opt.x), r0, t0)
+
+    def best_candidate(self, fallback: np.ndarray) -> np.ndarray:
+        """The evaluated candidate of smallest rho with a located fixed point (`fallback`, Nelder-Mead's
+        x, when there is none).  Nelder-Mead's x is not always it: when the evaluation budget runs
+        out right after a reflection that improved on the best vertex, scipy drops that point (the
+        expansion's call raises before the reflection enters the simplex) and returns the old best
+        vertex; the stored human_walk_matched_lift design came out at rho 0.594 although its history
+        held 0.5226."""
+        ok = [h for h in self.history if h["residual"] < self.residual_ok]
+        if not ok:
+            return np.asarray(fallback, float)
+        return np.asarray(min(ok, key=lambda h: h["rho"])["xi"], float)
 
     def document(self, xi: np.ndarray, r0: float, t0: float) -> dict:
-        """The controller file of the candidate xi (its rho recomputed at its own fixed point)."""
+        """The controller file of the candidate xi (its rho recomputed at its own fixed point: the
+        search's fixed point of xi, when located, is the first guess, not the last candidate's)."""
+        own = self.fixed_points.get(tuple(np.round(xi, 12)))
+        if own is not None:
+            self.x_last = own
         rho, D, res, x = self.jacobian(xi, newton=8)
         _, H0 = self.controller(xi)
         return {
