@@ -328,10 +328,15 @@ class ComplexReturnMap:
         self.domains = {n: (section_edge.target if n == section_agent else dog_domain) for n in self.names}
         self.evaluations = 0
         self.last_time = 0.0
-        # a controller with a discrete state (the stride synchronisation's span scales) carries it
-        # through the map: x^c = (x^d, x^h, s)
+        # the controller's discrete state rides along: x^c = (x^d, x^h, s).  `discrete` lists its parts
+        # as (name, object with state() / set_state(s, current_domain=...) / state_names()); this is the one
+        # place where a further discrete controller state (e.g. the post-impact correction of the virtual
+        # constraints of an agent that is mid-domain at the section) is added to the map.
         self.sync = getattr(controller, "sync", None)
-        self.n_extra = len(self.sync.state()) if self.sync is not None else 0
+        self.discrete: list[tuple[str, object, list[str]]] = []
+        if self.sync is not None:
+            self.discrete.append(("sync", self.sync, [f"scale[{d}]" for d in self.sync.domains] + ["s_i"]))
+        self.n_extra = sum(len(obj.state()) for _, obj, _ in self.discrete)
         self.armed: dict | None = None  # per agent, which swing feet's touchdown guards are armed at the section
 
     def split(self, x: np.ndarray) -> dict[str, np.ndarray]:
@@ -345,13 +350,22 @@ class ComplexReturnMap:
     def join(self, xs: dict) -> np.ndarray:
         extra = xs.get("_extra")
         if extra is None:
-            extra = self.sync.state() if self.sync is not None else np.zeros(0)
+            extra = self.discrete_state()
         return np.concatenate([xs[n] for n in self.names] + [np.asarray(extra, float)])
+
+    def discrete_state(self) -> np.ndarray:
+        return np.concatenate([np.asarray(obj.state(), float) for _, obj, _ in self.discrete] + [np.zeros(0)])
+
+    def set_discrete_state(self, s: np.ndarray) -> None:
+        k = 0
+        for _, obj, _ in self.discrete:
+            m = len(obj.state())
+            obj.set_state(np.asarray(s[k:k + m], float), current_domain=self.dog_domain)
+            k += m
 
     def __call__(self, x0: np.ndarray) -> tuple[np.ndarray, float]:
         xs = self.split(x0)
-        if self.sync is not None:
-            self.sync.set_state(xs["_extra"], current_domain=self.dog_domain)
+        self.set_discrete_state(xs["_extra"])
         init = {n: self.sim.initial_state(n, self.domains[n], xs[n]) for n in self.names}
         for n, armed in (self.armed or {}).items():  # the touchdown guards armed as on the orbit (discrete state)
             init[n].armed = armed.copy()
@@ -504,13 +518,15 @@ def setup(agent: str, gait_name: str | None = None, liftoff: str = "phase", desi
 
 
 def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: float = 20.0, log=print,
-                  qp: bool = True, sync: bool | None = None):
+                  qp: bool = True, sync: bool | None = None, start_gap: float | None = None):
     """(ComplexReturnMap, x_guess, quasi-periodicity report) of the leashed pair: the scenario
     (without obstacle rows; its contact-feasibility QP and stride synchronisation as configured,
     `qp` False drops the QP, `sync` True / False overrides [leash] stride_sync) with the leash
     gains scaled by kappa_scale, run for `warmup` s; the state at the last section event is the
     guess, and the dog's stride phase at each section event (its drift per human stride) decides
-    whether a period-one complex gait can exist."""
+    whether a period-one complex gait can exist.  `start_gap`: the person starts this much farther
+    back than in the scenario [m] (e.g. negative: closer to the dog, r near r_min, where the
+    leashed fixed point of the matched pair sits)."""
     from .scenario import build, load_scenario
 
     def built():
@@ -520,6 +536,9 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
         sc.leash.kappa_scale = float(kappa_scale)
         if sync is not None:
             sc.leash.sync.enabled = bool(sync)
+        if start_gap:
+            spec = sc.agents[sc.leash.hand]
+            spec.q0 = {**spec.q0, "x": spec.q0.get("x", 0.0) - float(start_gap)}
         if sc.safety is not None:
             sc.safety.obstacles = []
             if not qp:
@@ -557,7 +576,8 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
     rm = ComplexReturnMap(b2.plants, b2.simulator.controller, human, edge, dog, st[dog].domain, max_time=5.0,
                           period=b2.controllers[human].gait.period)
     rm.armed = {n: st[n].armed.copy() for n in rm.names}
-    extra = b.simulator.controller.sync.state() if getattr(b.simulator.controller, "sync", None) else np.zeros(0)
+    wctl = b.simulator.controller
+    extra = np.concatenate([np.asarray(getattr(wctl, name).state(), float) for name, _, _ in rm.discrete] + [np.zeros(0)])
     x0 = rm.join({dog: st[dog].x.copy(), human: st[human].x.copy(), "_extra": extra})
     events = wlog.events
     rel = relative_phase(events, dog, human, edge.name, dog_edge)
@@ -617,14 +637,98 @@ def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup:
     return out
 
 
+def named_vector(rm: "ComplexReturnMap", chart: "ComplexChart", v: np.ndarray, terms: int = 4) -> dict[str, float]:
+    """A chart vector v (real) as a unit state-space vector: its `terms` largest entries by name."""
+    kq, kv = chart.Bq.shape[1], chart.Bv.shape[1]
+    full = np.concatenate([chart._from_qv(chart.Bq @ v[:kq], chart.Bv @ v[kq:kq + kv]), v[kq + kv:]]).real
+    full = full / max(np.linalg.norm(full), 1e-300)
+    names = state_names(rm)
+    return {names[k]: float(full[k]) for k in np.argsort(-np.abs(full))[:terms]}
+
+
+def pair_coordinates(rm: "ComplexReturnMap", x: np.ndarray) -> dict[str, float]:
+    """The relative coordinates of the pair at a section state: the leash vector (r, theta from the
+    +x axis) between the two agents' base positions, their relative x, y and both headings."""
+    xs = rm.split(x)
+    dog, hum = rm.dog, rm.agent
+    cd, ch = rm.plants[dog].model.coordinate_index, rm.plants[hum].model.coordinate_index
+    dx = xs[hum][ch("x")] - xs[dog][cd("x")]
+    dy = xs[hum][ch("y")] - xs[dog][cd("y")]
+    return {"relative_x": float(dx), "relative_y": float(dy), "base_distance": float(np.hypot(dx, dy)),
+            "human_yaw": float(xs[hum][ch("yaw")]), "dog_yaw": float(xs[dog][cd("yaw")])}
+
+
+def solve_lm(rm: "ComplexReturnMap", x0: np.ndarray, steps: int = 8, eps: float = 1e-6, tol: float = 1e-8,
+             log=print, lam0: float = 1e-4, small: int = 3) -> dict:
+    """Fixed point of P^c by Levenberg-Marquardt on the chart, recentred at every accepted point.
+
+    With E(xi) = P(xi) - xi and A = DP - I = U S V^T, the step is
+        s = -V diag(S / (S^2 + lam S_max^2)) U^T E,
+    i.e. Newton where DP - I is well conditioned and a damped (truncated) step along the right
+    singular vectors whose singular values are small (near-neutral directions: multipliers close
+    to 1, along which Newton's step is unreliable).  lam shrinks after an accepted step and grows
+    after a rejected one.  Each iteration records the residual, lam, and the `small` smallest
+    singular values of DP - I with their right singular vectors by state name (which state
+    combinations are near-neutral)."""
+    x = np.asarray(x0, float).copy()
+    chart = rm.chart(x)
+    xi = np.zeros(chart.dim)
+    P0, D = jacobian(rm, chart, xi, eps)
+    E = P0
+    res = float(np.linalg.norm(E, np.inf))
+    lam = lam0
+    hist = []
+    log(f"  LM 0: |P(x) - x| = {res:.3e}")
+    for it in range(steps):
+        A = D - np.eye(chart.dim)
+        U, S, Vt = np.linalg.svd(A)
+        rec = {"iteration": it, "residual": res, "lambda": lam, "pair": pair_coordinates(rm, x),
+               "singular_values_smallest": S[-small:][::-1].tolist(),
+               "near_neutral": [named_vector(rm, chart, Vt[-1 - j]) for j in range(small)],
+               "spectral_radius": float(np.max(np.abs(np.linalg.eigvals(D))))}
+        hist.append(rec)
+        if res < tol:
+            break
+        accepted = False
+        for _ in range(6):
+            step = -Vt.T @ ((S / (S ** 2 + lam * S[0] ** 2)) * (U.T @ E))
+            try:
+                x1 = chart.point(step)
+                P1 = chart.coords(rm(x1)[0])
+                r1 = float(np.linalg.norm(P1 - step, np.inf))
+            except RuntimeError:
+                r1 = np.inf
+            if r1 < res:
+                accepted = True
+                break
+            lam *= 10.0
+        if not accepted:
+            log(f"  LM {it + 1}: no decrease (lambda {lam:.1e}), stopping")
+            break
+        lam = max(lam / 10.0, 1e-12)
+        x = x1
+        chart = rm.chart(x)
+        P0, D = jacobian(rm, chart, np.zeros(chart.dim), eps)
+        E = P0
+        res = float(np.linalg.norm(E, np.inf))
+        log(f"  LM {it + 1}: |P(x) - x| = {res:.3e} (lambda {lam:.1e}; smallest singular values of DP - I "
+            + ", ".join(f"{v:.2e}" for v in S[-small:][::-1]) + ")")
+    x1, T = rm(x)
+    state_res = float(np.max(np.abs(rm.reduce(x1, x) - x)))
+    mult = np.linalg.eigvals(D)
+    mult = mult[np.argsort(-np.abs(mult))]
+    return {"x": x, "chart": chart, "jacobian": D, "residual": res, "state_residual": state_res, "period": T,
+            "multipliers": mult, "spectral_radius": float(np.max(np.abs(mult))), "history": hist}
+
+
 def state_names(rm: "ComplexReturnMap") -> list[str]:
     """Names of the complex state's entries: agent.coordinate, agent.d(coordinate), sync.<scale>."""
     out = []
     for n in rm.names:
         c = rm.plants[n].model.coordinates
         out += [f"{n}.{k}" for k in c] + [f"{n}.d{k}" for k in c]
-    if rm.sync is not None:
-        out += [f"sync.scale[{d}]" for d in rm.sync.domains] + ["sync.s_i"]
+    for name, _, names in rm.discrete:
+        out += [f"{name}.{k}" for k in names]
     return out
 
 
