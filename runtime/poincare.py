@@ -597,11 +597,17 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
 
 def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup: float = 20.0, newton: int = 4,
                     eps: float = 1e-6, log=print, qp: bool = True, sync: bool | None = None,
-                    fd_steps: list[float] | None = None, recenter: bool = False, grid: str = "designed") -> dict:
+                    fd_steps: list[float] | None = None, recenter: bool = False, grid: str = "designed",
+                    solver: str = "newton", start_gap: float | None = None) -> dict:
     """Theorem 1 for the leashed pair at one kappa scale: the quasi-periodicity report and, when the
     relative phase does not drift, the fixed point of P^c with its multipliers.  `fd_steps`: also
-    compare finite-difference Jacobians with these steps at the point found (`fd_agreement`)."""
-    rm, x0, rep = complex_setup(scenario, kappa_scale, warmup, log, qp, sync)
+    compare finite-difference Jacobians with these steps at the point found (`fd_agreement`).
+    `solver`: "newton" (poincare.analyse: map iteration, then damped Newton) or "lm" (solve_lm:
+    Levenberg-Marquardt from the warm-up state, `newton` steps; the near-neutral directions and the
+    physical reading of the leading multipliers are reported)."""
+    rm, x0, rep = complex_setup(scenario, kappa_scale, warmup, log, qp, sync, start_gap)
+    if solver == "lm":
+        return _complex_lm(rm, x0, rep, scenario, kappa_scale, newton, eps, log, fd_steps, grid, start_gap)
     out = {"scenario": scenario, "kappa_scale": float(kappa_scale), **rep, "section_dimension": rm.chart(x0).dim, "invariant_directions": [
         {"name": "common x", "multiplier": [1.0, 0.0]}, {"name": "common y", "multiplier": [1.0, 0.0]}]}
     d = rep["relative_phase_drift_per_human_stride"]
@@ -654,8 +660,49 @@ def pair_coordinates(rm: "ComplexReturnMap", x: np.ndarray) -> dict[str, float]:
     cd, ch = rm.plants[dog].model.coordinate_index, rm.plants[hum].model.coordinate_index
     dx = xs[hum][ch("x")] - xs[dog][cd("x")]
     dy = xs[hum][ch("y")] - xs[dog][cd("y")]
-    return {"relative_x": float(dx), "relative_y": float(dy), "base_distance": float(np.hypot(dx, dy)),
-            "human_yaw": float(xs[hum][ch("yaw")]), "dog_yaw": float(xs[dog][cd("yaw")])}
+    out = {"relative_x": float(dx), "relative_y": float(dy),
+           "human_yaw": float(xs[hum][ch("yaw")]), "dog_yaw": float(xs[dog][cd("yaw")])}
+    leash = getattr(rm.sim.controller, "leash", None)
+    if leash is not None:
+        c = leash.measure(xs[leash.params.head], xs[leash.params.hand])
+        out.update({"r": float(c[0]), "theta": float(c[1]), "dr": float(c[3]), "dtheta": float(c[4]),
+                    "beyond_band": float(max(c[0] - leash.params.r_max, leash.params.r_min - c[0], 0.0)
+                                         * (1 if c[0] > leash.params.r_max else -1))})
+    return out
+
+
+def observables(rm: "ComplexReturnMap", x: np.ndarray) -> dict[str, float]:
+    """What a direction of the complex state means physically: the pair coordinates plus both
+    agents' phases tau at the section (the HZD phase variables; their difference is the relative
+    phase of the dog's trot within the person's stride)."""
+    out = pair_coordinates(rm, x)
+    sync = rm.sync
+    if sync is not None:
+        xs = rm.split(x)
+        out["dog_tau"] = float(sync.hd.evaluate(rm.dog_domain, xs[rm.dog])["tau"][0])
+        out["human_tau"] = float(sync.hh.evaluate(rm.domains[rm.agent], xs[rm.agent])["tau"][0])
+    return out
+
+
+def physical_reading(rm: "ComplexReturnMap", chart: "ComplexChart", D: np.ndarray, count: int = 6,
+                     h: float = 1e-6) -> list[dict]:
+    """The `count` largest multipliers of D with what their eigenvectors change (observables, per unit
+    chart vector; complex vectors: the real part after aligning the phase of the largest entry)."""
+    w, V = np.linalg.eig(D)
+    order = np.argsort(-np.abs(w))[:count]
+    x0 = chart.point(np.zeros(chart.dim))
+    base = observables(rm, x0)
+    out = []
+    for i in order:
+        v = V[:, i]
+        v = (v * np.exp(-1j * np.angle(v[np.argmax(np.abs(v))]))).real
+        v = v / np.linalg.norm(v)
+        o1 = observables(rm, chart.point(h * v))
+        o0 = observables(rm, chart.point(-h * v))
+        out.append({"multiplier": [float(w[i].real), float(w[i].imag)], "abs": float(abs(w[i])),
+                    "d_observables": {k: float((o1[k] - o0[k]) / (2 * h)) for k in base},
+                    "components": named_vector(rm, chart, v)})
+    return out
 
 
 def solve_lm(rm: "ComplexReturnMap", x0: np.ndarray, steps: int = 8, eps: float = 1e-6, tol: float = 1e-8,
@@ -692,10 +739,11 @@ def solve_lm(rm: "ComplexReturnMap", x0: np.ndarray, steps: int = 8, eps: float 
         accepted = False
         for _ in range(6):
             step = -Vt.T @ ((S / (S ** 2 + lam * S[0] ** 2)) * (U.T @ E))
-            try:
+            try:  # the residual in the chart at the trial point (as after recentring: consistent from step to step)
                 x1 = chart.point(step)
-                P1 = chart.coords(rm(x1)[0])
-                r1 = float(np.linalg.norm(P1 - step, np.inf))
+                c1 = rm.chart(x1)
+                P1 = c1.coords(rm(x1)[0])
+                r1 = float(np.linalg.norm(P1, np.inf))
             except RuntimeError:
                 r1 = np.inf
             if r1 < res:
@@ -705,9 +753,9 @@ def solve_lm(rm: "ComplexReturnMap", x0: np.ndarray, steps: int = 8, eps: float 
         if not accepted:
             log(f"  LM {it + 1}: no decrease (lambda {lam:.1e}), stopping")
             break
-        lam = max(lam / 10.0, 1e-12)
+        lam = max(lam / 3.0, 1e-10)
         x = x1
-        chart = rm.chart(x)
+        chart = c1
         P0, D = jacobian(rm, chart, np.zeros(chart.dim), eps)
         E = P0
         res = float(np.linalg.norm(E, np.inf))
@@ -719,6 +767,37 @@ def solve_lm(rm: "ComplexReturnMap", x0: np.ndarray, steps: int = 8, eps: float 
     mult = mult[np.argsort(-np.abs(mult))]
     return {"x": x, "chart": chart, "jacobian": D, "residual": res, "state_residual": state_res, "period": T,
             "multipliers": mult, "spectral_radius": float(np.max(np.abs(mult))), "history": hist}
+
+
+def _complex_lm(rm, x0, rep, scenario, kappa_scale, steps, eps, log, fd_steps, grid, start_gap) -> dict:
+    out = {"scenario": scenario, "kappa_scale": float(kappa_scale), "solver": "lm", "start_gap": start_gap, **rep,
+           "section_dimension": rm.chart(x0).dim, "invariant_directions": [
+               {"name": "common x", "multiplier": [1.0, 0.0]}, {"name": "common y", "multiplier": [1.0, 0.0]}]}
+    x = auto_grid_offset(rm, x0, log=log) if grid == "auto" else x0
+    try:
+        res = solve_lm(rm, x, steps=steps, eps=eps, log=log)
+    except RuntimeError as exc:
+        out.update({"period_one": False, "fixed_point_residual": None, "multipliers": [], "spectral_radius": None,
+                    "reason": str(exc)})
+        return out
+    mult = [[float(z.real), float(z.imag)] for z in res["multipliers"]]
+    out.update({"fixed_point_residual": res["residual"], "state_residual": res["state_residual"], "period": res["period"],
+                "grid_offset": float(rm.grid_offset),
+                "event_margin": event_margin(getattr(rm, "event_times", []), rm.sim.opt.control_period, rm.grid_offset),
+                "lm_history": res["history"], "observables": observables(rm, res["x"]),
+                "physical_reading": physical_reading(rm, res["chart"], res["jacobian"]),
+                "return_map_evaluations": rm.evaluations})
+    out["period_one"] = bool(res["residual"] < 1e-6 and res["state_residual"] < 1e-6)
+    if fd_steps:
+        out["fd_agreement"] = fd_agreement(rm, res["x"], fd_steps, log)
+    if out["period_one"]:
+        out.update({"multipliers": mult, "spectral_radius": res["spectral_radius"]})
+    else:  # a Jacobian away from a fixed point: reported, but not as the fixed point's multipliers
+        out["reason"] = (f"no fixed point to 1e-6: |P(x) - x| = {res['residual']:.2e} (chart), "
+                         f"{res['state_residual']:.2e} (state) after {len(res['history'])} Levenberg-Marquardt iterations")
+        out["unconverged_jacobian"] = {"spectral_radius": res["spectral_radius"], "multipliers": mult}
+        out["spectral_radius"], out["multipliers"] = None, []
+    return out
 
 
 def state_names(rm: "ComplexReturnMap") -> list[str]:
@@ -821,6 +900,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="sample grid of the analysis: 'designed' (the section event mid-sample at the designed "
                          "period, as before) or 'auto' (every event of the closed-loop stride far from a sample; "
                          "see auto_grid_offset)")
+    ap.add_argument("--solver", choices=["newton", "lm"], default="newton",
+                    help="--complex: 'newton' (map iteration, then damped Newton) or 'lm' (Levenberg-Marquardt "
+                         "from the warm-up state, --newton steps; near-neutral directions named)")
+    ap.add_argument("--start-gap", type=float, default=None, metavar="M",
+                    help="--complex: the person starts this much farther back than in the scenario (negative: "
+                         "closer; the matched pair's leashed fixed point sits near r_min)")
     ap.add_argument("--recenter", action="store_true",
                     help="move the chart to the accepted point after every Newton step (see analyse)")
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout (progress on stderr)")
@@ -872,7 +957,7 @@ def _main_complex(args, log) -> int:
     try:
         if scales is None:
             out = analyse_complex(args.kappa, args.scenario, args.warmup, args.newton, args.eps, log, not args.no_qp,
-                                  sync, args.fd_check, args.recenter, args.grid)
+                                  sync, args.fd_check, args.recenter, args.grid, args.solver, args.start_gap)
         else:
             scales = scales or [0.0, 0.25, 0.5, 0.75, 1.0]
             sweep = []
@@ -880,7 +965,8 @@ def _main_complex(args, log) -> int:
                 log(f"kappa scale {sc:g}:")
                 try:
                     sweep.append(analyse_complex(sc, args.scenario, args.warmup, args.newton, args.eps, log,
-                                                 not args.no_qp, sync, args.fd_check, args.recenter, args.grid))
+                                                 not args.no_qp, sync, args.fd_check, args.recenter, args.grid,
+                                                 args.solver, args.start_gap))
                 except RuntimeError as exc:
                     sweep.append({"kappa_scale": sc, "period_one": False, "reason": str(exc), "spectral_radius": None,
                                   "multipliers": []})
@@ -913,11 +999,21 @@ def _plot_sweep(sweep: list[dict], path: str) -> None:
     ax[0].set_ylabel("dog stride phase drift per human stride")
     ax[0].set_title("relative phase at the section (0: period-one complex gait possible)")
     rho = [d.get("spectral_radius") for d in sweep]
-    ax[1].plot([a for a, r in zip(s, rho) if r is not None], [r for r in rho if r is not None], "o-")
+    ax[1].plot([a for a, r in zip(s, rho) if r is not None], [r for r in rho if r is not None], "o-",
+               label="at a fixed point (|P(x) - x| < 1e-6)")
+    un = [(a, d["unconverged_jacobian"]["spectral_radius"], d.get("fixed_point_residual")) for a, d in zip(s, sweep)
+          if d.get("unconverged_jacobian")]
+    if un:
+        ax[1].plot([u[0] for u in un], [u[1] for u in un], "s--", color="tab:orange",
+                   label="Jacobian at the best point found (not a fixed point)")
+        for a, r, res in un:
+            if res is not None:
+                ax[1].annotate(f"|P-x| {res:.0e}", (a, r), textcoords="offset points", xytext=(4, 6), fontsize=7)
     ax[1].axhline(1, color="r", lw=0.8, ls="--")
     ax[1].set_xlabel("kappa scale s")
-    ax[1].set_ylabel("spectral radius of P^c")
-    ax[1].set_title("Theorem 1: spectral radius where a fixed point exists")
+    ax[1].set_ylabel("spectral radius of DP^c")
+    ax[1].set_title("Theorem 1: spectral radius against kappa")
+    ax[1].legend(fontsize=7)
     for a in ax:
         a.grid(alpha=0.3)
     fig.tight_layout()
