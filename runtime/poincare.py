@@ -304,6 +304,42 @@ def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: fl
                           state_res, float(rmap.grid_offset), margin)
 
 
+class _FollowState:
+    """The person's harness-following reflex (runtime/follow.py: HarnessFollow) as part of the map's
+    state: its filtered hip-roll shift delta and the leash force it felt last.  At the start of a
+    map its clock is reset (its first call does not advance delta: one control period of filter
+    update fewer than in a continuous run)."""
+
+    def __init__(self, follow) -> None:
+        self.f = follow
+
+    def state(self) -> np.ndarray:
+        return np.array([self.f.delta, self.f.F[0], self.f.F[1]])
+
+    def set_state(self, s: np.ndarray, current_domain: str | None = None) -> None:
+        self.f.delta, self.f.F[0], self.f.F[1] = float(s[0]), float(s[1]), float(s[2])
+        self.f.t = None
+
+
+def discrete_parts(controller) -> list[tuple[str, object, list[str]]]:
+    """The controller's own state that a return map has to carry, as (name, object with state() and
+    set_state(s, current_domain=...), entry names), found through its wrappers (`.inner`): the
+    stride synchronisation's span scales and integral, the harness-following reflex.  The one
+    place to add a further controller state (e.g. the post-impact correction of the virtual
+    constraints of an agent that is mid-domain at the section)."""
+    parts, c, seen = [], controller, set()
+    while c is not None and id(c) not in seen:
+        seen.add(id(c))
+        sync = getattr(c, "sync", None)
+        if sync is not None and not any(n == "sync" for n, _, _ in parts):
+            parts.append(("sync", sync, [f"scale[{d}]" for d in sync.domains] + ["s_i"]))
+        follow = getattr(c, "follow", None)
+        if follow is not None and not any(n == "follow" for n, _, _ in parts):
+            parts.append(("follow", _FollowState(follow), ["delta", "F_x", "F_y"]))
+        c = getattr(c, "inner", None)
+    return parts
+
+
 class ComplexReturnMap:
     """The return map P^c of the leashed pair (paper Theorem 1): the complex state x^c = (x^d, x^h)
     just after the person's section touchdown -> x^c at its next occurrence (one human stride:
@@ -332,10 +368,8 @@ class ComplexReturnMap:
         # as (name, object with state() / set_state(s, current_domain=...) / state_names()); this is the one
         # place where a further discrete controller state (e.g. the post-impact correction of the virtual
         # constraints of an agent that is mid-domain at the section) is added to the map.
-        self.sync = getattr(controller, "sync", None)
-        self.discrete: list[tuple[str, object, list[str]]] = []
-        if self.sync is not None:
-            self.discrete.append(("sync", self.sync, [f"scale[{d}]" for d in self.sync.domains] + ["s_i"]))
+        self.discrete = discrete_parts(controller)
+        self.sync = next((obj for name, obj, _ in self.discrete if name == "sync"), None)
         self.n_extra = sum(len(obj.state()) for _, obj, _ in self.discrete)
         self.armed: dict | None = None  # per agent, which swing feet's touchdown guards are armed at the section
 
@@ -518,7 +552,8 @@ def setup(agent: str, gait_name: str | None = None, liftoff: str = "phase", desi
 
 
 def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: float = 20.0, log=print,
-                  qp: bool = True, sync: bool | None = None, start_gap: float | None = None):
+                  qp: bool = True, sync: bool | None = None, start_gap: float | None = None,
+                  follow_gain: float | None = None):
     """(ComplexReturnMap, x_guess, quasi-periodicity report) of the leashed pair: the scenario
     (without obstacle rows; its contact-feasibility QP and stride synchronisation as configured,
     `qp` False drops the QP, `sync` True / False overrides [leash] stride_sync) with the leash
@@ -536,6 +571,8 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
         sc.leash.kappa_scale = float(kappa_scale)
         if sync is not None:
             sc.leash.sync.enabled = bool(sync)
+        if follow_gain is not None:
+            sc.leash.follow_gain = float(follow_gain)
         if start_gap:
             spec = sc.agents[sc.leash.hand]
             spec.q0 = {**spec.q0, "x": spec.q0.get("x", 0.0) - float(start_gap)}
@@ -576,8 +613,8 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
     rm = ComplexReturnMap(b2.plants, b2.simulator.controller, human, edge, dog, st[dog].domain, max_time=5.0,
                           period=b2.controllers[human].gait.period)
     rm.armed = {n: st[n].armed.copy() for n in rm.names}
-    wctl = b.simulator.controller
-    extra = np.concatenate([np.asarray(getattr(wctl, name).state(), float) for name, _, _ in rm.discrete] + [np.zeros(0)])
+    extra = np.concatenate([np.asarray(obj.state(), float) for _, obj, _ in discrete_parts(b.simulator.controller)]
+                           + [np.zeros(0)])
     x0 = rm.join({dog: st[dog].x.copy(), human: st[human].x.copy(), "_extra": extra})
     events = wlog.events
     rel = relative_phase(events, dog, human, edge.name, dog_edge)
@@ -598,14 +635,16 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
 def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup: float = 20.0, newton: int = 4,
                     eps: float = 1e-6, log=print, qp: bool = True, sync: bool | None = None,
                     fd_steps: list[float] | None = None, recenter: bool = False, grid: str = "designed",
-                    solver: str = "newton", start_gap: float | None = None) -> dict:
+                    solver: str = "newton", start_gap: float | None = None,
+                    follow_gain: float | None = None) -> dict:
     """Theorem 1 for the leashed pair at one kappa scale: the quasi-periodicity report and, when the
     relative phase does not drift, the fixed point of P^c with its multipliers.  `fd_steps`: also
     compare finite-difference Jacobians with these steps at the point found (`fd_agreement`).
     `solver`: "newton" (poincare.analyse: map iteration, then damped Newton) or "lm" (solve_lm:
     Levenberg-Marquardt from the warm-up state, `newton` steps; the near-neutral directions and the
     physical reading of the leading multipliers are reported)."""
-    rm, x0, rep = complex_setup(scenario, kappa_scale, warmup, log, qp, sync, start_gap)
+    rm, x0, rep = complex_setup(scenario, kappa_scale, warmup, log, qp, sync, start_gap, follow_gain)
+    rep["follow_gain"] = follow_gain
     if solver == "lm":
         return _complex_lm(rm, x0, rep, scenario, kappa_scale, newton, eps, log, fd_steps, grid, start_gap)
     out = {"scenario": scenario, "kappa_scale": float(kappa_scale), **rep, "section_dimension": rm.chart(x0).dim, "invariant_directions": [
@@ -906,6 +945,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--start-gap", type=float, default=None, metavar="M",
                     help="--complex: the person starts this much farther back than in the scenario (negative: "
                          "closer; the matched pair's leashed fixed point sits near r_min)")
+    ap.add_argument("--follow-gain", type=float, default=None, metavar="RAD_PER_N",
+                    help="--complex: override [leash] follow_gain (the person steps into a sideways pull, "
+                         "runtime/follow.py; its state rides in the map)")
     ap.add_argument("--recenter", action="store_true",
                     help="move the chart to the accepted point after every Newton step (see analyse)")
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout (progress on stderr)")
@@ -957,7 +999,8 @@ def _main_complex(args, log) -> int:
     try:
         if scales is None:
             out = analyse_complex(args.kappa, args.scenario, args.warmup, args.newton, args.eps, log, not args.no_qp,
-                                  sync, args.fd_check, args.recenter, args.grid, args.solver, args.start_gap)
+                                  sync, args.fd_check, args.recenter, args.grid, args.solver, args.start_gap,
+                                  args.follow_gain)
         else:
             scales = scales or [0.0, 0.25, 0.5, 0.75, 1.0]
             sweep = []
@@ -966,7 +1009,7 @@ def _main_complex(args, log) -> int:
                 try:
                     sweep.append(analyse_complex(sc, args.scenario, args.warmup, args.newton, args.eps, log,
                                                  not args.no_qp, sync, args.fd_check, args.recenter, args.grid,
-                                                 args.solver, args.start_gap))
+                                                 args.solver, args.start_gap, args.follow_gain))
                 except RuntimeError as exc:
                     sweep.append({"kappa_scale": sc, "period_one": False, "reason": str(exc), "spectral_radius": None,
                                   "multipliers": []})
