@@ -951,8 +951,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--recenter", action="store_true",
                     help="move the chart to the accepted point after every Newton step (see analyse)")
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout (progress on stderr)")
+    ap.add_argument("--replot", type=str, default=None, metavar="JSON",
+                    help="--complex: no computation; draw the sweep plot (--plot) from a saved --sweep --json output")
     args = ap.parse_args(argv)
     log = (lambda *a: None) if args.json else print
+    if args.complex and args.replot:
+        _plot_sweep(json.load(open(args.replot))["kappa_sweep"], args.plot or "kappa_sweep.png")
+        return 0
     if args.complex:
         return _main_complex(args, log)
     if not args.agent:
@@ -1028,6 +1033,18 @@ def _main_complex(args, log) -> int:
     return 0
 
 
+def lateral_multiplier(d: dict) -> float | None:
+    """From a --solver lm result: the real multiplier whose eigenvector is the person's lateral offset
+    from the dog's line (relative y and theta dominate its physical reading), or None."""
+    best = None
+    for p in d.get("physical_reading") or []:
+        o = p["d_observables"]
+        if (abs(p["multiplier"][1]) < 1e-12 and abs(o.get("relative_y", 0.0)) > 10 * abs(o.get("relative_x", 0.0))
+                and abs(o.get("theta", 0.0)) > 0.1 and best is None):
+            best = p["abs"]
+    return best
+
+
 def _plot_sweep(sweep: list[dict], path: str) -> None:
     import matplotlib
 
@@ -1040,23 +1057,34 @@ def _plot_sweep(sweep: list[dict], path: str) -> None:
     ax[0].axhline(0, color="k", lw=0.6)
     ax[0].set_xlabel("kappa scale s (leash gains x s)")
     ax[0].set_ylabel("dog stride phase drift per human stride")
-    ax[0].set_title("relative phase at the section (0: period-one complex gait possible)")
-    rho = [d.get("spectral_radius") for d in sweep]
-    ax[1].plot([a for a, r in zip(s, rho) if r is not None], [r for r in rho if r is not None], "o-",
-               label="at a fixed point (|P(x) - x| < 1e-6)")
-    un = [(a, d["unconverged_jacobian"]["spectral_radius"], d.get("fixed_point_residual")) for a, d in zip(s, sweep)
-          if d.get("unconverged_jacobian")]
-    if un:
-        ax[1].plot([u[0] for u in un], [u[1] for u in un], "s--", color="tab:orange",
-                   label="Jacobian at the best point found (not a fixed point)")
-        for a, r, res in un:
-            if res is not None:
-                ax[1].annotate(f"|P-x| {res:.0e}", (a, r), textcoords="offset points", xytext=(4, 6), fontsize=7)
+    ax[0].set_title("relative phase at the section (warm-up run)")
+    top = 1.25
+    rows = []
+    for a, d in zip(s, sweep):
+        if d.get("period_one"):
+            rows.append((a, d["spectral_radius"], lateral_multiplier(d), d["fixed_point_residual"], True))
+        elif d.get("unconverged_jacobian"):
+            rows.append((a, d["unconverged_jacobian"]["spectral_radius"], lateral_multiplier(d),
+                         d.get("fixed_point_residual"), False))
+    for a, rho, lat, res, ok in rows:
+        near = ok or (res is not None and res < 1e-3)
+        kw = dict(ms=8, mfc=None if near else "none")
+        ax[1].plot(a, min(rho, top), "s", color="tab:orange", **kw)
+        if rho > top:
+            ax[1].annotate(f"{rho:.1f}", (a, top), textcoords="offset points", xytext=(4, -10), fontsize=7)
+        if lat is not None:
+            ax[1].plot(a, min(lat, top), "o", color="tab:blue", **kw)
+        if res is not None:
+            ax[1].annotate(f"{res:.0e}", (a, 0.9), textcoords="offset points", xytext=(-8, 2), fontsize=7, rotation=90)
+    ax[1].plot([], [], "s", color="tab:orange", label="spectral radius of DP^c")
+    ax[1].plot([], [], "o", color="tab:blue", label="the lateral mode's multiplier")
+    ax[1].plot([], [], "s", color="gray", mfc="none", label="hollow: |P(x) - x| > 1e-3 (not near a fixed point)")
     ax[1].axhline(1, color="r", lw=0.8, ls="--")
+    ax[1].set_ylim(0.88, top + 0.02)
     ax[1].set_xlabel("kappa scale s")
-    ax[1].set_ylabel("spectral radius of DP^c")
-    ax[1].set_title("Theorem 1: spectral radius against kappa")
-    ax[1].legend(fontsize=7)
+    ax[1].set_ylabel("multiplier modulus (rotated numbers: |P(x) - x|)")
+    ax[1].set_title("Theorem 1: DP^c at the best point found, against kappa")
+    ax[1].legend(fontsize=7, loc="upper left")
     for a in ax:
         a.grid(alpha=0.3)
     fig.tight_layout()
