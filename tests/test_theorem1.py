@@ -15,7 +15,7 @@ scenario leashed_matched_lift) has no exponentially stable fixed point, as physi
       in-line leashed motion has a lateral multiplier above 1 (measured: 1.02-1.05 at kappa 0.1).
 
 Tolerances: SYM_TOL = 1e-7 (commutation with the translation, in m, rad and their rates; the map's
-events are located to 1e-10 s), DRIFT_MIN = 1 mm per stride (measured 3.3 mm), LATERAL_MIN = 5 cm
+events are located to 1e-10 s), DRIFT_MIN = 1 mm per stride (measured 4.2-4.3 mm), LATERAL_MIN = 5 cm
 after 12 s (measured 15 cm against the force, 0 without it).
 """
 from __future__ import annotations
@@ -119,4 +119,4 @@ def test_the_leashed_in_line_motion_is_unstable_at_kappa_0_1():
         x = rm.reduce(x1, x)
         dy.append(pc.pair_coordinates(rm, x)["relative_y"] - ref)
     dy = np.abs(dy)
-    assert dy[-1] > 3 * dy[9] > 0  # measured 9.1e-4 after 10 strides, 8.8e-3 after 31
+    assert dy[-1] > 3 * dy[9] > 0  # (the continuous-phase variant of README: 9.1e-4 after 10 strides, 8.8e-3 after 31)
