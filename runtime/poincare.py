@@ -553,7 +553,7 @@ def setup(agent: str, gait_name: str | None = None, liftoff: str = "phase", desi
 
 def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: float = 20.0, log=print,
                   qp: bool = True, sync: bool | None = None, start_gap: float | None = None,
-                  follow_gain: float | None = None):
+                  follow_gain: float | None = None, sync_gains: tuple[float, float] | None = None):
     """(ComplexReturnMap, x_guess, quasi-periodicity report) of the leashed pair: the scenario
     (without obstacle rows; its contact-feasibility QP and stride synchronisation as configured,
     `qp` False drops the QP, `sync` True / False overrides [leash] stride_sync) with the leash
@@ -573,6 +573,8 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
             sc.leash.sync.enabled = bool(sync)
         if follow_gain is not None:
             sc.leash.follow_gain = float(follow_gain)
+        if sync_gains is not None:
+            sc.leash.sync.gain, sc.leash.sync.gain_i = float(sync_gains[0]), float(sync_gains[1])
         if start_gap:
             spec = sc.agents[sc.leash.hand]
             spec.q0 = {**spec.q0, "x": spec.q0.get("x", 0.0) - float(start_gap)}
@@ -636,15 +638,16 @@ def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup:
                     eps: float = 1e-6, log=print, qp: bool = True, sync: bool | None = None,
                     fd_steps: list[float] | None = None, recenter: bool = False, grid: str = "designed",
                     solver: str = "newton", start_gap: float | None = None,
-                    follow_gain: float | None = None) -> dict:
+                    follow_gain: float | None = None, sync_gains: tuple[float, float] | None = None) -> dict:
     """Theorem 1 for the leashed pair at one kappa scale: the quasi-periodicity report and, when the
     relative phase does not drift, the fixed point of P^c with its multipliers.  `fd_steps`: also
     compare finite-difference Jacobians with these steps at the point found (`fd_agreement`).
     `solver`: "newton" (poincare.analyse: map iteration, then damped Newton) or "lm" (solve_lm:
     Levenberg-Marquardt from the warm-up state, `newton` steps; the near-neutral directions and the
     physical reading of the leading multipliers are reported)."""
-    rm, x0, rep = complex_setup(scenario, kappa_scale, warmup, log, qp, sync, start_gap, follow_gain)
+    rm, x0, rep = complex_setup(scenario, kappa_scale, warmup, log, qp, sync, start_gap, follow_gain, sync_gains)
     rep["follow_gain"] = follow_gain
+    rep["sync_gains"] = list(sync_gains) if sync_gains is not None else None
     if solver == "lm":
         return _complex_lm(rm, x0, rep, scenario, kappa_scale, newton, eps, log, fd_steps, grid, start_gap)
     out = {"scenario": scenario, "kappa_scale": float(kappa_scale), **rep, "section_dimension": rm.chart(x0).dim, "invariant_directions": [
@@ -948,6 +951,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--follow-gain", type=float, default=None, metavar="RAD_PER_N",
                     help="--complex: override [leash] follow_gain (the person steps into a sideways pull, "
                          "runtime/follow.py; its state rides in the map)")
+    ap.add_argument("--sync-gains", type=float, nargs=2, default=None, metavar=("G", "G_I"),
+                    help="--complex: override [leash] sync_gain and sync_gain_i (the stride synchronisation's PI)")
     ap.add_argument("--recenter", action="store_true",
                     help="move the chart to the accepted point after every Newton step (see analyse)")
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout (progress on stderr)")
@@ -1005,7 +1010,7 @@ def _main_complex(args, log) -> int:
         if scales is None:
             out = analyse_complex(args.kappa, args.scenario, args.warmup, args.newton, args.eps, log, not args.no_qp,
                                   sync, args.fd_check, args.recenter, args.grid, args.solver, args.start_gap,
-                                  args.follow_gain)
+                                  args.follow_gain, args.sync_gains)
         else:
             scales = scales or [0.0, 0.25, 0.5, 0.75, 1.0]
             sweep = []
@@ -1014,7 +1019,7 @@ def _main_complex(args, log) -> int:
                 try:
                     sweep.append(analyse_complex(sc, args.scenario, args.warmup, args.newton, args.eps, log,
                                                  not args.no_qp, sync, args.fd_check, args.recenter, args.grid,
-                                                 args.solver, args.start_gap, args.follow_gain))
+                                                 args.solver, args.start_gap, args.follow_gain, args.sync_gains))
                 except RuntimeError as exc:
                     sweep.append({"kappa_scale": sc, "period_one": False, "reason": str(exc), "spectral_radius": None,
                                   "multipliers": []})

@@ -1,4 +1,4 @@
-"""Theorem 1 on the matched pair (README "Theorem 1: the leashed fixed point of the matched pair").
+"""Theorem 1 on the matched pair (README "Theorem 1 on the matched pair").
 
 Why the complex return map P^c of the leashed matched pair (dog trot, human_walk_matched_lift,
 scenario leashed_matched_lift) has no exponentially stable fixed point, as physics:
