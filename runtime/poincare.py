@@ -304,6 +304,42 @@ def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: fl
                           state_res, float(rmap.grid_offset), margin)
 
 
+class _FollowState:
+    """The person's harness-following reflex (runtime/follow.py: HarnessFollow) as part of the map's
+    state: its filtered hip-roll shift delta and the leash force it felt last.  At the start of a
+    map its clock is reset (its first call does not advance delta: one control period of filter
+    update fewer than in a continuous run)."""
+
+    def __init__(self, follow) -> None:
+        self.f = follow
+
+    def state(self) -> np.ndarray:
+        return np.array([self.f.delta, self.f.F[0], self.f.F[1]])
+
+    def set_state(self, s: np.ndarray, current_domain: str | None = None) -> None:
+        self.f.delta, self.f.F[0], self.f.F[1] = float(s[0]), float(s[1]), float(s[2])
+        self.f.t = None
+
+
+def discrete_parts(controller) -> list[tuple[str, object, list[str]]]:
+    """The controller's own state that a return map has to carry, as (name, object with state() and
+    set_state(s, current_domain=...), entry names), found through its wrappers (`.inner`): the
+    stride synchronisation's span scales and integral, the harness-following reflex.  The one
+    place to add a further controller state (e.g. the post-impact correction of the virtual
+    constraints of an agent that is mid-domain at the section)."""
+    parts, c, seen = [], controller, set()
+    while c is not None and id(c) not in seen:
+        seen.add(id(c))
+        sync = getattr(c, "sync", None)
+        if sync is not None and not any(n == "sync" for n, _, _ in parts):
+            parts.append(("sync", sync, [f"scale[{d}]" for d in sync.domains] + ["s_i"]))
+        follow = getattr(c, "follow", None)
+        if follow is not None and not any(n == "follow" for n, _, _ in parts):
+            parts.append(("follow", _FollowState(follow), ["delta", "F_x", "F_y"]))
+        c = getattr(c, "inner", None)
+    return parts
+
+
 class ComplexReturnMap:
     """The return map P^c of the leashed pair (paper Theorem 1): the complex state x^c = (x^d, x^h)
     just after the person's section touchdown -> x^c at its next occurrence (one human stride:
@@ -328,10 +364,13 @@ class ComplexReturnMap:
         self.domains = {n: (section_edge.target if n == section_agent else dog_domain) for n in self.names}
         self.evaluations = 0
         self.last_time = 0.0
-        # a controller with a discrete state (the stride synchronisation's span scales) carries it
-        # through the map: x^c = (x^d, x^h, s)
-        self.sync = getattr(controller, "sync", None)
-        self.n_extra = len(self.sync.state()) if self.sync is not None else 0
+        # the controller's discrete state rides along: x^c = (x^d, x^h, s).  `discrete` lists its parts
+        # as (name, object with state() / set_state(s, current_domain=...) / state_names()); this is the one
+        # place where a further discrete controller state (e.g. the post-impact correction of the virtual
+        # constraints of an agent that is mid-domain at the section) is added to the map.
+        self.discrete = discrete_parts(controller)
+        self.sync = next((obj for name, obj, _ in self.discrete if name == "sync"), None)
+        self.n_extra = sum(len(obj.state()) for _, obj, _ in self.discrete)
         self.armed: dict | None = None  # per agent, which swing feet's touchdown guards are armed at the section
 
     def split(self, x: np.ndarray) -> dict[str, np.ndarray]:
@@ -345,13 +384,22 @@ class ComplexReturnMap:
     def join(self, xs: dict) -> np.ndarray:
         extra = xs.get("_extra")
         if extra is None:
-            extra = self.sync.state() if self.sync is not None else np.zeros(0)
+            extra = self.discrete_state()
         return np.concatenate([xs[n] for n in self.names] + [np.asarray(extra, float)])
+
+    def discrete_state(self) -> np.ndarray:
+        return np.concatenate([np.asarray(obj.state(), float) for _, obj, _ in self.discrete] + [np.zeros(0)])
+
+    def set_discrete_state(self, s: np.ndarray) -> None:
+        k = 0
+        for _, obj, _ in self.discrete:
+            m = len(obj.state())
+            obj.set_state(np.asarray(s[k:k + m], float), current_domain=self.dog_domain)
+            k += m
 
     def __call__(self, x0: np.ndarray) -> tuple[np.ndarray, float]:
         xs = self.split(x0)
-        if self.sync is not None:
-            self.sync.set_state(xs["_extra"], current_domain=self.dog_domain)
+        self.set_discrete_state(xs["_extra"])
         init = {n: self.sim.initial_state(n, self.domains[n], xs[n]) for n in self.names}
         for n, armed in (self.armed or {}).items():  # the touchdown guards armed as on the orbit (discrete state)
             init[n].armed = armed.copy()
@@ -505,13 +553,16 @@ def setup(agent: str, gait_name: str | None = None, liftoff: str = "phase", desi
 
 
 def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: float = 20.0, log=print,
-                  qp: bool = True, sync: bool | None = None):
+                  qp: bool = True, sync: bool | None = None, start_gap: float | None = None,
+                  follow_gain: float | None = None, sync_gains: tuple[float, float] | None = None):
     """(ComplexReturnMap, x_guess, quasi-periodicity report) of the leashed pair: the scenario
     (without obstacle rows; its contact-feasibility QP and stride synchronisation as configured,
     `qp` False drops the QP, `sync` True / False overrides [leash] stride_sync) with the leash
     gains scaled by kappa_scale, run for `warmup` s; the state at the last section event is the
     guess, and the dog's stride phase at each section event (its drift per human stride) decides
-    whether a period-one complex gait can exist."""
+    whether a period-one complex gait can exist.  `start_gap`: the person starts this much farther
+    back than in the scenario [m] (e.g. negative: closer to the dog, r near r_min, where the
+    leashed fixed point of the matched pair sits)."""
     from .scenario import build, load_scenario
 
     def built():
@@ -521,6 +572,13 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
         sc.leash.kappa_scale = float(kappa_scale)
         if sync is not None:
             sc.leash.sync.enabled = bool(sync)
+        if follow_gain is not None:
+            sc.leash.follow_gain = float(follow_gain)
+        if sync_gains is not None:
+            sc.leash.sync.gain, sc.leash.sync.gain_i = float(sync_gains[0]), float(sync_gains[1])
+        if start_gap:
+            spec = sc.agents[sc.leash.hand]
+            spec.q0 = {**spec.q0, "x": spec.q0.get("x", 0.0) - float(start_gap)}
         if sc.safety is not None:
             sc.safety.obstacles = []
             if not qp:
@@ -558,7 +616,8 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
     rm = ComplexReturnMap(b2.plants, b2.simulator.controller, human, edge, dog, st[dog].domain, max_time=5.0,
                           period=b2.controllers[human].gait.period)
     rm.armed = {n: st[n].armed.copy() for n in rm.names}
-    extra = b.simulator.controller.sync.state() if getattr(b.simulator.controller, "sync", None) else np.zeros(0)
+    extra = np.concatenate([np.asarray(obj.state(), float) for _, obj, _ in discrete_parts(b.simulator.controller)]
+                           + [np.zeros(0)])
     x0 = rm.join({dog: st[dog].x.copy(), human: st[human].x.copy(), "_extra": extra})
     events = wlog.events
     rel = relative_phase(events, dog, human, edge.name, dog_edge)
@@ -578,11 +637,20 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
 
 def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup: float = 20.0, newton: int = 4,
                     eps: float = 1e-6, log=print, qp: bool = True, sync: bool | None = None,
-                    fd_steps: list[float] | None = None, recenter: bool = False, grid: str = "designed") -> dict:
+                    fd_steps: list[float] | None = None, recenter: bool = False, grid: str = "designed",
+                    solver: str = "newton", start_gap: float | None = None,
+                    follow_gain: float | None = None, sync_gains: tuple[float, float] | None = None) -> dict:
     """Theorem 1 for the leashed pair at one kappa scale: the quasi-periodicity report and, when the
     relative phase does not drift, the fixed point of P^c with its multipliers.  `fd_steps`: also
-    compare finite-difference Jacobians with these steps at the point found (`fd_agreement`)."""
-    rm, x0, rep = complex_setup(scenario, kappa_scale, warmup, log, qp, sync)
+    compare finite-difference Jacobians with these steps at the point found (`fd_agreement`).
+    `solver`: "newton" (poincare.analyse: map iteration, then damped Newton) or "lm" (solve_lm:
+    Levenberg-Marquardt from the warm-up state, `newton` steps; the near-neutral directions and the
+    physical reading of the leading multipliers are reported)."""
+    rm, x0, rep = complex_setup(scenario, kappa_scale, warmup, log, qp, sync, start_gap, follow_gain, sync_gains)
+    rep["follow_gain"] = follow_gain
+    rep["sync_gains"] = list(sync_gains) if sync_gains is not None else None
+    if solver == "lm":
+        return _complex_lm(rm, x0, rep, scenario, kappa_scale, newton, eps, log, fd_steps, grid, start_gap)
     out = {"scenario": scenario, "kappa_scale": float(kappa_scale), **rep, "section_dimension": rm.chart(x0).dim, "invariant_directions": [
         {"name": "common x", "multiplier": [1.0, 0.0]}, {"name": "common y", "multiplier": [1.0, 0.0]}]}
     d = rep["relative_phase_drift_per_human_stride"]
@@ -618,14 +686,171 @@ def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup:
     return out
 
 
+def named_vector(rm: "ComplexReturnMap", chart: "ComplexChart", v: np.ndarray, terms: int = 4) -> dict[str, float]:
+    """A chart vector v (real) as a unit state-space vector: its `terms` largest entries by name."""
+    kq, kv = chart.Bq.shape[1], chart.Bv.shape[1]
+    full = np.concatenate([chart._from_qv(chart.Bq @ v[:kq], chart.Bv @ v[kq:kq + kv]), v[kq + kv:]]).real
+    full = full / max(np.linalg.norm(full), 1e-300)
+    names = state_names(rm)
+    return {names[k]: float(full[k]) for k in np.argsort(-np.abs(full))[:terms]}
+
+
+def pair_coordinates(rm: "ComplexReturnMap", x: np.ndarray) -> dict[str, float]:
+    """The relative coordinates of the pair at a section state: the leash vector (r, theta from the
+    +x axis) between the two agents' base positions, their relative x, y and both headings."""
+    xs = rm.split(x)
+    dog, hum = rm.dog, rm.agent
+    cd, ch = rm.plants[dog].model.coordinate_index, rm.plants[hum].model.coordinate_index
+    dx = xs[hum][ch("x")] - xs[dog][cd("x")]
+    dy = xs[hum][ch("y")] - xs[dog][cd("y")]
+    out = {"relative_x": float(dx), "relative_y": float(dy),
+           "human_yaw": float(xs[hum][ch("yaw")]), "dog_yaw": float(xs[dog][cd("yaw")])}
+    leash = getattr(rm.sim.controller, "leash", None)
+    if leash is not None:
+        c = leash.measure(xs[leash.params.head], xs[leash.params.hand])
+        out.update({"r": float(c[0]), "theta": float(c[1]), "dr": float(c[3]), "dtheta": float(c[4]),
+                    "beyond_band": float(max(c[0] - leash.params.r_max, leash.params.r_min - c[0], 0.0)
+                                         * (1 if c[0] > leash.params.r_max else -1))})
+    return out
+
+
+def observables(rm: "ComplexReturnMap", x: np.ndarray) -> dict[str, float]:
+    """What a direction of the complex state means physically: the pair coordinates plus both
+    agents' phases tau at the section (the HZD phase variables; their difference is the relative
+    phase of the dog's trot within the person's stride)."""
+    out = pair_coordinates(rm, x)
+    sync = rm.sync
+    if sync is not None:
+        xs = rm.split(x)
+        out["dog_tau"] = float(sync.hd.evaluate(rm.dog_domain, xs[rm.dog])["tau"][0])
+        out["human_tau"] = float(sync.hh.evaluate(rm.domains[rm.agent], xs[rm.agent])["tau"][0])
+    return out
+
+
+def physical_reading(rm: "ComplexReturnMap", chart: "ComplexChart", D: np.ndarray, count: int = 6,
+                     h: float = 1e-6) -> list[dict]:
+    """The `count` largest multipliers of D with what their eigenvectors change (observables, per unit
+    chart vector; complex vectors: the real part after aligning the phase of the largest entry)."""
+    w, V = np.linalg.eig(D)
+    order = np.argsort(-np.abs(w))[:count]
+    x0 = chart.point(np.zeros(chart.dim))
+    base = observables(rm, x0)
+    out = []
+    for i in order:
+        v = V[:, i]
+        v = (v * np.exp(-1j * np.angle(v[np.argmax(np.abs(v))]))).real
+        v = v / np.linalg.norm(v)
+        o1 = observables(rm, chart.point(h * v))
+        o0 = observables(rm, chart.point(-h * v))
+        out.append({"multiplier": [float(w[i].real), float(w[i].imag)], "abs": float(abs(w[i])),
+                    "d_observables": {k: float((o1[k] - o0[k]) / (2 * h)) for k in base},
+                    "components": named_vector(rm, chart, v)})
+    return out
+
+
+def solve_lm(rm: "ComplexReturnMap", x0: np.ndarray, steps: int = 8, eps: float = 1e-6, tol: float = 1e-8,
+             log=print, lam0: float = 1e-4, small: int = 3) -> dict:
+    """Fixed point of P^c by Levenberg-Marquardt on the chart, recentred at every accepted point.
+
+    With E(xi) = P(xi) - xi and A = DP - I = U S V^T, the step is
+        s = -V diag(S / (S^2 + lam S_max^2)) U^T E,
+    i.e. Newton where DP - I is well conditioned and a damped (truncated) step along the right
+    singular vectors whose singular values are small (near-neutral directions: multipliers close
+    to 1, along which Newton's step is unreliable).  lam shrinks after an accepted step and grows
+    after a rejected one.  Each iteration records the residual, lam, and the `small` smallest
+    singular values of DP - I with their right singular vectors by state name (which state
+    combinations are near-neutral)."""
+    x = np.asarray(x0, float).copy()
+    chart = rm.chart(x)
+    xi = np.zeros(chart.dim)
+    P0, D = jacobian(rm, chart, xi, eps)
+    E = P0
+    res = float(np.linalg.norm(E, np.inf))
+    lam = lam0
+    hist = []
+    log(f"  LM 0: |P(x) - x| = {res:.3e}")
+    for it in range(steps):
+        A = D - np.eye(chart.dim)
+        U, S, Vt = np.linalg.svd(A)
+        rec = {"iteration": it, "residual": res, "lambda": lam, "pair": pair_coordinates(rm, x),
+               "singular_values_smallest": S[-small:][::-1].tolist(),
+               "near_neutral": [named_vector(rm, chart, Vt[-1 - j]) for j in range(small)],
+               "spectral_radius": float(np.max(np.abs(np.linalg.eigvals(D))))}
+        hist.append(rec)
+        if res < tol:
+            break
+        accepted = False
+        for _ in range(6):
+            step = -Vt.T @ ((S / (S ** 2 + lam * S[0] ** 2)) * (U.T @ E))
+            try:  # the residual in the chart at the trial point (as after recentring: consistent from step to step)
+                x1 = chart.point(step)
+                c1 = rm.chart(x1)
+                P1 = c1.coords(rm(x1)[0])
+                r1 = float(np.linalg.norm(P1, np.inf))
+            except RuntimeError:
+                r1 = np.inf
+            if r1 < res:
+                accepted = True
+                break
+            lam *= 10.0
+        if not accepted:
+            log(f"  LM {it + 1}: no decrease (lambda {lam:.1e}), stopping")
+            break
+        lam = max(lam / 3.0, 1e-10)
+        x = x1
+        chart = c1
+        P0, D = jacobian(rm, chart, np.zeros(chart.dim), eps)
+        E = P0
+        res = float(np.linalg.norm(E, np.inf))
+        log(f"  LM {it + 1}: |P(x) - x| = {res:.3e} (lambda {lam:.1e}; smallest singular values of DP - I "
+            + ", ".join(f"{v:.2e}" for v in S[-small:][::-1]) + ")")
+    x1, T = rm(x)
+    state_res = float(np.max(np.abs(rm.reduce(x1, x) - x)))
+    mult = np.linalg.eigvals(D)
+    mult = mult[np.argsort(-np.abs(mult))]
+    return {"x": x, "chart": chart, "jacobian": D, "residual": res, "state_residual": state_res, "period": T,
+            "multipliers": mult, "spectral_radius": float(np.max(np.abs(mult))), "history": hist}
+
+
+def _complex_lm(rm, x0, rep, scenario, kappa_scale, steps, eps, log, fd_steps, grid, start_gap) -> dict:
+    out = {"scenario": scenario, "kappa_scale": float(kappa_scale), "solver": "lm", "start_gap": start_gap, **rep,
+           "section_dimension": rm.chart(x0).dim, "invariant_directions": [
+               {"name": "common x", "multiplier": [1.0, 0.0]}, {"name": "common y", "multiplier": [1.0, 0.0]}]}
+    x = auto_grid_offset(rm, x0, log=log) if grid == "auto" else x0
+    try:
+        res = solve_lm(rm, x, steps=steps, eps=eps, log=log)
+    except RuntimeError as exc:
+        out.update({"period_one": False, "fixed_point_residual": None, "multipliers": [], "spectral_radius": None,
+                    "reason": str(exc)})
+        return out
+    mult = [[float(z.real), float(z.imag)] for z in res["multipliers"]]
+    out.update({"fixed_point_residual": res["residual"], "state_residual": res["state_residual"], "period": res["period"],
+                "grid_offset": float(rm.grid_offset),
+                "event_margin": event_margin(getattr(rm, "event_times", []), rm.sim.opt.control_period, rm.grid_offset),
+                "lm_history": res["history"], "observables": observables(rm, res["x"]),
+                "physical_reading": physical_reading(rm, res["chart"], res["jacobian"]),
+                "return_map_evaluations": rm.evaluations})
+    out["period_one"] = bool(res["residual"] < 1e-6 and res["state_residual"] < 1e-6)
+    if fd_steps:
+        out["fd_agreement"] = fd_agreement(rm, res["x"], fd_steps, log)
+    if out["period_one"]:
+        out.update({"multipliers": mult, "spectral_radius": res["spectral_radius"]})
+    else:  # a Jacobian away from a fixed point: reported, but not as the fixed point's multipliers
+        out["reason"] = (f"no fixed point to 1e-6: |P(x) - x| = {res['residual']:.2e} (chart), "
+                         f"{res['state_residual']:.2e} (state) after {len(res['history'])} Levenberg-Marquardt iterations")
+        out["unconverged_jacobian"] = {"spectral_radius": res["spectral_radius"], "multipliers": mult}
+        out["spectral_radius"], out["multipliers"] = None, []
+    return out
+
+
 def state_names(rm: "ComplexReturnMap") -> list[str]:
     """Names of the complex state's entries: agent.coordinate, agent.d(coordinate), sync.<scale>."""
     out = []
     for n in rm.names:
         c = rm.plants[n].model.coordinates
         out += [f"{n}.{k}" for k in c] + [f"{n}.d{k}" for k in c]
-    if rm.sync is not None:
-        out += [f"sync.scale[{d}]" for d in rm.sync.domains] + ["sync.s_i"]
+    for name, _, names in rm.discrete:
+        out += [f"{name}.{k}" for k in names]
     return out
 
 
@@ -718,11 +943,27 @@ def main(argv: list[str] | None = None) -> int:
                     help="sample grid of the analysis: 'designed' (the section event mid-sample at the designed "
                          "period, as before) or 'auto' (every event of the closed-loop stride far from a sample; "
                          "see auto_grid_offset)")
+    ap.add_argument("--solver", choices=["newton", "lm"], default="newton",
+                    help="--complex: 'newton' (map iteration, then damped Newton) or 'lm' (Levenberg-Marquardt "
+                         "from the warm-up state, --newton steps; near-neutral directions named)")
+    ap.add_argument("--start-gap", type=float, default=None, metavar="M",
+                    help="--complex: the person starts this much farther back than in the scenario (negative: "
+                         "closer; the matched pair's leashed fixed point sits near r_min)")
+    ap.add_argument("--follow-gain", type=float, default=None, metavar="RAD_PER_N",
+                    help="--complex: override [leash] follow_gain (the person steps into a sideways pull, "
+                         "runtime/follow.py; its state rides in the map)")
+    ap.add_argument("--sync-gains", type=float, nargs=2, default=None, metavar=("G", "G_I"),
+                    help="--complex: override [leash] sync_gain and sync_gain_i (the stride synchronisation's PI)")
     ap.add_argument("--recenter", action="store_true",
                     help="move the chart to the accepted point after every Newton step (see analyse)")
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout (progress on stderr)")
+    ap.add_argument("--replot", type=str, default=None, metavar="JSON",
+                    help="--complex: no computation; draw the sweep plot (--plot) from a saved --sweep --json output")
     args = ap.parse_args(argv)
     log = (lambda *a: None) if args.json else print
+    if args.complex and args.replot:
+        _plot_sweep(json.load(open(args.replot))["kappa_sweep"], args.plot or "kappa_sweep.png")
+        return 0
     if args.complex:
         return _main_complex(args, log)
     if not args.agent:
@@ -769,7 +1010,8 @@ def _main_complex(args, log) -> int:
     try:
         if scales is None:
             out = analyse_complex(args.kappa, args.scenario, args.warmup, args.newton, args.eps, log, not args.no_qp,
-                                  sync, args.fd_check, args.recenter, args.grid)
+                                  sync, args.fd_check, args.recenter, args.grid, args.solver, args.start_gap,
+                                  args.follow_gain, args.sync_gains)
         else:
             scales = scales or [0.0, 0.25, 0.5, 0.75, 1.0]
             sweep = []
@@ -777,7 +1019,8 @@ def _main_complex(args, log) -> int:
                 log(f"kappa scale {sc:g}:")
                 try:
                     sweep.append(analyse_complex(sc, args.scenario, args.warmup, args.newton, args.eps, log,
-                                                 not args.no_qp, sync, args.fd_check, args.recenter, args.grid))
+                                                 not args.no_qp, sync, args.fd_check, args.recenter, args.grid,
+                                                 args.solver, args.start_gap, args.follow_gain, args.sync_gains))
                 except RuntimeError as exc:
                     sweep.append({"kappa_scale": sc, "period_one": False, "reason": str(exc), "spectral_radius": None,
                                   "multipliers": []})
@@ -796,6 +1039,18 @@ def _main_complex(args, log) -> int:
     return 0
 
 
+def lateral_multiplier(d: dict) -> float | None:
+    """From a --solver lm result: the real multiplier whose eigenvector is the person's lateral offset
+    from the dog's line (relative y and theta dominate its physical reading), or None."""
+    best = None
+    for p in d.get("physical_reading") or []:
+        o = p["d_observables"]
+        if (abs(p["multiplier"][1]) < 1e-12 and abs(o.get("relative_y", 0.0)) > 10 * abs(o.get("relative_x", 0.0))
+                and abs(o.get("theta", 0.0)) > 0.1 and best is None):
+            best = p["abs"]
+    return best
+
+
 def _plot_sweep(sweep: list[dict], path: str) -> None:
     import matplotlib
 
@@ -808,13 +1063,34 @@ def _plot_sweep(sweep: list[dict], path: str) -> None:
     ax[0].axhline(0, color="k", lw=0.6)
     ax[0].set_xlabel("kappa scale s (leash gains x s)")
     ax[0].set_ylabel("dog stride phase drift per human stride")
-    ax[0].set_title("relative phase at the section (0: period-one complex gait possible)")
-    rho = [d.get("spectral_radius") for d in sweep]
-    ax[1].plot([a for a, r in zip(s, rho) if r is not None], [r for r in rho if r is not None], "o-")
+    ax[0].set_title("relative phase at the section (warm-up run)")
+    top = 1.25
+    rows = []
+    for a, d in zip(s, sweep):
+        if d.get("period_one"):
+            rows.append((a, d["spectral_radius"], lateral_multiplier(d), d["fixed_point_residual"], True))
+        elif d.get("unconverged_jacobian"):
+            rows.append((a, d["unconverged_jacobian"]["spectral_radius"], lateral_multiplier(d),
+                         d.get("fixed_point_residual"), False))
+    for a, rho, lat, res, ok in rows:
+        near = ok or (res is not None and res < 1e-3)
+        kw = dict(ms=8, mfc=None if near else "none")
+        ax[1].plot(a, min(rho, top), "s", color="tab:orange", **kw)
+        if rho > top:
+            ax[1].annotate(f"{rho:.1f}", (a, top), textcoords="offset points", xytext=(4, -10), fontsize=7)
+        if lat is not None:
+            ax[1].plot(a, min(lat, top), "o", color="tab:blue", **kw)
+        if res is not None:
+            ax[1].annotate(f"{res:.0e}", (a, 0.9), textcoords="offset points", xytext=(-8, 2), fontsize=7, rotation=90)
+    ax[1].plot([], [], "s", color="tab:orange", label="spectral radius of DP^c")
+    ax[1].plot([], [], "o", color="tab:blue", label="the lateral mode's multiplier")
+    ax[1].plot([], [], "s", color="gray", mfc="none", label="hollow: |P(x) - x| > 1e-3 (not near a fixed point)")
     ax[1].axhline(1, color="r", lw=0.8, ls="--")
+    ax[1].set_ylim(0.88, top + 0.02)
     ax[1].set_xlabel("kappa scale s")
-    ax[1].set_ylabel("spectral radius of P^c")
-    ax[1].set_title("Theorem 1: spectral radius where a fixed point exists")
+    ax[1].set_ylabel("multiplier modulus (rotated numbers: |P(x) - x|)")
+    ax[1].set_title("Theorem 1: DP^c at the best point found, against kappa")
+    ax[1].legend(fontsize=7, loc="upper left")
     for a in ax:
         a.grid(alpha=0.3)
     fig.tight_layout()
