@@ -340,6 +340,20 @@ def discrete_parts(controller) -> list[tuple[str, object, list[str]]]:
     return parts
 
 
+def _hzd_law(controller, agent: str):
+    """The HZD law of `agent` inside a controller and its wrappers (`.inner`, `.laws`), or None."""
+    from .hzd import HZDController
+
+    c, seen = controller, set()
+    while c is not None and id(c) not in seen:
+        seen.add(id(c))
+        law = (getattr(c, "laws", None) or {}).get(agent)
+        if isinstance(law, HZDController):
+            return law
+        c = getattr(c, "inner", None)
+    return None
+
+
 class ComplexReturnMap:
     """The return map P^c of the leashed pair (paper Theorem 1): the complex state x^c = (x^d, x^h)
     just after the person's section touchdown -> x^c at its next occurrence (one human stride:
@@ -404,7 +418,16 @@ class ComplexReturnMap:
         for n, armed in (self.armed or {}).items():  # the touchdown guards armed as on the orbit (discrete state)
             init[n].armed = armed.copy()
         edge = self.edge.name
-        log = self.sim.run(init, self.max_time, grid_offset=self.grid_offset,
+        # the section agent's start is a domain entry (its post-impact correction, runtime/hzd.py, is
+        # a function of x^c); the mid-domain agents' corrections would be a discrete state to carry
+        for n in self.names:
+            law = _hzd_law(self.sim.controller, n)
+            if n != self.agent and law is not None and law._corrected:
+                raise RuntimeError(f"complex return map: agent '{n}' is mid-domain at the section with a post-impact "
+                                   f"correction in force (domains {sorted(law._corrected)}), a discrete state the "
+                                   "map does not carry (add it to poincare.discrete_parts, or set its controller's "
+                                   "correction = 0)")
+        log = self.sim.run(init, self.max_time, grid_offset=self.grid_offset, enter=(self.agent,),
                            stop_on=lambda ev: ev["agent"] == self.agent and ev["edge"] == edge)
         self.evaluations += 1
         self.event_times = [float(e["time"]) for e in log.events]
