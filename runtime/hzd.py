@@ -40,9 +40,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
+from math import comb
 
-from codegen.control import bezier as bz
+import numpy as np
 
 
 @dataclass
@@ -93,9 +93,9 @@ def bezier_value_slope(coef: np.ndarray, tau: float) -> tuple[float, float]:
     if tau > 1.0:
         d1 = M * (coef[-1] - coef[-2])
         return coef[-1] + d1 * (tau - 1.0), d1
-    B = bz.basis_matrix(np.array([tau]), M)[0]
-    dB = bz.derivative_basis_matrix(np.array([tau]), M)[0]
-    return float(coef @ B), float(coef @ dB)
+    b = sum(comb(M, k) * tau ** k * (1 - tau) ** (M - k) * coef[k] for k in range(M + 1))
+    d = M * sum(comb(M - 1, k) * tau ** k * (1 - tau) ** (M - 1 - k) * (coef[k + 1] - coef[k]) for k in range(M))
+    return float(b), float(d)
 
 
 class HZDController:
