@@ -13,11 +13,11 @@ layer's own size and says no when they differ: the fast path then calls the Pyth
 from __future__ import annotations
 
 import ctypes
-from pathlib import Path
 
 import numpy as np
 
 from .heading import _F, HeadingCBF
+from .qp_kernels import open_library
 
 _P = ctypes.c_void_p
 _I = ctypes.c_int
@@ -29,12 +29,7 @@ def library() -> ctypes.CDLL:
     """generated/libheading_rate.so (GeneratedLibraryMissing when `make codegen` has not built it)."""
     global _LIB
     if _LIB is None:
-        import generated
-
-        path = Path(generated.__file__).resolve().parent / "libheading_rate.so"
-        if not path.exists():
-            raise generated.GeneratedLibraryMissing(f"{path} not found: run `make codegen`")
-        lib = ctypes.CDLL(str(path))
+        lib = open_library("libheading_rate.so")
         lib.gd_heading.argtypes = [_I, _P, _P, _P, _D, _P, _I, _P, _P, _P, _P, _P]
         lib.gd_heading.restype = _I
         lib.gd_heading_check.argtypes = [_I, _P, _D, _D, _D, _D, _I, _P, _I, _P, _P]

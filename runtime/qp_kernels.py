@@ -20,16 +20,22 @@ _D = ctypes.c_double
 _LIB = None
 
 
+def open_library(filename: str) -> ctypes.CDLL:
+    """generated/<filename>, a hand-written kernel library that `make codegen` compiles
+    (GeneratedLibraryMissing when it has not built it)."""
+    import generated
+
+    path = Path(generated.__file__).resolve().parent / filename
+    if not path.exists():
+        raise generated.GeneratedLibraryMissing(f"{path} not found: run `make codegen`")
+    return ctypes.CDLL(str(path))
+
+
 def library() -> ctypes.CDLL:
     """generated/libqp_kernels.so (GeneratedLibraryMissing when `make codegen` has not built it)."""
     global _LIB
     if _LIB is None:
-        import generated
-
-        path = Path(generated.__file__).resolve().parent / "libqp_kernels.so"
-        if not path.exists():
-            raise generated.GeneratedLibraryMissing(f"{path} not found: run `make codegen`")
-        lib = ctypes.CDLL(str(path))
+        lib = open_library("libqp_kernels.so")
         lib.gd_qp_cost.argtypes = [_I, _I, _I, _P, _L, _L, _P, _D, _I, _P, _L, _L, _P, _P, _D, _P, _P, _P]
         lib.gd_qp_cost.restype = None
         lib.gd_rows_load.argtypes = [_I, _I, _P, _L, _L, _P, _P, _P, _P, _P, _P, _P]
