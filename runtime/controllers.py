@@ -43,6 +43,22 @@ def enter_laws(laws: dict, agent: str, domain: str, x: np.ndarray, kind: str) ->
         enter(domain, x, kind)
 
 
+class Wrapper:
+    """Base of controller wrappers (`inner`: the wrapped controller): the simulator's fast-path
+    switch and its domain-entry hook are passed on to the wrapped controller."""
+
+    inner = None
+
+    def set_fast(self, on: bool) -> None:
+        """The wrapped controller's fast path switch (runtime/simulator.py: SimOptions.fast)."""
+        f = getattr(self.inner, "set_fast", None)
+        if f is not None:
+            f(on)
+
+    def on_reset(self, agent: str, domain: str, x: np.ndarray, kind: str) -> None:
+        notify_reset(self.inner, agent, domain, x, kind)
+
+
 class PerAgent:
     """Per-agent feedback laws u_i = law_i(domain_i, x_i, F) with the leash force F: a constant
     (default 0: unleashed), or, with a `Leash`, the leash baseline F_b(r, dr, theta, dtheta,

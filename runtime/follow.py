@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .controllers import notify_reset
+from .controllers import Wrapper
 
 
 class HarnessFollow:
@@ -68,7 +68,7 @@ class HarnessFollow:
         self.value[0] = self.delta
 
 
-class Following:
+class Following(Wrapper):
     """Controller wrapper: the person's harness following before each control call, the applied
     leash force remembered after it (the wrapped controller's channels, values and leash kept)."""
 
@@ -78,17 +78,6 @@ class Following:
         self.leash = getattr(inner, "leash", None)
         self.channels = {**(getattr(inner, "channels", None) or {}), "follow/delta": 1}
         self.values = {**(getattr(inner, "values", None) or {}), "follow/delta": follow.value}
-
-    def set_fast(self, on: bool) -> None:
-        """The wrapped controller's fast path switch (runtime/simulator.py: SimOptions.fast); without
-        it a run with `follow_gain` > 0 took the reference path (about 9x slower in a campaign)."""
-        f = getattr(self.inner, "set_fast", None)
-        if f is not None:
-            f(on)
-
-    def on_reset(self, agent: str, domain: str, x: np.ndarray, kind: str) -> None:
-        """A domain entry of `agent` (runtime/controllers.py: notify_reset), to the wrapped controller."""
-        notify_reset(self.inner, agent, domain, x, kind)
 
     def __call__(self, t, domains, x):
         self.follow(t, x[self.follow.agent])

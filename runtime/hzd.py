@@ -83,16 +83,12 @@ def correction_profiles(M: int, c: float) -> tuple[np.ndarray, np.ndarray]:
 def bezier_value_slope(coef: np.ndarray, tau: float) -> tuple[float, float]:
     """b(tau), db/dtau of one Bezier curve, continued outside [0, 1] as the generated controller
     does (codegen/control/virtual_constraints.py: bezier) before 0, by the second-order Taylor
-    polynomial at 0 (the correction is only made near a domain's start; after 1 this returns
-    the tangent at 1, not the generated continuation)."""
+    polynomial at 0; for tau <= 1 only (the correction is made near a domain's start)."""
     M = len(coef) - 1
     if tau < 0.0:
         d1 = M * (coef[1] - coef[0])
         d2 = M * (M - 1) * (coef[2] - 2 * coef[1] + coef[0]) if M >= 2 else 0.0
         return coef[0] + d1 * tau + 0.5 * d2 * tau * tau, d1 + d2 * tau
-    if tau > 1.0:
-        d1 = M * (coef[-1] - coef[-2])
-        return coef[-1] + d1 * (tau - 1.0), d1
     b = sum(comb(M, k) * tau ** k * (1 - tau) ** (M - k) * coef[k] for k in range(M + 1))
     d = M * sum(comb(M - 1, k) * tau ** k * (1 - tau) ** (M - 1 - k) * (coef[k + 1] - coef[k]) for k in range(M))
     return float(b), float(d)
@@ -108,7 +104,6 @@ class HZDController:
         if not correction >= 0.0:
             raise ValueError(f"correction must be a time >= 0 s (0: off), got {correction}")
         self.correction = float(correction)
-        self.correct_on = ("start", "touchdown", "liftoff")
         self.model = model
         self.params = params
         self.n, self.m = model.n, model.m
@@ -155,10 +150,6 @@ class HZDController:
             if rows:
                 ix = slice(rows[0], rows[-1] + 1) if rows == list(range(rows[0], rows[-1] + 1)) else rows
                 self._yaw_rows[dom] = ix
-        self._yaw_views = {}  # dom -> views (buffer, alpha*, shift, alpha_c) of contiguous yaw rows
-        for dom, ix in self._yaw_rows.items():
-            if isinstance(ix, slice):
-                self._yaw_views[dom] = tuple(a[ix] for a in self._alpha[dom])
         self.psi_ref = 0.0
         self._applied = {dom: 0.0 for dom in self._yaw_rows}  # psi_ref each domain's yaw rows hold
 
@@ -177,19 +168,6 @@ class HZDController:
 
     def apply_heading(self, domain: str) -> None:
         """Write the current psi_ref into `domain`'s yaw rows if a lazy set_heading left them behind."""
-        v = self._yaw_views.get(domain)
-        if v is not None:  # shift_rows on the views kept for the per-tick heading
-            psi = self.psi_ref
-            if self._applied[domain] != psi:
-                b, a, s, c = v
-                s[...] = psi
-                if domain in self._corrected:
-                    np.add(a, c, out=b)
-                    b += psi
-                else:
-                    np.add(a, psi, out=b)
-                self._applied[domain] = psi
-            return
         rows = self._yaw_rows.get(domain)
         if rows is not None and self._applied[domain] != self.psi_ref:
             self.shift_rows(domain, rows, self.psi_ref)
@@ -221,20 +199,15 @@ class HZDController:
             np.add(v[1], v[2], out=v[0])
 
     def enter(self, domain: str, x: np.ndarray, kind: str = "touchdown") -> None:
-        """A domain entry at the state x by `kind` ("start", "touchdown", "liftoff"): the
-        post-impact correction of `domain`'s outputs (module docstring) if `correction` > 0 and
-        `kind` is in `correct_on`."""
-        if self.correction <= 0.0 or kind not in self.correct_on:
+        """A domain entry at the state x (`kind`: "start", "touchdown" or "liftoff", all treated
+        alike): the post-impact correction of `domain`'s outputs (module docstring) if
+        `correction` > 0."""
+        if self.correction <= 0.0:
             return
         self.apply_heading(domain)
         _, a0, _, corr = self._alpha[domain]
         v = self._alpha_v.get(domain)
-        if domain in self._corrected:
-            corr[...] = 0.0
-            if v is not None:
-                v[2][...] = 0.0
-            self._corrected.discard(domain)
-            self._write(domain)
+        self._clear(domain)
         out = self.evaluate(domain, x)
         tau, dtau = float(out["tau"][0]), float(out["dtau"][0])
         st = self.stats
@@ -262,16 +235,20 @@ class HZDController:
         st.correction_max = max(st.correction_max, float(np.max(np.abs(y2), initial=0.0)))
         st.correction_max_rate = max(st.correction_max_rate, float(np.max(np.abs(dy), initial=0.0)))
 
+    def _clear(self, domain: str) -> None:
+        """`domain` back to its uncorrected outputs (its shifts stay)."""
+        if domain in self._corrected:
+            self._alpha[domain][3][...] = 0.0
+            v = self._alpha_v.get(domain)
+            if v is not None:
+                v[2][...] = 0.0
+            self._corrected.discard(domain)
+            self._write(domain)
+
     def clear_corrections(self) -> None:
         """Every domain back to its uncorrected outputs (the shifts stay)."""
         for dom in list(self._corrected):
-            _, _, _, corr = self._alpha[dom]
-            corr[...] = 0.0
-            v = self._alpha_v.get(dom)
-            if v is not None:
-                v[2][...] = 0.0
-            self._write(dom)
-        self._corrected.clear()
+            self._clear(dom)
 
     def terms(self, domain: str, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(A_v, Gamma0, Gamma1) views at x (valid until the next call for this domain)."""

@@ -83,6 +83,9 @@ class ReturnMap:
         def ctrl(t, domains, xs):
             return {name: law(domains[name], xs[name])}, np.zeros(3)
 
+        enter = getattr(law, "enter", None)  # a law with a domain-entry state (HZDController's correction)
+        if enter is not None:
+            ctrl.on_reset = lambda agent, d, x, kind: enter(d, x, kind)
         self.sim = Simulator({name: plant}, ctrl, opts)
         dt = opts.control_period
         self.grid_offset = float((0.5 * dt - period) % dt) if period else 0.0
@@ -569,8 +572,7 @@ def setup(agent: str, gait_name: str | None = None, liftoff: str = "phase", desi
     ctl = _hzd(agent, AgentSpec(model=model.name, gait=gait.name, controller=ControllerSpec("hzd", design=design)),
                model, gait)
     plant, edge, yaw_free = gait_section(agent, gait, model, liftoff)
-    rm = ReturnMap(plant, lambda d, x: ctl(d, x), edge, yaw_invariant=yaw_free, period=gait.period)
-    rm.sim.controller.on_reset = lambda agent, d, x, kind: ctl.enter(d, x, kind)  # the post-impact correction
+    rm = ReturnMap(plant, ctl, edge, yaw_invariant=yaw_free, period=gait.period)
     rm.controller = ctl
     return rm, gait
 

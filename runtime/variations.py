@@ -42,7 +42,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .controllers import notify_reset
+from .controllers import Wrapper
 
 KINDS = ("obstacles", "push", "mass", "noise", "variant")
 
@@ -239,7 +239,7 @@ class ScaledPlant:
         return xp, (None if impulse is None else impulse * self.scale)
 
 
-class Disturbed:
+class Disturbed(Wrapper):
     """Controller wrapper: switches the push on the pushed plant at each sample and logs it."""
 
     def __init__(self, inner, plant: ScaledPlant, push: dict) -> None:
@@ -252,15 +252,6 @@ class Disturbed:
         self.channels = {**(getattr(inner, "channels", None) or {}), "push/force": 3}
         self.values = {**(getattr(inner, "values", None) or {}), "push/force": self._f}
         self.leash = getattr(inner, "leash", None)
-
-    def set_fast(self, on: bool) -> None:
-        """The wrapped controller's fast path switch (runtime/simulator.py: SimOptions.fast)."""
-        f = getattr(self.inner, "set_fast", None)
-        if f is not None:
-            f(on)
-
-    def on_reset(self, agent: str, domain: str, x: np.ndarray, kind: str) -> None:
-        notify_reset(self.inner, agent, domain, x, kind)
 
     def __call__(self, t, domains, x):
         on = self.t0 - 1e-9 <= t < self.t1 - 1e-9  # samples on the 1 ms grid: exactly duration / dt ticks
