@@ -23,21 +23,22 @@ def _bez_in(alpha, tau, d=0):
 
 def bez(alpha, tau, fade=0.05):
     """b(tau), continued before 0 by the second-order Taylor polynomial at 0 and after 1 by
-    b'' = b''(1) max(0, 1 - s / fade), s = tau - 1, integrated twice from b(1), b'(1)
+    b'' = b''(1) max(0, 1 - s / w), s = tau - 1, integrated twice from b(1), b'(1), per row
+    w = fade, or min(fade, |b'(1) / b''(1)|) for a row decelerating into tau = 1
     (codegen/control/virtual_constraints.py: bezier), written here piecewise: the cubic up to
     s = fade, then the line through its end with its end slope."""
     if 0.0 <= tau <= 1.0:
         return _bez_in(alpha, tau)
     if tau > 1.0:
-        b1, d1, dd1 = (_bez_in(alpha, 1.0, k) for k in range(3))
+        b1, d1, dd1 = (np.asarray(_bez_in(alpha, 1.0, k), float) for k in range(3))
         s = tau - 1.0
+        # per row: a curve decelerating into tau = 1 fades within |b'(1) / b''(1)| (keeps half its speed)
+        w = np.where(d1 * dd1 < 0, np.minimum(fade, np.abs(d1) / np.where(dd1 != 0, np.abs(dd1), 1.0)), fade)
 
         def cubic(s):
-            return b1 + d1 * s + dd1 * (s * s / 2 - s ** 3 / (6 * fade))
+            return b1 + d1 * s + dd1 * (s * s / 2 - s ** 3 / (6 * w))
 
-        if s <= fade:
-            return cubic(s)
-        return cubic(fade) + (d1 + dd1 * fade / 2) * (s - fade)
+        return np.where(s <= w, cubic(np.minimum(s, w)), cubic(w) + (d1 + dd1 * w / 2) * (s - w))
     return _bez_in(alpha, 0.0) + _bez_in(alpha, 0.0, 1) * tau + 0.5 * _bez_in(alpha, 0.0, 2) * tau * tau
 
 

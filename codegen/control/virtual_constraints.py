@@ -66,13 +66,28 @@ def bezier(alpha: ca.SX, tau: ca.SX, M: int, fade: float = OVERDUE_FADE) -> tupl
         to 82 N within one tick of a 4 ms late heel strike (the slipping ticks of the leashed
         runs).  With w = 0.05 the landing foot still descends at 1 - w / (2 s*) = 69 % of its
         touchdown speed after the fade (s* = 0.08) and nothing jumps.  On the orbit the touchdown
-        is at tau = 1 exactly, so the designed orbit and its return map are unchanged."""
+        is at tau = 1 exactly, so the designed orbit and its return map are unchanged.
+
+        Per row, a curve that decelerates into tau = 1 (b'(1) b''(1) < 0) fades faster,
+        w = min(fade, |b'(1) / b''(1)|), so that its slope after the fade, b'(1) + b''(1) w / 2,
+        keeps at least half of b'(1) in the same direction: the continuation never reverses a
+        motion.  Why (issue 13, the mass mismatch): the trot's 140 ms two-leg domains land the
+        front foot softly (dz/dtau = -12.6 mm, d2z/dtau2 = 1009 mm), so with w = 0.05 its
+        desired height turned back up 1.25 % of the phase after tau = 1 (+0.2 mm at 1.05,
+        +1.5 mm at 1.15), and a front foot late by a fraction of a millimetre (a 6-10 % lighter
+        plant than the model) hovered while the hind foot of its pair, still descending at
+        107 mm per unit phase, reached the ground first: an order the cycle has no edge for.
+        In the stored gaits only these two rows (the front landing foot's height in the
+        dog's domains 2 and 6) are affected; every other row keeps w = fade."""
     b, db, ddb = _bezier_inside(alpha, tau, M)
     b0, d0, dd0 = _bezier_inside(alpha, ca.SX(0.0), M)
     b1, d1, dd1 = _bezier_inside(alpha, ca.SX(1.0), M)
     after, before = tau > 1, tau < 0
     s1, s0 = tau - 1, tau
-    w = float(fade)
+    # per row: a curve decelerating into tau = 1 (b'(1) b''(1) < 0) fades within |b'(1) / b''(1)|,
+    # so that it keeps at least half its speed in its own direction (see the docstring)
+    brake = d1 * dd1 < 0
+    w = ca.if_else(brake, ca.fmax(ca.fmin(float(fade), ca.fabs(d1) / (ca.fabs(dd1) + 1e-300)), 1e-9), float(fade))
     sw = ca.fmin(s1, w)
     b_after = b1 + d1 * s1 + dd1 * (0.5 * sw ** 2 - sw ** 3 / (6 * w) + 0.5 * w * (s1 - sw))
     db_after = d1 + dd1 * (sw - sw ** 2 / (2 * w))
