@@ -116,7 +116,7 @@ class HZDController:
             names = fn.input_names
             vals = {"H0": p.H0, "H1": p.H1 if p.H1 is not None else np.zeros((p.H0.shape[0], len(model.feet))),
                     "alpha": p.alpha, "alpha_v": p.alpha_v, "alpha_u": p.alpha_u,
-                    "theta_limits": p.theta_limits, "gains": p.gains}
+                    "theta_limits": p.theta_limits, "gains": p.gains, "mass_scale": 1.0}
             for k, nm in enumerate(names):
                 if nm in vals and vals[nm] is not None:
                     buf = fn.inputs[k]
@@ -129,6 +129,10 @@ class HZDController:
             self._ig0, self._ig1 = fn.output_names.index("Gamma0"), fn.output_names.index("Gamma1")
             self._iA = fn.output_names.index("A")
         self._u = np.zeros(self.m)
+        # the plant's estimated inertia scale s_hat (Gamma0 is s_hat times the model's; runtime/mass_estimate.py)
+        self.mass_scale = 1.0
+        self._scale_bufs = [fn.inputs[fn.input_names.index("mass_scale")] for fn in self._fn.values()
+                            if "mass_scale" in fn.input_names]
         # the composed coefficients (module docstring): alpha* + shift + alpha_c, per domain
         self._alpha = {}  # dom -> (buffer, alpha*, shift (rows), alpha_c)
         self._alpha_v = {}  # dom -> (buffer, alpha_v*, its correction) for domains with a velocity output
@@ -152,6 +156,17 @@ class HZDController:
                 self._yaw_rows[dom] = ix
         self.psi_ref = 0.0
         self._applied = {dom: 0.0 for dom in self._yaw_rows}  # psi_ref each domain's yaw rows hold
+
+    def set_mass_scale(self, s: float) -> None:
+        """The law u = s Gamma0 + Gamma1 F (codegen/control/virtual_constraints.py: mass_scale), exact
+        for a plant whose every link mass and inertia is s times the model's; 1 = the model's law."""
+        if s == self.mass_scale:
+            return
+        if not self._scale_bufs:
+            raise RuntimeError(f"{self.model.name}: the generated controllers have no mass_scale input: run `make codegen`")
+        self.mass_scale = float(s)
+        for b in self._scale_bufs:
+            b[...] = s
 
     def set_heading(self, psi: float, lazy: bool = False) -> None:
         """Shift the yaw outputs' reference to psi (rad; 0 = the gait's own heading).  `lazy`:

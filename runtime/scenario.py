@@ -36,6 +36,9 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     saturate = true                # hzd: clip to the URDF effort limits (counted in the summary)
     correction = 0.25              # hzd: post-impact correction of the outputs, blended out over this
                                    # time (s) in every domain long enough for it (runtime/hzd.py); 0 = off
+    mass_estimate = 0.0            # hzd: estimate the plant's inertia scale s_hat online from the states and the
+                                   # commands (constraint-projected least squares, this forgetting time in s) and
+                                   # use u = s_hat Gamma0 + Gamma1 F (runtime/mass_estimate.py); 0 = off
 
     [leash]                        # the actuated leash between two agents (runtime/leash.py, codegen/control/leash.py)
     enabled = true                 # false: no leash (F = 0); the table's presence enables it
@@ -135,6 +138,7 @@ class ControllerSpec:
     design: str = "auto"
     saturate: bool = True
     correction: float = 0.25
+    mass_estimate: float = 0.0
 
 
 @dataclass
@@ -200,6 +204,8 @@ CONTROLLER_SCHEMA = Table({
     "saturate": Flag(doc="clip to the URDF effort limits"),
     "correction": Number(min=0.0, doc="hzd: post-impact correction of the outputs, blended out over this time (s) "
                          "in every domain long enough for it (0 = off)"),
+    "mass_estimate": Number(min=0.0, doc="hzd: online estimate of the plant's inertia scale s_hat, u = s_hat Gamma0 "
+                            "+ Gamma1 F (runtime/mass_estimate.py); its forgetting time (s), 0 = off"),
 })
 AGENT_SCHEMA = Table({
     "model": Text(required=True, doc="a generated model name"),
@@ -639,6 +645,14 @@ def _build(sc: Scenario) -> Built:
             ctrl = Following(ctrl, HarnessFollow(controllers[hand], hand, sc.leash.follow_gain, sc.leash.follow_tau))
         except ValueError as exc:
             raise ScenarioError(f"[leash] {exc}") from None
+    adapt = {an: spec.controller.mass_estimate for an, spec in sc.agents.items()
+             if an in controllers and spec.controller.mass_estimate > 0}
+    if adapt:
+        from .mass_estimate import MassAdaptive, ScaleEstimator
+
+        ctrl = MassAdaptive(ctrl, {an: ScaleEstimator(plants[an].model, controllers[an],
+                                                      {v: d.contacts for v, d in plants[an].graph.domains.items()},
+                                                      w, float(sc.control_period)) for an, w in adapt.items()})
     sim = Simulator(plants, ctrl, opts)
     try:
         states = {an: sim.initial_state(an, d, x0) for an, (d, x0) in initial.items()}

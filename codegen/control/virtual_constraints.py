@@ -28,7 +28,12 @@ returns the designed torques u*, so the over-actuated domains (four or three fee
 ground) reproduce the designed contact forces and hence the designed force-based liftoffs.
 
 H0, H1, the Bezier coefficients alpha and b_v, theta_plus / theta_minus and the gains are inputs of
-the generated function, so a new gait or a new output design needs no recompile.  A = L Phi B
+the generated function, so a new gait or a new output design needs no recompile.  So is
+`mass_scale` s_hat (1 for the model itself): the returned Gamma0 is s_hat Gamma0, i.e. the law
+u = s_hat Gamma0 + Gamma1 F, exact for a plant whose every link mass and inertia is s_hat times
+the model's (D' = s D, H' = s H: that plant under u moves as the model under u / s_hat, and
+u / s_hat = Gamma0 + Gamma1 F / s_hat is the model's law at the force F / s_hat it then feels);
+runtime/mass_estimate.py estimates s_hat online.  A = L Phi B
 is built from Phi L^T (one constrained solve per output, no n x n inverse).
 """
 from __future__ import annotations
@@ -146,6 +151,7 @@ def controller_function(
     alpha_v = ca.SX.sym("alpha_v", 1, M + 1)
     lim = ca.SX.sym("theta_limits", 2)  # theta_plus, theta_minus
     gains = ca.SX.sym("gains", 3)  # kp, kd, kv
+    scale = ca.SX.sym("mass_scale")  # s_hat: Gamma0 of a plant whose every inertia is s_hat times the model's
     alpha_u = ca.SX.sym("alpha_u", B.shape[1], M + 1)  # feed-forward torques (null space of A)
     theta = phase(m, stance_points)
     J_th = ca.jacobian(theta, q)  # 1 x n
@@ -190,8 +196,8 @@ def controller_function(
     Z = ca.horzcat(*[ca.vertcat(*col) for col in sol])  # ny x 4
     G = ca.horzcat(u_ff, ca.SX.zeros(B.shape[1], 3)) - A.T @ Z
     ins = [("q", q), ("dq", dq), ("H0", H0)] + ([("H1", H1)] if nf else []) + [("alpha", alpha)] + ([("alpha_v", alpha_v)] if velocity_output else []) \
-        + [("alpha_u", alpha_u), ("theta_limits", lim), ("gains", gains)]
+        + [("alpha_u", alpha_u), ("theta_limits", lim), ("gains", gains), ("mass_scale", scale)]
     outs = [("tau", tau), ("dtau", dtau), ("y", ca.vertcat(y1, y2) if velocity_output else y2), ("dy", dy2),
-            ("A", A), ("b0", b0), ("b1", b1), ("Gamma0", G[:, 0]), ("Gamma1", G[:, 1:4])]
+            ("A", A), ("b0", b0), ("b1", b1), ("Gamma0", scale * G[:, 0]), ("Gamma1", G[:, 1:4])]
     return ca.Function(name, [s for _, s in ins], [ca.densify(e) for _, e in outs], [k for k, _ in ins],
                        [k for k, _ in outs])

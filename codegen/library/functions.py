@@ -12,7 +12,7 @@ manifest records names and shapes so that nobody relies on an implicit order.
   dynamics_<set>(q, dq, u, F) -> (ddq, lambda)   (eq. EL_equations_02 / coupled_dyn)
   impact_<set>(q, dq) -> (dq_plus, impulse)      (eq. impact; <set> = the post-impact contacts)
   step_<set>(x, u, F, h, anchors) -> (x_next, lambda_start, lambda_end, feet_p, feet_v, stats)   RK4
-  control_<set>(q, dq, H0, H1, alpha, alpha_v, alpha_u, theta_limits, gains)
+  control_<set>(q, dq, H0, H1, alpha, alpha_v, alpha_u, theta_limits, gains, mass_scale)
                                               -> (tau, dtau, y, dy, A, b0, b1, Gamma0, Gamma1)
                                                  virtual constraints + HZD controller (control/virtual_constraints.py)
   affine_<set>(q, dq, u0, U1) -> (lambda0, Lambda, r, dr, ddr0, Ddr)

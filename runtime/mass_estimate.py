@@ -1,0 +1,165 @@
+"""Online estimate of a plant's inertia scale for the HZD laws (issue 13: the mass mismatch).
+
+A plant whose every link mass and inertia is s times the model's obeys
+
+    s (D(q) ddq + H(q, dq)) = B u + sign J_l(q)^T F + J_c(q)^T lam
+
+(D, H the model's; J_l the leash point's Jacobian, sign its side; J_c the stance feet's Jacobian,
+lam their unknown contact forces).  Projected on the null space of J_c (N with J_c N = 0, so that
+N^T J_c^T = 0), the contact forces drop out and one scalar equation per remaining direction is
+left, linear in s:
+
+    s a = b,   a = N^T (D ddq + H),   b = N^T (B u + sign J_l^T F)
+
+(18 - 3k equations for k stance feet; computed with the orthogonal projector
+P = I - J_c^T (J_c J_c^T)^-1 J_c, since N^T a . N^T b = a . P b).  Per control period the estimator takes the two sampled
+states of the period, ddq = (dq_k - dq_{k-1}) / dt and D, H, J_c, J_l at the mid-point, the inputs
+u and F the controller returned for that period (held by the zero-order hold), and updates the
+exponentially weighted least-squares estimate
+
+    s_hat = sum_j w_j a_j . b_j / sum_j w_j a_j . a_j,   w_j = exp(-(t_k - t_j) / T)
+
+(T the forgetting time, the key `mass_estimate`), clipped to [1 - r, 1 + r].  Periods with a
+domain change (an impact, a liftoff) are skipped: the velocity jump is not a flow.  What it uses
+is proprioception and the commands: the joint and base states the controller already feeds back,
+its own torques and the leash force it commands, and the nominal model; not the simulated plant's
+parameters.  An unmeasured external force (a push) biases it while it acts.
+
+The HZD law then uses u = s_hat Gamma0 + Gamma1 F (the generated `mass_scale` input,
+HZDController.set_mass_scale), exact for a uniform scale: the plant under it moves as the model
+under its own law, at the leash force F / s it feels.  For a non-uniform mismatch (per-link
+variants) s_hat is the best uniform fit.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg.lapack import dposv
+
+from .controllers import Wrapper
+
+
+def _posv(M: np.ndarray, R: np.ndarray):
+    """Solve M X = R for a symmetric positive definite M (LAPACK dposv: no numpy overhead)."""
+    _, x, info = dposv(M, R)
+    return x, info
+
+CLIP = 0.3  # s_hat in [1 - CLIP, 1 + CLIP]
+
+
+class ScaleEstimator:
+    """The least-squares s_hat of one agent (module docstring)."""
+
+    def __init__(self, model, law, contacts_of: dict, window: float, dt: float) -> None:
+        self.model, self.law = model, law
+        self.n = model.n
+        self.window, self.dt = float(window), float(dt)
+        self.forget = float(np.exp(-dt / window))
+        self._dyn = model.function("dynamics_terms", private=True)  # buffers written directly (DESIGN section 4)
+        self._jac = model.function("frame_jacobians", private=True)
+        self._act = np.array([model.coordinate_index(j) for j in model.actuated])
+        fr = {f: model.frame_index(model.feet[f]) for f in model.feet}
+        self._rows = {dom: np.concatenate([np.arange(3 * fr[f], 3 * fr[f] + 3) for f in cs]) if cs else None
+                      for dom, cs in contacts_of.items()}
+        lf = model.leash
+        if lf:
+            k = model.frame_index(lf["frame"])
+            self._leash = (slice(3 * k, 3 * k + 3), float(lf["sign"]))
+        else:
+            self._leash = None
+        self.saa = 0.0
+        self.sab = 0.0
+        self.s = 1.0
+        self.updates = 0
+        self._prev = None  # (t, x, domain) of the last sample
+        self._bu = np.zeros(model.n)
+        self._ab = np.zeros((model.n, 2))
+
+    def invalidate(self) -> None:
+        """A domain change: the next period is not a flow of one domain."""
+        self._prev = None
+
+    def advance(self, t: float, domain: str, x: np.ndarray) -> float:
+        """The state sampled at t ends the period held since the last `hold`: update (if it was one
+        whole control period in one domain) and return s_hat."""
+        prev = self._prev
+        if prev is not None and prev[2] == domain and abs(t - prev[0] - self.dt) < 1e-9:
+            self._update(prev[1], x, prev[3], prev[4])
+        return self.s
+
+    def hold(self, t: float, domain: str, x: np.ndarray, u: np.ndarray, F: np.ndarray) -> None:
+        """u, F act from the state x at t on."""
+        self._prev = (t, x.copy(), domain, np.array(u, dtype=float), np.array(F, dtype=float))
+
+    def _update(self, x0: np.ndarray, x1: np.ndarray, u: np.ndarray, F: np.ndarray) -> None:
+        n = self.n
+        xm = 0.5 * (x0 + x1)
+        dyn, jac = self._dyn, self._jac
+        dyn.inputs[0][...] = xm[:n]
+        dyn.inputs[1][...] = xm[n:]
+        dyn.eval()
+        D, H = dyn.outputs[0], dyn.outputs[1]
+        a = D @ ((x1[n:] - x0[n:]) / self.dt) + H.reshape(-1)
+        b = self._bu
+        b[:] = 0.0
+        b[self._act] = u
+        rows = self._rows[self._prev[2]]
+        if self._leash is not None or rows is not None:
+            jac.inputs[0][...] = xm[:n]
+            jac.eval()
+            J = jac.outputs[0]
+            if self._leash is not None:
+                sl, sign = self._leash
+                b += sign * (J[sl].T @ F)
+            if rows is not None:
+                # the component orthogonal to the contact forces' range J_c^T: P v = v - J_c^T (J_c J_c^T)^-1 J_c v
+                # (a . P b = N^T a . N^T b for an orthonormal null-space basis N of J_c)
+                Jc = J[rows]
+                ab = self._ab
+                ab[:, 0] = a
+                ab[:, 1] = b
+                c, info = _posv(Jc @ Jc.T, Jc @ ab)
+                if info != 0:  # a singular stance Jacobian (not on a trot): skip the period
+                    return
+                ab -= Jc.T @ c
+                a, b = ab[:, 0], ab[:, 1]
+        f = self.forget
+        self.saa = f * self.saa + float(a @ a)
+        self.sab = f * self.sab + float(a @ b)
+        self.updates += 1
+        if self.saa > 0.0:
+            self.s = float(np.clip(self.sab / self.saa, 1.0 - CLIP, 1.0 + CLIP))
+
+
+class MassAdaptive(Wrapper):
+    """Controller wrapper: at every sample, before the wrapped controller, the agents' scale
+    estimates take the period just ended and set s_hat in their HZD laws.
+
+    The estimates use the inputs this controller returned (after the safety QP and the
+    saturation: what the plant got).  Logged as channel `mass_scale/<agent>`."""
+
+    def __init__(self, inner, estimators: dict[str, ScaleEstimator]) -> None:
+        self.inner = inner
+        self.estimators = estimators
+        self._s = {a: np.ones(1) for a in estimators}
+        self.channels = {**(getattr(inner, "channels", None) or {}), **{f"mass_scale/{a}": 1 for a in estimators}}
+        self.values = {**(getattr(inner, "values", None) or {}), **{f"mass_scale/{a}": v for a, v in self._s.items()}}
+        self.leash = getattr(inner, "leash", None)
+
+    def on_reset(self, agent: str, domain: str, x: np.ndarray, kind: str) -> None:
+        est = self.estimators.get(agent)
+        if est is not None:
+            est.invalidate()
+        super().on_reset(agent, domain, x, kind)
+
+    def __call__(self, t, domains, x):
+        for a, est in self.estimators.items():
+            s = est.advance(t, domains[a], x[a])
+            est.law.set_mass_scale(s)
+            self._s[a][0] = s
+        us, F = self.inner(t, domains, x)
+        for a, est in self.estimators.items():
+            est.hold(t, domains[a], x[a], us[a], F)
+        return us, F
+
+    def stats(self) -> dict:
+        return {a: {"mass_scale": e.s, "updates": e.updates, "window_s": e.window} for a, e in self.estimators.items()}
