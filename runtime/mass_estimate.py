@@ -19,7 +19,9 @@ exponentially weighted least-squares estimate
 
     s_hat = sum_j w_j a_j . b_j / sum_j w_j a_j . a_j,   w_j = exp(-(t_k - t_j) / T)
 
-(T the forgetting time, the key `mass_estimate`), clipped to [1 - r, 1 + r].  Periods with a
+(T the forgetting time, the key `mass_estimate`), clipped to [1 - r, 1 + r]; one control period
+in every EVERY = 5 enters it (the regression costs ~40 us, a few times a control tick's own work
+for the dog alone).  Periods with a
 domain change (an impact, a liftoff) are skipped: the velocity jump is not a flow.  What it uses
 is proprioception and the commands: the joint and base states the controller already feeds back,
 its own torques and the leash force it commands, and the nominal model; not the simulated plant's
@@ -44,6 +46,11 @@ def _posv(M: np.ndarray, R: np.ndarray):
     return x, info
 
 CLIP = 0.3  # s_hat in [1 - CLIP, 1 + CLIP]
+EVERY = 5  # one control period in EVERY enters the regression (the cost: ~40 us per update here)
+# the forgetting time (s) per kind of agent (the gait's `agent`) when a scenario does not set
+# [agents.<name>.controller] mass_estimate: on for the guide robot (README "Robustness campaign":
+# measured), off for the person model (its controller stands for a person who knows its own body)
+DEFAULT_WINDOW = {"dog": 0.1, "human": 0.0}
 
 
 class ScaleEstimator:
@@ -53,7 +60,8 @@ class ScaleEstimator:
         self.model, self.law = model, law
         self.n = model.n
         self.window, self.dt = float(window), float(dt)
-        self.forget = float(np.exp(-dt / window))
+        self.forget = float(np.exp(-EVERY * dt / window))  # per update (one period in EVERY)
+        self._count = 0
         self._dyn = model.function("dynamics_terms", private=True)  # buffers written directly (DESIGN section 4)
         self._jac = model.function("frame_jacobians", private=True)
         self._act = np.array([model.coordinate_index(j) for j in model.actuated])
@@ -75,8 +83,10 @@ class ScaleEstimator:
         self._ab = np.zeros((model.n, 2))
 
     def invalidate(self) -> None:
-        """A domain change: the next period is not a flow of one domain."""
+        """A domain change: the next period is not a flow of one domain (the schedule of the periods
+        taken restarts here, so that it is a function of the time since the last event)."""
         self._prev = None
+        self._count = 0
 
     def advance(self, t: float, domain: str, x: np.ndarray) -> float:
         """The state sampled at t ends the period held since the last `hold`: update (if it was one
@@ -84,11 +94,15 @@ class ScaleEstimator:
         prev = self._prev
         if prev is not None and prev[2] == domain and abs(t - prev[0] - self.dt) < 1e-9:
             self._update(prev[1], x, prev[3], prev[4])
+        self._prev = None
         return self.s
 
     def hold(self, t: float, domain: str, x: np.ndarray, u: np.ndarray, F: np.ndarray) -> None:
-        """u, F act from the state x at t on."""
-        self._prev = (t, x.copy(), domain, np.array(u, dtype=float), np.array(F, dtype=float))
+        """u, F act from the state x at t on (kept for one period in EVERY)."""
+        self._count += 1
+        if self._count >= EVERY:
+            self._count = 0
+            self._prev = (t, x.copy(), domain, np.array(u, dtype=float), np.array(F, dtype=float))
 
     def _update(self, x0: np.ndarray, x1: np.ndarray, u: np.ndarray, F: np.ndarray) -> None:
         n = self.n
@@ -127,7 +141,7 @@ class ScaleEstimator:
         self.sab = f * self.sab + float(a @ b)
         self.updates += 1
         if self.saa > 0.0:
-            self.s = float(np.clip(self.sab / self.saa, 1.0 - CLIP, 1.0 + CLIP))
+            self.s = min(max(self.sab / self.saa, 1.0 - CLIP), 1.0 + CLIP)
 
 
 class MassAdaptive(Wrapper):
@@ -160,6 +174,23 @@ class MassAdaptive(Wrapper):
         for a, est in self.estimators.items():
             est.hold(t, domains[a], x[a], us[a], F)
         return us, F
+
+    # the estimates are part of the closed loop's state: a return map carries them (runtime/poincare.py:
+    # discrete_parts), as (s_hat, its weight sum_j w_j a_j . a_j) per agent; a section is a domain entry,
+    # where no period is pending
+    def state(self) -> np.ndarray:
+        return np.array([v for e in self.estimators.values() for v in (e.s, e.saa)])
+
+    def set_state(self, s: np.ndarray, current_domain: str | None = None) -> None:
+        for k, (a, e) in enumerate(self.estimators.items()):
+            e.s, e.saa = float(s[2 * k]), float(s[2 * k + 1])
+            e.sab = e.s * e.saa
+            e.invalidate()
+            e.law.set_mass_scale(e.s)
+            self._s[a][0] = e.s
+
+    def state_names(self) -> list[str]:
+        return [f"{nm}[{a}]" for a in self.estimators for nm in ("mass_scale", "mass_weight")]
 
     def stats(self) -> dict:
         return {a: {"mass_scale": e.s, "updates": e.updates, "window_s": e.window} for a, e in self.estimators.items()}

@@ -327,7 +327,8 @@ class _FollowState:
 def discrete_parts(controller) -> list[tuple[str, object, list[str]]]:
     """The controller's own state that a return map has to carry, as (name, object with state() and
     set_state(s, current_domain=...), entry names), found through its wrappers (`.inner`): the
-    stride synchronisation's span scales and integral, the harness-following reflex.  The one
+    stride synchronisation's span scales and integral, the harness-following reflex, the plants'
+    inertia-scale estimates (runtime/mass_estimate.py: s_hat and its weight).  The one
     place to add a further controller state (e.g. the post-impact correction of the virtual
     constraints of an agent that is mid-domain at the section)."""
     parts, c, seen = [], controller, set()
@@ -339,6 +340,8 @@ def discrete_parts(controller) -> list[tuple[str, object, list[str]]]:
         follow = getattr(c, "follow", None)
         if follow is not None and not any(n == "follow" for n, _, _ in parts):
             parts.append(("follow", _FollowState(follow), ["delta", "F_x", "F_y"]))
+        if getattr(c, "estimators", None) and not any(n == "mass" for n, _, _ in parts):  # runtime/mass_estimate.py
+            parts.append(("mass", c, c.state_names()))
         c = getattr(c, "inner", None)
     return parts
 

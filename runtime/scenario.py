@@ -36,9 +36,10 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     saturate = true                # hzd: clip to the URDF effort limits (counted in the summary)
     correction = 0.25              # hzd: post-impact correction of the outputs, blended out over this
                                    # time (s) in every domain long enough for it (runtime/hzd.py); 0 = off
-    mass_estimate = 0.0            # hzd: estimate the plant's inertia scale s_hat online from the states and the
+    mass_estimate = 0.1            # hzd: estimate the plant's inertia scale s_hat online from the states and the
                                    # commands (constraint-projected least squares, this forgetting time in s) and
-                                   # use u = s_hat Gamma0 + Gamma1 F (runtime/mass_estimate.py); 0 = off
+                                   # use u = s_hat Gamma0 + Gamma1 F (runtime/mass_estimate.py); 0 = off;
+                                   # default: the agent's (DEFAULT_WINDOW there: dog 0.1 s, human off)
 
     [leash]                        # the actuated leash between two agents (runtime/leash.py, codegen/control/leash.py)
     enabled = true                 # false: no leash (F = 0); the table's presence enables it
@@ -138,7 +139,7 @@ class ControllerSpec:
     design: str = "auto"
     saturate: bool = True
     correction: float = 0.25
-    mass_estimate: float = 0.0
+    mass_estimate: float | None = None  # None: the agent's default (runtime/mass_estimate.py: DEFAULT_WINDOW)
 
 
 @dataclass
@@ -645,8 +646,16 @@ def _build(sc: Scenario) -> Built:
             ctrl = Following(ctrl, HarnessFollow(controllers[hand], hand, sc.leash.follow_gain, sc.leash.follow_tau))
         except ValueError as exc:
             raise ScenarioError(f"[leash] {exc}") from None
-    adapt = {an: spec.controller.mass_estimate for an, spec in sc.agents.items()
-             if an in controllers and spec.controller.mass_estimate > 0}
+    from .mass_estimate import DEFAULT_WINDOW
+
+    adapt = {}
+    for an, spec in sc.agents.items():
+        if an in controllers:
+            w = spec.controller.mass_estimate
+            w = DEFAULT_WINDOW.get(controllers[an].gait.agent, 0.0) if w is None else float(w)
+            controllers[an].mass_estimate = w
+            if w > 0:
+                adapt[an] = w
     if adapt:
         from .mass_estimate import MassAdaptive, ScaleEstimator
 

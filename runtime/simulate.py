@@ -39,7 +39,7 @@ def add_results(built, log) -> None:
             "saturated_joints": c.stats.saturated_joints,
             "correction_time": c.correction, "corrections": c.stats.corrections,
             "correction_skipped": c.stats.correction_skipped, "correction_max": c.stats.correction_max,
-            "correction_max_rate": c.stats.correction_max_rate, "mass_scale": c.mass_scale,
+            "correction_max_rate": c.stats.correction_max_rate, "mass_estimate": getattr(c, "mass_estimate", 0.0), "mass_scale": c.mass_scale,
             "walk": walk_metrics(log.t, a.q, coords, c.gait.period)}
         log.results.setdefault("walk_last_5s", {})[n] = window_metrics(log.t, a.q, coords, c.gait.period, 5.0)
     if built.leash is not None:
