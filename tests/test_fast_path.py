@@ -357,6 +357,8 @@ def _assert_compiled_parts_ran(name: str, b, mutate) -> None:
 
     assert FastLoop(b.simulator).fused
     ctrl = b.simulator.controller
+    while not hasattr(ctrl, "_table") and hasattr(ctrl, "inner"):  # wrappers (runtime/mass_estimate.py)
+        ctrl = ctrl.inner
     if b.safety is None:
         assert ctrl.fast and set(ctrl._table) == {n for n, c in b.controllers.items()}
         return
