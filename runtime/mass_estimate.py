@@ -176,21 +176,22 @@ class MassAdaptive(Wrapper):
         return us, F
 
     # the estimates are part of the closed loop's state: a return map carries them (runtime/poincare.py:
-    # discrete_parts), as (s_hat, its weight sum_j w_j a_j . a_j) per agent; a section is a domain entry,
-    # where no period is pending
+    # discrete_parts), as (s_hat, log(1 + its weight sum_j w_j a_j . a_j)) per agent (the weight is
+    # ~1e6 N^2: its logarithm keeps the map's rounding at the other coordinates' level); a section is a
+    # domain entry, where no period is pending
     def state(self) -> np.ndarray:
-        return np.array([v for e in self.estimators.values() for v in (e.s, e.saa)])
+        return np.array([v for e in self.estimators.values() for v in (e.s, np.log1p(e.saa))])
 
     def set_state(self, s: np.ndarray, current_domain: str | None = None) -> None:
         for k, (a, e) in enumerate(self.estimators.items()):
-            e.s, e.saa = float(s[2 * k]), float(s[2 * k + 1])
+            e.s, e.saa = float(s[2 * k]), float(np.expm1(s[2 * k + 1]))
             e.sab = e.s * e.saa
             e.invalidate()
             e.law.set_mass_scale(e.s)
             self._s[a][0] = e.s
 
     def state_names(self) -> list[str]:
-        return [f"{nm}[{a}]" for a in self.estimators for nm in ("mass_scale", "mass_weight")]
+        return [f"{nm}[{a}]" for a in self.estimators for nm in ("mass_scale", "log_mass_weight")]
 
     def stats(self) -> dict:
         return {a: {"mass_scale": e.s, "updates": e.updates, "window_s": e.window} for a, e in self.estimators.items()}
