@@ -47,6 +47,7 @@ def _posv(M: np.ndarray, R: np.ndarray):
 
 CLIP = 0.3  # s_hat in [1 - CLIP, 1 + CLIP]
 EVERY = 5  # one control period in EVERY enters the regression (the cost: ~40 us per update here)
+GATE = 0.2  # a period whose own scale |b - s_hat a| / |a| is off s_hat by more than this is not taken
 # the forgetting time (s) per kind of agent (the gait's `agent`) when a scenario does not set
 # [agents.<name>.controller] mass_estimate: on for the guide robot (README "Robustness campaign":
 # measured), off for the person model (its controller stands for a person who knows its own body)
@@ -78,6 +79,8 @@ class ScaleEstimator:
         self.sab = 0.0
         self.s = 1.0
         self.updates = 0
+        self.rejected = 0  # periods not taken (GATE)
+        self.residual = 0.0  # the last period's |b - s_hat a| / |a|
         self._prev = None  # (t, x, domain) of the last sample
         self._bu = np.zeros(model.n)
         self._ab = np.zeros((model.n, 2))
@@ -136,8 +139,15 @@ class ScaleEstimator:
                     return
                 ab -= Jc.T @ c
                 a, b = ab[:, 0], ab[:, 1]
+        aa = float(a @ a)
+        if self.saa > 0.0 and aa > 0.0:
+            r = b - self.s * a
+            self.residual = float(np.sqrt((r @ r) / aa))
+            if self.residual > GATE:  # an unmeasured force (a push), not the plant's inertia
+                self.rejected += 1
+                return
         f = self.forget
-        self.saa = f * self.saa + float(a @ a)
+        self.saa = f * self.saa + aa
         self.sab = f * self.sab + float(a @ b)
         self.updates += 1
         if self.saa > 0.0:
