@@ -118,3 +118,20 @@ def test_the_mass_estimate_key_is_checked():
                                "controller": {"type": "hzd", "mass_estimate": -1.0}}}}
     with pytest.raises(ScenarioError, match="mass_estimate"):
         parse_scenario(data, "bad")
+
+
+def test_a_return_map_carries_the_estimate():
+    """The estimate is controller state (runtime/poincare.py: discrete_parts): set back to what it
+    was, the law's s_hat is the same, and a later run continues from it."""
+    from runtime.poincare import discrete_parts
+
+    b, log = _dog(0.93, 0.1, 0.3)
+    parts = {n: (obj, names) for n, obj, names in discrete_parts(b.simulator.controller)}
+    obj, names = parts["mass"]
+    assert names == ["mass_scale[dog]", "log_mass_weight[dog]"]
+    st = obj.state()
+    assert abs(st[0] - 0.93) < 1e-3 and st[1] > 0
+    obj.set_state(np.array([1.05, st[1]]))
+    assert b.controllers["dog"].mass_scale == 1.05
+    obj.set_state(st)
+    assert b.controllers["dog"].mass_scale == st[0] and np.allclose(obj.state(), st, rtol=1e-12)
