@@ -12,20 +12,22 @@ left, linear in s:
     s a = b,   a = N^T (D ddq + H),   b = N^T (B u + sign J_l^T F)
 
 (18 - 3k equations for k stance feet; computed with the orthogonal projector
-P = I - J_c^T (J_c J_c^T)^-1 J_c, since N^T a . N^T b = a . P b).  Per control period the estimator takes the two sampled
-states of the period, ddq = (dq_k - dq_{k-1}) / dt and D, H, J_c, J_l at the mid-point, the inputs
-u and F the controller returned for that period (held by the zero-order hold), and updates the
-exponentially weighted least-squares estimate
+P = I - J_c^T (J_c J_c^T)^-1 J_c, since N^T a . N^T b = a . P b).  Per control period taken the
+estimator uses the two sampled states of the period, ddq = (dq_k - dq_{k-1}) / dt and D, H, J_c,
+J_l at the mid-point, and the inputs u and F the controller returned for that period (held by the
+zero-order hold), and updates the exponentially weighted least-squares estimate
 
     s_hat = sum_j w_j a_j . b_j / sum_j w_j a_j . a_j,   w_j = exp(-(t_k - t_j) / T)
 
-(T the forgetting time, the key `mass_estimate`), clipped to [1 - r, 1 + r]; one control period
-in every EVERY = 5 enters it (the regression costs ~40 us, a few times a control tick's own work
-for the dog alone).  Periods with a
-domain change (an impact, a liftoff) are skipped: the velocity jump is not a flow.  What it uses
-is proprioception and the commands: the joint and base states the controller already feeds back,
-its own torques and the leash force it commands, and the nominal model; not the simulated plant's
-parameters.  An unmeasured external force (a push) biases it while it acts.
+(T the forgetting time, the key `mass_estimate`), clipped to [1 - CLIP, 1 + CLIP].  One control
+period in every EVERY = 5 is taken (an update costs ~40 us here, a few times a control tick's own
+work for the dog alone); periods with a domain change (an impact, a liftoff) are skipped (the
+velocity jump is not a flow), and so is a period whose own scale is off the estimate,
+|b - s_hat a| / |a| > GATE = 0.2: an unmeasured external force (a push: 1.0-1.2 for the campaign's
+106 N push on the dog; a uniform scale: 0; the campaign's per-link variants: <= 0.14), which would
+otherwise drive s_hat to its clip.  What it uses is proprioception and the commands: the joint and
+base states the controller already feeds back, its own torques and the leash force it commands,
+and the nominal model; not the simulated plant's parameters.
 
 The HZD law then uses u = s_hat Gamma0 + Gamma1 F (the generated `mass_scale` input,
 HZDController.set_mass_scale), exact for a uniform scale: the plant under it moves as the model
@@ -44,6 +46,7 @@ def _posv(M: np.ndarray, R: np.ndarray):
     """Solve M X = R for a symmetric positive definite M (LAPACK dposv: no numpy overhead)."""
     _, x, info = dposv(M, R)
     return x, info
+
 
 CLIP = 0.3  # s_hat in [1 - CLIP, 1 + CLIP]
 EVERY = 5  # one control period in EVERY enters the regression (the cost: ~40 us per update here)
