@@ -172,6 +172,11 @@ class MassAdaptive(Wrapper):
         self.values = {**(getattr(inner, "values", None) or {}), **{f"mass_scale/{a}": v for a, v in self._s.items()}}
         self.leash = getattr(inner, "leash", None)
 
+    @property
+    def sync(self):
+        """The wrapped controller's stride synchronisation (runtime/sync.py), if any."""
+        return getattr(self.inner, "sync", None)
+
     def on_reset(self, agent: str, domain: str, x: np.ndarray, kind: str) -> None:
         est = self.estimators.get(agent)
         if est is not None:

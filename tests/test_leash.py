@@ -174,8 +174,9 @@ def test_newtons_third_law_in_the_coupled_simulation(tmp_path_factory):
 
 
 def test_leash_force_enters_both_controllers_consistently():
-    """u = Gamma0 + Gamma1 F for both agents at the logged states, with the logged F; and the
-    dog's output accelerations do not depend on F (A Gamma1 + b1 = 0: the feedback cancels it)."""
+    """u = s_hat Gamma0 + Gamma1 F for both agents at the logged states, with the logged F (and the
+    logged inertia-scale estimate s_hat of an agent that estimates it, runtime/mass_estimate.py);
+    and the dog's output accelerations do not depend on F (A Gamma1 + b1 = 0: the feedback cancels it)."""
     from runtime.scenario import build, load_scenario
 
     sc = load_scenario("leashed")
@@ -186,7 +187,10 @@ def test_leash_force_enters_both_controllers_consistently():
     for n, ctl in b.controllers.items():
         a = log.agents[n]
         dom = a.domains
+        s_hat = log.channels.get(f"mass_scale/{n}")
         for k in range(0, len(log.t) - 1, 37):
+            if s_hat is not None:
+                ctl.set_mass_scale(float(s_hat[k].item()))
             out = ctl.evaluate(dom[a.domain[k]], a.x[k])
             u = np.clip(out["Gamma0"] + out["Gamma1"] @ log.F[k], -ctl.limit, ctl.limit)
             assert np.allclose(u, a.u[k], atol=1e-9, rtol=0)
