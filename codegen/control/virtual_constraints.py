@@ -28,7 +28,12 @@ returns the designed torques u*, so the over-actuated domains (four or three fee
 ground) reproduce the designed contact forces and hence the designed force-based liftoffs.
 
 H0, H1, the Bezier coefficients alpha and b_v, theta_plus / theta_minus and the gains are inputs of
-the generated function, so a new gait or a new output design needs no recompile.  A = L Phi B
+the generated function, so a new gait or a new output design needs no recompile.  So is
+`mass_scale` s_hat (1 for the model itself): the returned Gamma0 is s_hat Gamma0, i.e. the law
+u = s_hat Gamma0 + Gamma1 F, exact for a plant whose every link mass and inertia is s_hat times
+the model's (D' = s D, H' = s H: that plant under u moves as the model under u / s_hat, and
+u / s_hat = Gamma0 + Gamma1 F / s_hat is the model's law at the force F / s_hat it then feels);
+runtime/mass_estimate.py estimates s_hat online.  A = L Phi B
 is built from Phi L^T (one constrained solve per output, no n x n inverse).
 """
 from __future__ import annotations
@@ -66,13 +71,28 @@ def bezier(alpha: ca.SX, tau: ca.SX, M: int, fade: float = OVERDUE_FADE) -> tupl
         to 82 N within one tick of a 4 ms late heel strike (the slipping ticks of the leashed
         runs).  With w = 0.05 the landing foot still descends at 1 - w / (2 s*) = 69 % of its
         touchdown speed after the fade (s* = 0.08) and nothing jumps.  On the orbit the touchdown
-        is at tau = 1 exactly, so the designed orbit and its return map are unchanged."""
+        is at tau = 1 exactly, so the designed orbit and its return map are unchanged.
+
+        Per row, a curve that decelerates into tau = 1 (b'(1) b''(1) < 0) fades faster,
+        w = min(fade, |b'(1) / b''(1)|), so that its slope after the fade, b'(1) + b''(1) w / 2,
+        keeps at least half of b'(1) in the same direction: the continuation never reverses a
+        motion.  Why (issue 13, the mass mismatch): the trot's 140 ms two-leg domains land the
+        front foot softly (dz/dtau = -12.6 mm, d2z/dtau2 = 1009 mm), so with w = 0.05 its
+        desired height turned back up 1.25 % of the phase after tau = 1 (+0.2 mm at 1.05,
+        +1.5 mm at 1.15), and a front foot late by a fraction of a millimetre (a 6-10 % lighter
+        plant than the model) hovered while the hind foot of its pair, still descending at
+        107 mm per unit phase, reached the ground first: an order the cycle has no edge for.
+        In the stored gaits only these two rows (the front landing foot's height in the
+        dog's domains 2 and 6) are affected; every other row keeps w = fade."""
     b, db, ddb = _bezier_inside(alpha, tau, M)
     b0, d0, dd0 = _bezier_inside(alpha, ca.SX(0.0), M)
     b1, d1, dd1 = _bezier_inside(alpha, ca.SX(1.0), M)
     after, before = tau > 1, tau < 0
     s1, s0 = tau - 1, tau
-    w = float(fade)
+    # per row: a curve decelerating into tau = 1 (b'(1) b''(1) < 0) fades within |b'(1) / b''(1)|,
+    # so that it keeps at least half its speed in its own direction (see the docstring)
+    brake = d1 * dd1 < 0
+    w = ca.if_else(brake, ca.fmax(ca.fmin(float(fade), ca.fabs(d1) / (ca.fabs(dd1) + 1e-300)), 1e-9), float(fade))
     sw = ca.fmin(s1, w)
     b_after = b1 + d1 * s1 + dd1 * (0.5 * sw ** 2 - sw ** 3 / (6 * w) + 0.5 * w * (s1 - sw))
     db_after = d1 + dd1 * (sw - sw ** 2 / (2 * w))
@@ -131,6 +151,7 @@ def controller_function(
     alpha_v = ca.SX.sym("alpha_v", 1, M + 1)
     lim = ca.SX.sym("theta_limits", 2)  # theta_plus, theta_minus
     gains = ca.SX.sym("gains", 3)  # kp, kd, kv
+    scale = ca.SX.sym("mass_scale")  # s_hat: Gamma0 of a plant whose every inertia is s_hat times the model's
     alpha_u = ca.SX.sym("alpha_u", B.shape[1], M + 1)  # feed-forward torques (null space of A)
     theta = phase(m, stance_points)
     J_th = ca.jacobian(theta, q)  # 1 x n
@@ -175,8 +196,8 @@ def controller_function(
     Z = ca.horzcat(*[ca.vertcat(*col) for col in sol])  # ny x 4
     G = ca.horzcat(u_ff, ca.SX.zeros(B.shape[1], 3)) - A.T @ Z
     ins = [("q", q), ("dq", dq), ("H0", H0)] + ([("H1", H1)] if nf else []) + [("alpha", alpha)] + ([("alpha_v", alpha_v)] if velocity_output else []) \
-        + [("alpha_u", alpha_u), ("theta_limits", lim), ("gains", gains)]
+        + [("alpha_u", alpha_u), ("theta_limits", lim), ("gains", gains), ("mass_scale", scale)]
     outs = [("tau", tau), ("dtau", dtau), ("y", ca.vertcat(y1, y2) if velocity_output else y2), ("dy", dy2),
-            ("A", A), ("b0", b0), ("b1", b1), ("Gamma0", G[:, 0]), ("Gamma1", G[:, 1:4])]
+            ("A", A), ("b0", b0), ("b1", b1), ("Gamma0", scale * G[:, 0]), ("Gamma1", G[:, 1:4])]
     return ca.Function(name, [s for _, s in ins], [ca.densify(e) for _, e in outs], [k for k, _ in ins],
                        [k for k, _ in outs])
