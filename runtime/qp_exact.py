@@ -282,14 +282,23 @@ def solve(P: np.ndarray, c: np.ndarray, rows: Rows, guess: list[int] | None, z_g
     return polish(P, c, rows, z_guess, guess)
 
 
+POLISH_ITER = 16  # changes of the working set tried from PIQP's active rows before the dual method
+
+
 def polish(P: np.ndarray, c: np.ndarray, rows: Rows, z_piqp: np.ndarray | None, guess: list[int] | None = None,
            fws=None, kkt=None) -> tuple[np.ndarray, list[int]] | None:
-    """After PIQP: its point's active rows, else the dual active-set method (from `guess`, then from
-    the unconstrained minimum).  fws, kkt: other implementations of `from_working_set` and
-    `kkt_point` with the same bits (runtime/qp_kernels.py: the compiled twins)."""
+    """After PIQP: its point's active rows (at most POLISH_ITER changes of the set), else the dual
+    active-set method (from `guess`, then from the unconstrained minimum).  fws, kkt: other
+    implementations of `from_working_set` and `kkt_point` with the same bits (runtime/qp_kernels.py:
+    the compiled twins).
+
+    POLISH_ITER was 4: on the `obstacles` run (25 s, 249 polished QPs) 4 changes verified from
+    PIQP's rows on 15 % of them and the dual method (numpy, ~0.9 ms) ran on the rest; 16 verify on
+    68 %, each ending in the same set and the same bits as the dual method's (measured on all 249);
+    the point is the KKT point of the verified set either way (module docstring)."""
     fws = fws or from_working_set
     if z_piqp is not None:
-        res = fws(P, c, rows, active_rows(rows, z_piqp))
+        res = fws(P, c, rows, active_rows(rows, z_piqp), max_iter=POLISH_ITER)
         if res is not None:
             return res
     for start in ([guess] if guess else []) + [None]:

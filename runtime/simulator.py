@@ -111,6 +111,7 @@ class Simulator:
         self.product: ProductGraph = product_of([p.graph for p in plants.values()])
         self._stop_on = None
         self.profile = None  # set to {} to accumulate the fast path's time per part of a tick (make bench)
+        self._input_shapes = ()  # _check_inputs' table of the plants' input shapes (set by run)
 
     # ------------------------------------------------------------------ helpers
     def initial_state(self, name: str, domain: str, x0: np.ndarray) -> AgentState:
@@ -218,6 +219,8 @@ class Simulator:
         dindex = {n: p.domain_index for n, p in self.plants.items()}
         t0 = time.perf_counter()
         bar = Progress(duration, "simulate", unit="s", enabled=opt.progress, min_interval=log_every, fmt=".2f")
+        show = bar.mode != "off"
+        self._input_shapes = tuple((n, (p.m,)) for n, p in self.plants.items())
         k = 0
         try:
             xs = {n: states[n].x for n in names}  # the states are updated in place
@@ -246,7 +249,7 @@ class Simulator:
                 if k == n_ticks:
                     break
                 tick(t, dt - grid_offset if k == 0 else dt, states, us, F, log, k)
-                if (k % 20 == 0 or k == n_ticks - 1) and bar.mode != "off":
+                if show and (k % 20 == 0 or k == n_ticks - 1):
                     bar.update_to(t + dt, lambda: f"{len(log.events)} events, "
                                   f"{(t + dt) / (time.perf_counter() - t0):.2f}x real time")
         except Stop as exc:
@@ -285,12 +288,20 @@ class Simulator:
             raise
         except Exception as exc:
             raise Stop(f"t = {t:.4f} s: controller raised {type(exc).__name__}: {exc}") from exc
-        F = np.asarray(F, dtype=float)
+        if type(F) is not np.ndarray or F.dtype != np.float64:
+            F = np.asarray(F, dtype=float)
         self._check_inputs(t, us, F)
         return us, F
 
     def _check_inputs(self, t: float, us: dict, F: np.ndarray, full: bool = False) -> None:
         """Per-tick shape check; values are checked when the state turns non-finite (`full`)."""
+        if not full and self._input_shapes and type(us) is dict and F.shape == (3,):  # the common case: shapes right
+            for n, shape in self._input_shapes:
+                u = us.get(n)
+                if u is None or getattr(u, "shape", None) != shape:
+                    break
+            else:
+                return
         if F.shape != (3,) or (full and not np.all(np.isfinite(F))):
             raise Stop(f"t = {t:.4f} s: the controller's leash force F must be 3 finite numbers, got {F}")
         for n, p in self.plants.items():
