@@ -433,11 +433,7 @@ class FastTick:
             self._lt_src = None  # the leash's inputs were pointed at this domain pair's terms
             if rc < 0:
                 raise RuntimeError(f"fast path: generated call {-1 - rc} of the tick returned an error")
-            od = T.fn[dd].outputs
-            ix = T.idx
-            A, g0, g1 = od[ix["A"]], od[ix["Gamma0"]], od[ix["Gamma1"]]
-            oh = self.hum.fn[dh].outputs
-            ih = self.hum.idx
+            A = oh = None  # the terms' outputs, looked up where a tick needs them (below)
             E = L.E
             Fb = L.F_polar.copy()
             G1E = self.G1E
@@ -482,19 +478,20 @@ class FastTick:
                 raise RuntimeError("fast path: a generated ECBF block or contact check returned an error")
         o = self._chk_out.tolist()
         worst, inside = o[0], o[1] > 0.0
-        mind = np.inf
-        if K:
-            for j, (T_, ag) in enumerate(((T, d), (self.hum, hu))):
-                if T_ is None:
-                    break
-                v = o[2 + 3 * j]
-                if v < qp.closest["distance"]:  # SafetyQP._note_distance
-                    k, i = int(o[3 + 3 * j]), int(o[4 + 3 * j])
-                    ob = obs[k]
-                    qp.closest = {"distance": v, "agent": ag.name, "point": ag.points[i], "obstacle": k,
-                                  "obstacle_xy": [float(ob[0]), float(ob[1])], "time": float(t)}
-                mind = min(mind, v)
-        qp._min_dist[0] = mind
+        if K:  # SafetyQP._note_distance per agent (the dog's smallest distance, then the person's), and their minimum
+            v = o[2]
+            if v < qp.closest["distance"]:
+                self._closest(t, obs, d, v, o[3], o[4])
+            mind = v if v < np.inf else np.inf  # min(inf, v)
+            if hu is not None:
+                v = o[5]
+                if v < qp.closest["distance"]:
+                    self._closest(t, obs, hu, v, o[6], o[7])
+                if v < mind:  # min(mind, v)
+                    mind = v
+            qp._min_dist[0] = mind
+        else:
+            qp._min_dist[0] = np.inf
         if prof is not None:
             t3 = tq = time.perf_counter()
         qp._zb_last = zb
@@ -522,6 +519,9 @@ class FastTick:
             if prof is not None:
                 ta = time.perf_counter()
                 prof["QP: rows assembly (active ticks)"] = prof.get("QP: rows assembly (active ticks)", 0.0) + ta - t3
+            if A is None:
+                od = T.fn[dd].outputs
+                A, g0 = od[T.idx["A"]], od[T.idx["Gamma0"]]
             z, status = self._solve(t, dd, lay, A, g0, G1E, Fb, zb)
             if prof is not None:
                 tq = time.perf_counter()
@@ -551,6 +551,8 @@ class FastTick:
                 if (rc == 1 or out == 0) and n == hu.name:  # u = Gamma1 F + Gamma0 within the limits (compiled)
                     us[n] = self._uh.copy()
                 elif hu is not None and n == hu.name and isinstance(law, HZDController) and law is hu.hzd:
+                    if oh is None:
+                        oh, ih = self.hum.fn[dh].outputs, self.hum.idx
                     us[n] = law.law(oh[ih["Gamma0"]], oh[ih["Gamma1"]], F)
                 else:
                     us[n] = law(domains[n], x[n], F)
@@ -565,6 +567,13 @@ class FastTick:
             prof["calls"] = prof.get("calls", 0) + 1
             prof["_controller"] = prof.get("_controller", 0.0) + t5 - t0
         return us, F
+
+    def _closest(self, t: float, obs, ag, v: float, k: float, i: float) -> None:
+        """SafetyQP._note_distance's record of a new smallest distance (agent ag, obstacle k, point i)."""
+        k, i = int(k), int(i)
+        ob = obs[k]
+        self.qp.closest = {"distance": v, "agent": ag.name, "point": ag.points[i], "obstacle": k,
+                           "obstacle_xy": [float(ob[0]), float(ob[1])], "time": float(t)}
 
     def _cost(self, dd: str, A, g0, G1E, Fb) -> tuple[np.ndarray, np.ndarray]:
         """SafetyQP._cost (runtime/qp_cost.py) by its compiled twin (runtime/qp_kernels.py: the same bits)."""
