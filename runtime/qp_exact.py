@@ -282,25 +282,36 @@ def solve(P: np.ndarray, c: np.ndarray, rows: Rows, guess: list[int] | None, z_g
     return polish(P, c, rows, z_guess, guess)
 
 
-POLISH_ITER = 16  # changes of the working set tried from PIQP's active rows before the dual method
+POLISH_ITER = 16  # changes of the working set tried from each guess of PIQP's active rows
+POLISH_TOLS = (ACTIVE_TOL, 1e-5, 1e-4, 1e-3, 1e-2, 3e-2, 1e-1)  # relative slacks of those guesses, in turn
 
 
 def polish(P: np.ndarray, c: np.ndarray, rows: Rows, z_piqp: np.ndarray | None, guess: list[int] | None = None,
            fws=None, kkt=None) -> tuple[np.ndarray, list[int]] | None:
-    """After PIQP: its point's active rows (at most POLISH_ITER changes of the set), else the dual
-    active-set method (from `guess`, then from the unconstrained minimum).  fws, kkt: other
+    """After PIQP: guesses of the active set from its point (the rows whose relative slack there is
+    below each of POLISH_TOLS in turn, at most POLISH_ITER changes of the set from each), else the
+    dual active-set method (from `guess`, then from the unconstrained minimum).  fws, kkt: other
     implementations of `from_working_set` and `kkt_point` with the same bits (runtime/qp_kernels.py:
     the compiled twins).
 
-    POLISH_ITER was 4: on the `obstacles` run (25 s, 249 polished QPs) 4 changes verified from
-    PIQP's rows on 15 % of them and the dual method (numpy, ~0.9 ms) ran on the rest; 16 verify on
-    68 %, each ending in the same set and the same bits as the dual method's (measured on all 249);
-    the point is the KKT point of the verified set either way (module docstring)."""
+    Only the set is guessed: the point is the KKT point of the set that verifies, whichever guess
+    led there (module docstring).  Measured on the `obstacles` run (25 s, 249 polished QPs): the one
+    guess with 4 changes of the set verified on 10 % of them and the dual method (numpy, ~0.9 ms each)
+    ran on the rest; this ladder verifies on 95 % (1e-7 with 16 changes 66 %, the larger slacks 29 %),
+    each ending in the set and the bits of the dual method's (measured on all 249; the reference
+    path's `obstacles` run is bitwise the same as before), ~0.17 ms per polish in all."""
     fws = fws or from_working_set
     if z_piqp is not None:
-        res = fws(P, c, rows, active_rows(rows, z_piqp), max_iter=POLISH_ITER)
-        if res is not None:
-            return res
+        slack = rows.slack(z_piqp)
+        last = None
+        for tol in POLISH_TOLS:  # ever more rows of PIQP's point taken as active (the first: active_rows)
+            W = np.flatnonzero(slack < tol * rows.scale).tolist()
+            if W == last:
+                continue
+            last = W
+            res = fws(P, c, rows, W, max_iter=POLISH_ITER)
+            if res is not None:
+                return res
     for start in ([guess] if guess else []) + [None]:
         W = dual_active_set(P, c, rows, start, kkt=kkt)
         if W is not None:
