@@ -98,6 +98,7 @@ class FastLoop:
         self._a = (self.rec.ctypes.data, self.dv.ctypes.data, self.gp.ctypes.data, self.theta.ctypes.data)
         self._arrays = [None] * na  # per agent: the (x, anchors, armed, lam log, drift log) arrays in rec
         self._dom = [None] * na  # per agent: the domain whose descriptor is in rec
+        self._agents = None  # (states, log, per-agent tuples) of the run (_tick_fused)
 
     def tick(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log, k: int) -> None:
         prof = self.sim.profile
@@ -124,13 +125,16 @@ class FastLoop:
         sim = self.sim
         rec, dv = self.rec, self.dv
         names = sim.names
-        for i, n in enumerate(names):
-            st = states[n]
-            dm = self.table[n][st.domain]
+        agents = self._agents
+        if agents is None or agents[0] is not states or agents[1] is not log:
+            # per agent: (index, name, state, domain table, log); the run's dicts hold the same objects every tick
+            agents = self._agents = (states, log, [(i, n, states[n], self.table[n], log.agents[n])
+                                                   for i, n in enumerate(names)])
+        for i, n, st, tab, a in agents[2]:
+            dm = tab[st.domain]
             dm.u[...] = us[n]
             dm.F[...] = F
             arr = self._arrays[i]
-            a = log.agents[n]
             if arr is None or arr[0] is not st.x or arr[1] is not st.anchors or arr[2] is not st.armed \
                     or arr[3] is not a.lam or arr[4] is not a.drift:
                 if not self._bind(i, st, a):  # arrays the compiled call cannot take: the per-agent tick
@@ -151,8 +155,8 @@ class FastLoop:
         sim._last_inputs = (us, F, t)
         if rc == 0:
             th = self.theta.tolist()
-            for i, n in enumerate(names):
-                states[n].theta = th[i]
+            for i, n, st, _, _ in agents[2]:
+                st.theta = th[i]
             return False
         if rc < 0:
             dm = self.table[names[-1 - rc]][states[names[-1 - rc]].domain]

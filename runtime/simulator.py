@@ -217,6 +217,7 @@ class Simulator:
         names = self.names
         agents = log.agents
         dindex = {n: p.domain_index for n, p in self.plants.items()}
+        rows = [(n, agents[n], states[n], dindex[n]) for n in names]  # per agent: its log, state, domain numbers
         t0 = time.perf_counter()
         bar = Progress(duration, "simulate", unit="s", enabled=opt.progress, min_interval=log_every, fmt=".2f")
         show = bar.mode != "off"
@@ -241,9 +242,8 @@ class Simulator:
                 else:
                     for arr, val in channels:
                         arr[k:k + 1] = val
-                for n in names:
-                    a, st = agents[n], states[n]
-                    a.domain[k] = dindex[n][st.domain]
+                for n, a, st, di in rows:
+                    a.domain[k] = di[st.domain]
                     a.x[k] = st.x
                     a.u[k] = us[n]
                 if k == n_ticks:
