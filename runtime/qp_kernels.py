@@ -54,6 +54,8 @@ def library() -> ctypes.CDLL:
         lib.gd_step_guards.restype = _I
         lib.gd_tick_agents.argtypes = [_I, _P, _P, _P, _P, _L]
         lib.gd_tick_agents.restype = _I
+        lib.gd_log_row.argtypes = [_P, _L]
+        lib.gd_log_row.restype = None
         lib.gd_tick_terms.argtypes = [_P, _P, _P]
         lib.gd_tick_terms.restype = _I
         lib.gd_hzd_tick.argtypes = [_P, _P, _P]

@@ -21,10 +21,11 @@ from .plant import Plant
 
 class _Domain:
     __slots__ = ("fn", "x", "u", "F", "h", "anchors", "res", "guards", "plant", "domain", "desc", "a_desc", "gv",
-                 "a_gv", "timed", "report")
+                 "a_gv", "timed", "report", "index")
 
     def __init__(self, plant, domain: str) -> None:
         self.plant, self.domain = plant, domain
+        self.index = plant.domain_index[domain]  # the domain's number in the log
         if type(plant).step is Plant.step:  # its buffers are written directly
             cs = plant.graph.domains[domain].contact_set
             fn = plant._step[cs]
@@ -99,6 +100,46 @@ class FastLoop:
         self._arrays = [None] * na  # per agent: the (x, anchors, armed, lam log, drift log) arrays in rec
         self._dom = [None] * na  # per agent: the domain whose descriptor is in rec
         self._agents = None  # (states, log, per-agent tuples) of the run (_tick_fused)
+        self._lg = None  # gd_log_row's descriptor (log_rows), or None: Simulator.run writes the rows
+        self._log_row = lib.gd_log_row
+        self._write_rows = None
+
+    def log_rows(self, log, rows: list, chan_values: list | None, chan_block: np.ndarray, write_rows) -> bool:
+        """Take over Simulator.run's writes of row k of the log before tick k (`write_rows`: its own
+        writer, for the ticks this loop does not write): one compiled call (gd_log_row) in the fused
+        tick, the same copies.  False (run writes them) when the tick is not fused or an array is not
+        laid out as the call reads it."""
+        if not self.fused or chan_values is None:
+            return False
+
+        def rows_ok(a: np.ndarray, dtype=np.float64) -> bool:
+            return isinstance(a, np.ndarray) and a.dtype == dtype and a.ndim == 2 and a.strides[1] == a.itemsize
+
+        lg = [len(rows)]
+        for n, a, st, _ in rows:
+            x = st.x
+            if not (rows_ok(a.x) and rows_ok(a.u) and isinstance(x, np.ndarray) and x.dtype == np.float64
+                    and x.flags.c_contiguous and x.size == a.x.shape[1] and a.domain.dtype == np.int16
+                    and a.domain.ndim == 1 and a.domain.strides[0] == 2):
+                return False
+            lg += [x.ctypes.data, x.size, a.x.ctypes.data, a.x.strides[0], 0, a.u.shape[1], a.u.ctypes.data,
+                   a.u.strides[0], a.domain.ctypes.data]
+        lg += [0] * len(rows)  # the domains' numbers (set with the domain, _tick_fused)
+        if not rows_ok(log.F) or log.F.shape[1] != 3 or not (rows_ok(chan_block) or chan_block.shape[1:] == (0,)):
+            return False
+        lg += [0, log.F.ctypes.data, log.F.strides[0], len(chan_values), chan_block.ctypes.data, chan_block.strides[0]]
+        for v in chan_values:
+            if not (v.dtype == np.float64 and v.ndim == 1 and v.flags.c_contiguous):
+                return False
+            lg += [v.ctypes.data, v.size]
+        if sum(v.size for v in chan_values) != chan_block.shape[1]:
+            return False
+        self._lg = np.array(lg, dtype=np.int64)
+        self._a_lg = self._lg.ctypes.data
+        self._keep_rows = (log, rows, chan_values, chan_block)  # the arrays whose addresses _lg holds
+        self._write_rows = write_rows
+        self._dom = [None] * len(rows)  # every agent's entries are written at its first tick
+        return True
 
     def tick(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log, k: int) -> None:
         prof = self.sim.profile
@@ -138,11 +179,22 @@ class FastLoop:
             if arr is None or arr[0] is not st.x or arr[1] is not st.anchors or arr[2] is not st.armed \
                     or arr[3] is not a.lam or arr[4] is not a.drift:
                 if not self._bind(i, st, a):  # arrays the compiled call cannot take: the per-agent tick
+                    if self._lg is not None:
+                        self._write_rows(k, us, F)  # the log's row k as Simulator.run writes it
                     return self._tick_agents(t, dt, states, us, F, log, k, prof)
             if self._dom[i] is not st.domain:
                 rec[i, 0] = dm.a_desc
                 self._dom[i] = st.domain
+                lg = self._lg
+                if lg is not None:  # the domain's step inputs u (and agent 0's F) and its number
+                    na = len(names)
+                    lg[5 + 9 * i] = dm.u.ctypes.data
+                    lg[1 + 9 * na + i] = dm.index
+                    if i == 0:
+                        lg[1 + 10 * na] = dm.F.ctypes.data
             dv[i, 0] = t - st.t_enter
+        if self._lg is not None:
+            self._log_row(self._a_lg, k)  # row k of the log (Simulator.run's writes before the tick)
         self.gp[0] = dt
         if prof is not None:
             t1 = time.perf_counter()
@@ -182,6 +234,10 @@ class FastLoop:
             return False
         self.rec[i, 1:] = (x.ctypes.data, an.ctypes.data, an.strides[0] // 8, an.strides[1] // 8,
                            lam.ctypes.data, lam.strides[0], armed.ctypes.data, drift.ctypes.data, drift.size)
+        if self._lg is not None:  # gd_log_row reads the state there too
+            if x.size != self._lg[2 + 9 * i]:
+                return False
+            self._lg[1 + 9 * i] = x.ctypes.data
         self._arrays[i] = (x, an, armed, lam, drift)
         return True
 

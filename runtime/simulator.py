@@ -111,6 +111,7 @@ class Simulator:
         self.product: ProductGraph = product_of([p.graph for p in plants.values()])
         self._stop_on = None
         self.profile = None  # set to {} to accumulate the fast path's time per part of a tick (make bench)
+        self.fast_loop = None  # the last run's runtime/sim_fast.py loop
         self._input_shapes = ()  # _check_inputs' table of the plants' input shapes (set by run)
 
     # ------------------------------------------------------------------ helpers
@@ -196,9 +197,11 @@ class Simulator:
         if opt.fast:
             from .sim_fast import FastLoop
 
-            tick = FastLoop(self).tick
+            fast_loop = FastLoop(self)
+            tick = fast_loop.tick
         else:
-            tick = self._tick
+            fast_loop, tick = None, self._tick
+        self.fast_loop = fast_loop  # the run's loop of runtime/sim_fast.py (None: the reference path)
         dt = opt.control_period
         n_ticks = int(round(duration / dt))
         chan = getattr(self.controller, "channels", None) or {}
@@ -218,6 +221,23 @@ class Simulator:
         agents = log.agents
         dindex = {n: p.domain_index for n, p in self.plants.items()}
         rows = [(n, agents[n], states[n], dindex[n]) for n in names]  # per agent: its log, state, domain numbers
+
+        def write_rows(k: int, us: dict, F: np.ndarray) -> None:
+            """Row k of the log but its time: the leash force, the channels, per agent domain, x and u."""
+            log.F[k] = F
+            if fast_channels:
+                np.concatenate(chan_values, out=chan_block[k])
+            else:
+                for arr, val in channels:
+                    arr[k:k + 1] = val
+            for n, a, st, di in rows:
+                a.domain[k] = di[st.domain]
+                a.x[k] = st.x
+                a.u[k] = us[n]
+
+        # the fast path writes these rows in its compiled tick (the same copies), all but the last
+        c_rows = fast_loop is not None and fast_loop.log_rows(log, rows, chan_values if fast_channels or not chan
+                                                              else None, chan_block, write_rows)
         t0 = time.perf_counter()
         bar = Progress(duration, "simulate", unit="s", enabled=opt.progress, min_interval=log_every, fmt=".2f")
         show = bar.mode != "off"
@@ -236,18 +256,11 @@ class Simulator:
                 t = k * dt - grid_offset if k else 0.0
                 us, F = self._sample(t, domains, xs)
                 log.t[k] = t
-                log.F[k] = F
-                if fast_channels:
-                    np.concatenate(chan_values, out=chan_block[k])
-                else:
-                    for arr, val in channels:
-                        arr[k:k + 1] = val
-                for n, a, st, di in rows:
-                    a.domain[k] = di[st.domain]
-                    a.x[k] = st.x
-                    a.u[k] = us[n]
                 if k == n_ticks:
+                    write_rows(k, us, F)
                     break
+                if not c_rows:
+                    write_rows(k, us, F)
                 tick(t, dt - grid_offset if k == 0 else dt, states, us, F, log, k)
                 if show and (k % 20 == 0 or k == n_ticks - 1):
                     bar.update_to(t + dt, lambda: f"{len(log.events)} events, "

@@ -349,13 +349,14 @@ def test_fast_path_equals_reference_path(name, duration, mutate):
 
 def _assert_compiled_parts_ran(name: str, b, mutate) -> None:
     """The fast path's compiled parts were the ones that ran (not their Python fallbacks): the
-    simulator's one call per tick, PerAgent's HZD ticks, the safety tick's terms call and the
-    fixed-obstacle heading layer in C."""
+    simulator's one call per tick and its log rows, PerAgent's HZD ticks, the safety tick's terms
+    call and the fixed-obstacle heading layer in C."""
     from runtime import qp_kernels
     from runtime.heading_fast import rows_order
     from runtime.sim_fast import FastLoop
 
     assert FastLoop(b.simulator).fused
+    assert b.simulator.fast_loop._lg is not None  # the log's rows written by the compiled gd_log_row
     ctrl = b.simulator.controller
     if b.safety is None:
         assert ctrl.fast and set(ctrl._table) == {n for n, c in b.controllers.items()}

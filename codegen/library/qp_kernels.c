@@ -671,6 +671,43 @@ int gd_tick_agents(int na, const long long *rec, const double *dv, const double 
     return 0;
 }
 
+/* Row k of the simulation log as Simulator.run writes it before a tick (the same copies: runtime/sim_fast.py,
+ * FastLoop.log_rows): per agent its state x into its log row, the step's input u (the controller's
+ * input for the agent, copied there by the tick) into the u log, the domain's number into the int16
+ * domain log; the leash force (agent 0's step input F) into the F log; the controller's channels,
+ * one after the other, into the channel block's row.
+ * lg: na, then per agent 9: x, nx, x log, its row stride (bytes), u, m, u log, its stride, domain log
+ *   (int16, contiguous); then per agent 1: the domain's number; then F, F log, its stride; then
+ *   nchan, the channel block, its row stride, and per channel its address and size. */
+void gd_log_row(const long long *lg, long k)
+{
+    int na = (int)lg[0];
+    const long long *a = lg + 1, *dom = lg + 1 + 9 * na, *f = dom + na, *c = f + 3;
+    for (int i = 0; i < na; ++i, a += 9) {
+        const double *x = (const double *)(size_t)a[0], *u = (const double *)(size_t)a[4];
+        double *xl = (double *)((char *)(size_t)a[2] + (ptrdiff_t)k * a[3]);
+        double *ul = (double *)((char *)(size_t)a[6] + (ptrdiff_t)k * a[7]);
+        for (long j = 0; j < a[1]; ++j)
+            xl[j] = x[j];
+        for (long j = 0; j < a[5]; ++j)
+            ul[j] = u[j];
+        ((short *)(size_t)a[8])[k] = (short)dom[i];
+    }
+    const double *F = (const double *)(size_t)f[0];
+    double *Fl = (double *)((char *)(size_t)f[1] + (ptrdiff_t)k * f[2]);
+    Fl[0] = F[0];
+    Fl[1] = F[1];
+    Fl[2] = F[2];
+    long nc = (long)c[0];
+    double *row = (double *)((char *)(size_t)c[1] + (ptrdiff_t)k * c[2]);
+    const long long *ch = c + 3;
+    for (long j = 0; j < nc; ++j) {
+        const double *v = (const double *)(size_t)ch[2 * j];
+        for (long i = 0; i < ch[2 * j + 1]; ++i)
+            *row++ = v[i];
+    }
+}
+
 /* ------------------------------------------------------------------ the safety tick's terms, in one call */
 /* numpy's products of the tick (runtime/safety_fast.py), in the order this machine's OpenBLAS forms
  * them for these shapes and layouts (checked against numpy at start by FastTick: gd_products_check):
