@@ -420,3 +420,5 @@ def test_fast_loop_takes_arrays_it_cannot_read_on_the_per_agent_path(monkeypatch
     fast = _run("dog", 0.3, True)
     _assert_equivalent(ref, fast)
     assert len(fast[1].events) > 0
+    # the loop had taken over the log's rows (gd_log_row): on these ticks Simulator.run's writer wrote them
+    assert fast[0].simulator.fast_loop._lg is not None
