@@ -56,6 +56,8 @@ def library() -> ctypes.CDLL:
         lib.gd_tick_agents.restype = _I
         lib.gd_log_row.argtypes = [_P, _L]
         lib.gd_log_row.restype = None
+        lib.gd_shift_row.argtypes = [_P, _D, _I]
+        lib.gd_shift_row.restype = None
         lib.gd_tick_terms.argtypes = [_P, _P, _P]
         lib.gd_tick_terms.restype = _I
         lib.gd_hzd_tick.argtypes = [_P, _P, _P]

@@ -107,6 +107,34 @@ class _Terms:
         fn.eval()
         return fn.outputs
 
+def _yaw_rows(h) -> dict:
+    """Per domain of the HZD law h whose yaw output is one row of its Bezier coefficients: the
+    descriptor of gd_shift_row (HZDController.shift_rows for that row, in C) and the law's
+    (buffer, alpha*, shift, alpha_c) it points into; the other domains keep h.apply_heading."""
+    out = {}
+    rows_of, alpha = getattr(h, "_yaw_rows", None), getattr(h, "_alpha", None)
+    if not isinstance(rows_of, dict) or not isinstance(alpha, dict):
+        return out
+    for dom, rows in rows_of.items():
+        ent = alpha.get(dom)
+        if not (isinstance(rows, slice) and rows.step in (None, 1) and rows.stop == rows.start + 1
+                and isinstance(ent, tuple) and len(ent) == 4):
+            continue
+        buf, a0, shift, corr = ent
+        arrays = (buf, a0, corr)
+        if not (all(isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 2 and a.shape == buf.shape
+                    and a.strides[0] % 8 == 0 and a.strides[1] % 8 == 0 for a in arrays)
+                and isinstance(shift, np.ndarray) and shift.dtype == np.float64 and shift.shape == (buf.shape[0],)
+                and shift.strides == (8,) and 0 <= rows.start < buf.shape[0]):
+            continue
+        d = [buf.ctypes.data, buf.strides[0] // 8, buf.strides[1] // 8, a0.ctypes.data, a0.strides[0] // 8,
+             a0.strides[1] // 8, corr.ctypes.data, corr.strides[0] // 8, corr.strides[1] // 8, shift.ctypes.data,
+             rows.start, buf.shape[1]]
+        desc = np.array(d, dtype=np.int64)
+        out[dom] = (desc, desc.ctypes.data, ent)
+    return out
+
+
 def row_keys(qp, dd: str, dh: str | None) -> list:
     """Names of the safety QP's canonical rows for a pair of domains (runtime/qp_exact.py: the rows
     of G, then the finite lower and upper bounds), so that an active set carries over a domain
@@ -260,6 +288,9 @@ class FastTick:
                 and isinstance(qp.laws[hu.name], HZDController) and qp.laws[hu.name] is hu.hzd \
                 and qp_kernels.products_match(qp.m, hu.m, hu.hzd.limit):
             self._fused = qp_kernels.library().gd_tick_terms
+        # the dog's yaw rows written in C (gd_shift_row) where its HZD law has one per domain
+        self._yaw = _yaw_rows(d.hzd)
+        self._shift_row = qp_kernels.library().gd_shift_row
         # the heading layer's tick in C (runtime/heading_fast.py) when it is the fixed-obstacle layer
         self._hk = None
         if qp.heading is not None and not qp._track_heading and HeadingKernel.supported(qp.heading):
@@ -400,7 +431,18 @@ class FastTick:
         obs = qp.track.at(t) if qp.track.moves else qp.obstacles  # the reference's obstacles at t
         if self._hk is not None:  # the fixed-obstacle layer in C: psi into the log channel and the leash's input
             psi = self._hk(t, xd, d.model.n, xh)
-            d.hzd.set_heading(psi, lazy=True)
+            h = d.hzd
+            ent = self._yaw.get(dd)
+            if ent is None or h._alpha.get(dd) is not ent[2]:
+                h.set_heading(psi, lazy=True)
+                h.apply_heading(dd)
+            else:  # h.set_heading(psi, lazy=True); h.apply_heading(dd): its one yaw row written in C
+                if psi != h.psi_ref:
+                    h.psi_ref = psi
+                v = h.psi_ref
+                if h._applied[dd] != v:
+                    self._shift_row(ent[1], v, dd in h._corrected)
+                    h._applied[dd] = v
         elif qp.heading is not None:
             nd = d.model.n
             args = (t, xd[:2], xd[nd:nd + 2], xh[:2] if xh is not None else None)
@@ -413,7 +455,9 @@ class FastTick:
                 g = L._geo_in[4]
                 g[0] = psi
                 g[1] = qp.heading.omega
-        d.hzd.apply_heading(dd)
+            d.hzd.apply_heading(dd)
+        else:
+            d.hzd.apply_heading(dd)
         if hu is not None:  # as the reference's hu.hzd.gamma(dh, xh) does (HZDController: its buffers' state)
             hu.hzd.apply_heading(dh)
         if prof is not None:

@@ -367,6 +367,36 @@ def _assert_compiled_parts_ran(name: str, b, mutate) -> None:
                                                                    b.safety.human.hzd.limit)
     if b.safety.heading is not None and not b.safety._track_heading:
         assert (ft._hk is not None) == (rows_order(len(b.safety.obstacles), b.safety.heading.ob) is not None)
+        if ft._hk is not None:  # the dog's yaw rows written by gd_shift_row (one row per domain in these gaits)
+            assert set(ft._yaw) == set(b.safety.dog.hzd._yaw_rows)
+
+
+def test_yaw_row_in_c_equals_shift_rows(rng):
+    """gd_shift_row (the fast safety tick's heading reference) writes the bits of
+    HZDController.shift_rows, with and without a post-impact correction of the domain's outputs."""
+    from runtime import qp_kernels
+    from runtime.safety_fast import _yaw_rows
+
+    b = build(load_scenario("obstacles"))
+    h = b.safety.dog.hzd
+    yaw = _yaw_rows(h)
+    assert yaw
+    fn = qp_kernels.library().gd_shift_row
+    for dom, (_, addr, ent) in yaw.items():
+        buf, a0, shift, corr = ent
+        for corrected in (False, True):
+            corr[...] = rng.normal(scale=0.1, size=corr.shape) if corrected else 0.0
+            (h._corrected.add if corrected else h._corrected.discard)(dom)
+            for value in (0.3, -1.2345678901234567, 1e-17):
+                h.shift_rows(dom, h._yaw_rows[dom], value)
+                want_buf, want_shift = buf.copy(), shift.copy()
+                r = h._yaw_rows[dom].start
+                buf[r] = np.nan  # the row and its shift written again, by the C
+                shift[r] = np.nan
+                fn(addr, value, corrected)
+                assert np.array_equal(buf, want_buf) and np.array_equal(shift, want_shift), (dom, corrected, value)
+        corr[...] = 0.0
+        h._corrected.discard(dom)
 
 
 def test_fast_path_equals_reference_path_with_campaign_variations():

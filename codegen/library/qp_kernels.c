@@ -671,6 +671,26 @@ int gd_tick_agents(int na, const long long *rec, const double *dv, const double 
     return 0;
 }
 
+/* HZDController.shift_rows for one row r of a domain's Bezier coefficients (runtime/hzd.py; the fast
+ * safety tick's heading reference): shift[r] = value and, for every coefficient j,
+ * buf[r, j] = alpha*[r, j] + value, or (alpha*[r, j] + alpha_c[r, j]) + value when the domain's outputs
+ * are corrected (np.add(a0, corr, out=b); b += value): the same operations, elementwise.
+ * d: buf, its strides (doubles), alpha*, its strides, alpha_c, its strides, shift, r, the number of
+ * coefficients. */
+void gd_shift_row(const long long *d, double value, int corrected)
+{
+    double *buf = (double *)(size_t)d[0];
+    const double *a0 = (const double *)(size_t)d[3], *corr = (const double *)(size_t)d[6];
+    long r = (long)d[10], n = (long)d[11];
+    ((double *)(size_t)d[9])[r] = value;
+    for (long j = 0; j < n; ++j) {
+        double a = a0[r * d[4] + j * d[5]];
+        if (corrected)
+            a = a + corr[r * d[7] + j * d[8]];
+        buf[r * d[1] + j * d[2]] = a + value;
+    }
+}
+
 /* Row k of the simulation log as Simulator.run writes it before a tick (the same copies: runtime/sim_fast.py,
  * FastLoop.log_rows): per agent its state x into its log row, the step's input u (the controller's
  * input for the agent, copied there by the tick) into the u log, the domain's number into the int16
