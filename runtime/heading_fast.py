@@ -34,6 +34,8 @@ def library() -> ctypes.CDLL:
         lib.gd_heading.restype = _I
         lib.gd_heading_check.argtypes = [_I, _P, _D, _D, _D, _D, _I, _P, _I, _P, _P]
         lib.gd_heading_check.restype = None
+        lib.gd_heading_d.argtypes = [_P, _D]
+        lib.gd_heading_d.restype = _I
         _LIB = lib
     return _LIB
 
@@ -105,6 +107,8 @@ class HeadingKernel:
         self.work = np.zeros(15 * max(K, 1))
         self._last = None  # the layer's (psi, omega, t, delta) as this object last wrote them
         self._fn = library().gd_heading
+        self._fn_d = library().gd_heading_d
+        self._d = None  # (descriptor address, xd, xh, nd, descriptor) of the last call
         self._keep = (psi_out, geo_out)
         self._a = (self.ob.ctypes.data, self.R.ctypes.data, self.par.ctypes.data, self.st.ctypes.data,
                    self.work.ctypes.data, psi_out.ctypes.data if psi_out is not None else None,
@@ -137,9 +141,14 @@ class HeadingKernel:
             st[0], st[1] = L.psi, L.omega
             st[2], st[3] = (0.0, 0.0) if L.t is None else (L.t, 1.0)
             st[4], st[5] = (0.0, 0.0) if L.delta is None else (L.delta, 1.0)
-        a = self._a
-        rc = self._fn(self.K, a[0], a[1], a[2], t, self._addr(xd), nd, self._addr(xh) if xh is not None else None,
-                      a[3], a[4], a[5], a[6])
+        d = self._d
+        if d is None or d[1] is not xd or d[2] is not xh or d[3] != nd:
+            # the call's arguments in one descriptor (gd_heading_d), rebuilt when the state arrays change
+            a = self._a
+            desc = np.array([self.K, a[0], a[1], a[2], self._addr(xd), nd, self._addr(xh) if xh is not None else 0,
+                             a[3], a[4], a[5] or 0, a[6] or 0], dtype=np.int64)
+            d = self._d = (desc.ctypes.data, xd, xh, nd, desc)
+        rc = self._fn_d(d[0], t)
         if rc == 1:
             # the rows conflict: the layer's own call (margins shrink / least violating), from the same state
             psi = L(t, xd[:2], xd[nd:nd + 2], xh[:2] if xh is not None else None)

@@ -479,7 +479,7 @@ class FastTick:
                 raise RuntimeError(f"fast path: generated call {-1 - rc} of the tick returned an error")
             A = oh = None  # the terms' outputs, looked up where a tick needs them (below)
             E = L.E
-            Fb = L.F_polar.copy()
+            Fb = None  # F_b (L.F_polar, which nothing writes until the next tick's call), copied where used
             G1E = self.G1E
             zb = self.zb.copy()
             if prof is not None:
@@ -566,6 +566,8 @@ class FastTick:
             if A is None:
                 od = T.fn[dd].outputs
                 A, g0 = od[T.idx["A"]], od[T.idx["Gamma0"]]
+            if Fb is None:
+                Fb = L.F_polar.copy()
             z, status = self._solve(t, dd, lay, A, g0, G1E, Fb, zb)
             if prof is not None:
                 tq = time.perf_counter()
@@ -587,6 +589,8 @@ class FastTick:
         if z is zb:  # the reference's norm of (z_b - z_b, G1E (F_b - F_b)): exactly 0
             qp._u_change[0] = 0.0
         elif out is None:
+            if Fb is None:
+                Fb = L.F_polar.copy()
             qp._u_change[0] = float(np.linalg.norm(ud - zb[:m] - G1E @ (z[m:] - Fb))) if nF else \
                 float(np.linalg.norm(ud - zb[:m]))
         us = {d.name: ud}

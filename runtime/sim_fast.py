@@ -124,10 +124,10 @@ class FastLoop:
                 return False
             lg += [x.ctypes.data, x.size, a.x.ctypes.data, a.x.strides[0], 0, a.u.shape[1], a.u.ctypes.data,
                    a.u.strides[0], a.domain.ctypes.data]
-        lg += [0] * len(rows)  # the domains' numbers (set with the domain, _tick_fused)
+        lg += [0] * (2 * len(rows))  # the domains' numbers and their steps' inputs F (set with the domain, _tick_fused)
         if not rows_ok(log.F) or log.F.shape[1] != 3 or not (rows_ok(chan_block) or chan_block.shape[1:] == (0,)):
             return False
-        lg += [0, log.F.ctypes.data, log.F.strides[0], len(chan_values), chan_block.ctypes.data, chan_block.strides[0]]
+        lg += [log.F.ctypes.data, log.F.strides[0], len(chan_values), chan_block.ctypes.data, chan_block.strides[0]]
         for v in chan_values:
             if not (v.dtype == np.float64 and v.ndim == 1 and v.flags.c_contiguous):
                 return False
@@ -171,10 +171,12 @@ class FastLoop:
             # per agent: (index, name, state, domain table, log); the run's dicts hold the same objects every tick
             agents = self._agents = (states, log, [(i, n, states[n], self.table[n], log.agents[n])
                                                    for i, n in enumerate(names)])
+        lg = self._lg
         for i, n, st, tab, a in agents[2]:
             dm = tab[st.domain]
             dm.u[...] = us[n]
-            dm.F[...] = F
+            if i == 0 or lg is None:  # (the other agents' F: gd_log_row copies agent 0's)
+                dm.F[...] = F
             arr = self._arrays[i]
             if arr is None or arr[0] is not st.x or arr[1] is not st.anchors or arr[2] is not st.armed \
                     or arr[3] is not a.lam or arr[4] is not a.drift:
@@ -185,16 +187,14 @@ class FastLoop:
             if self._dom[i] is not st.domain:
                 rec[i, 0] = dm.a_desc
                 self._dom[i] = st.domain
-                lg = self._lg
-                if lg is not None:  # the domain's step inputs u (and agent 0's F) and its number
+                if lg is not None:  # the domain's step inputs u and F and its number
                     na = len(names)
                     lg[5 + 9 * i] = dm.u.ctypes.data
                     lg[1 + 9 * na + i] = dm.index
-                    if i == 0:
-                        lg[1 + 10 * na] = dm.F.ctypes.data
+                    lg[1 + 10 * na + i] = dm.F.ctypes.data
             dv[i, 0] = t - st.t_enter
-        if self._lg is not None:
-            self._log_row(self._a_lg, k)  # row k of the log (Simulator.run's writes before the tick)
+        if lg is not None:
+            self._log_row(self._a_lg, k)  # row k of the log (Simulator.run's writes before the tick), the agents' F
         self.gp[0] = dt
         if prof is not None:
             t1 = time.perf_counter()

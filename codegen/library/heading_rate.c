@@ -19,6 +19,7 @@
  * shrunk as _shrink does (numpy's elementwise operations and max / min reductions: no sums); the least
  * violating rate (no common omega even without the margins) is left to the Python layer. */
 #include <math.h>
+#include <stddef.h>
 
 static double py_max(double a, double b) { return b > a ? b : a; }
 static double py_min(double a, double b) { return b < a ? b : a; }
@@ -202,4 +203,14 @@ int gd_heading(int K, const double *ob, const double *R, const double *par, doub
         geo_out[1] = w;
     }
     return rc;
+}
+
+/* gd_heading with its arguments in one descriptor (the fast path's per-tick call, fewer conversions):
+ * d: K, ob, R, par, xd, nd, xh (0: none), st, work, psi_out (0: none), geo_out (0: none). */
+int gd_heading_d(const long long *d, double t)
+{
+    return gd_heading((int)d[0], (const double *)(size_t)d[1], (const double *)(size_t)d[2],
+                      (const double *)(size_t)d[3], t, (const double *)(size_t)d[4], (int)d[5],
+                      (const double *)(size_t)d[6], (double *)(size_t)d[7], (double *)(size_t)d[8],
+                      (double *)(size_t)d[9], (double *)(size_t)d[10]);
 }

@@ -694,15 +694,16 @@ void gd_shift_row(const long long *d, double value, int corrected)
 /* Row k of the simulation log as Simulator.run writes it before a tick (the same copies: runtime/sim_fast.py,
  * FastLoop.log_rows): per agent its state x into its log row, the step's input u (the controller's
  * input for the agent, copied there by the tick) into the u log, the domain's number into the int16
- * domain log; the leash force (agent 0's step input F) into the F log; the controller's channels,
- * one after the other, into the channel block's row.
- * lg: na, then per agent 9: x, nx, x log, its row stride (bytes), u, m, u log, its stride, domain log
- *   (int16, contiguous); then per agent 1: the domain's number; then F, F log, its stride; then
- *   nchan, the channel block, its row stride, and per channel its address and size. */
+ * domain log; the leash force (agent 0's step input F) into the F log and into the other agents' step
+ * inputs F; the controller's channels, one after the other, into the channel block's row.
+ * lg: na, then per agent 9: x, nx, x log (row k at + k * stride bytes), its row stride, u, m, u log,
+ *   its stride, domain log (int16, contiguous); then per agent its domain's number; then per agent
+ *   its step's input F; then the F log, its stride; then nchan, the channel block, its row stride, and
+ *   per channel its address and size. */
 void gd_log_row(const long long *lg, long k)
 {
     int na = (int)lg[0];
-    const long long *a = lg + 1, *dom = lg + 1 + 9 * na, *f = dom + na, *c = f + 3;
+    const long long *a = lg + 1, *dom = lg + 1 + 9 * na, *Fa = dom + na, *f = Fa + na, *c = f + 2;
     for (int i = 0; i < na; ++i, a += 9) {
         const double *x = (const double *)(size_t)a[0], *u = (const double *)(size_t)a[4];
         double *xl = (double *)((char *)(size_t)a[2] + (ptrdiff_t)k * a[3]);
@@ -713,8 +714,16 @@ void gd_log_row(const long long *lg, long k)
             ul[j] = u[j];
         ((short *)(size_t)a[8])[k] = (short)dom[i];
     }
-    const double *F = (const double *)(size_t)f[0];
-    double *Fl = (double *)((char *)(size_t)f[1] + (ptrdiff_t)k * f[2]);
+    const double *F = (const double *)(size_t)Fa[0];
+    for (int i = 1; i < na; ++i) {
+        double *Fi = (double *)(size_t)Fa[i];
+        if (Fi != F) {
+            Fi[0] = F[0];
+            Fi[1] = F[1];
+            Fi[2] = F[2];
+        }
+    }
+    double *Fl = (double *)((char *)(size_t)f[0] + (ptrdiff_t)k * f[1]);
     Fl[0] = F[0];
     Fl[1] = F[1];
     Fl[2] = F[2];
