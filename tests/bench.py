@@ -320,8 +320,16 @@ def bench_safety(quick: bool) -> None:
         per[fast] = (b, log, t)
     (br, lr, tr), (bf, lf, tf) = per[False], per[True]
     n = len(lf.t) - 1
+    # the end-to-end time of the fast path from a run without the per-part timers (they cost ~4 us per
+    # tick there); the split below is the timed run's
+    tf_timed = tf
+    bu, lu, tf = _timed_run("obstacles", dur, True)
+    row("safety", "one tick, fast path, with the per-part timers of the split", tf_timed,
+        note=f"CPU {bf.cpu_us:.1f} us")
+    bf.cpu_us_timed, bf.cpu_us = bf.cpu_us, bu.cpu_us
     row("safety", "one tick, end to end, reference path", tr, note=f"{lr.status}, {dur:g} s of the scenario simulated")
-    row("safety", "one tick, end to end, fast path", tf, baseline=tr, note=f"{lf.status}; ratio = fast / reference")
+    row("safety", "one tick, end to end, fast path", tf, baseline=tr,
+        note=f"{lu.status}; ratio = fast / reference; a run without the per-part timers")
     row("safety", "real-time factor, reference path", 1e3 / tr, "x")
     row("safety", "real-time factor, fast path", 1e3 / tf, "x", note="issue 11: >= 25x (stretch 50x)")
     row("safety", "CPU time per tick, reference / fast", br.cpu_us, note=f"fast path {bf.cpu_us:.1f} us")
@@ -341,7 +349,9 @@ def bench_safety(quick: bool) -> None:
     parts = {k: v for k, v in bf.simulator.profile.items() if not k.startswith("_") and k != "calls"}
     for k, v in sorted(parts.items(), key=lambda kv: kv[0]):
         row("safety", f"  fast: {k}", 1e6 * v / n)
-    row("safety", "  fast: simulator: sampling, logging, loop (the rest)", tf - 1e6 * sum(parts.values()) / n)
+    row("safety", "  fast: simulator: sampling, logging, loop (the rest)", tf_timed - 1e6 * sum(parts.values()) / n)
+    same_u = bool(np.array_equal(lu.agents["dog"].x, lf.agents["dog"].x) and np.array_equal(lu.F, lf.F))
+    print(f"  the timed and the untimed fast runs are {'identical' if same_u else 'DIFFERENT'}")
     s = bf.safety.summary()
     sr = br.safety.summary()
     row("safety", "share of ticks solved exactly by the shortcut", 100 * s["shortcut_share"], "%")
