@@ -107,6 +107,34 @@ class _Terms:
         fn.eval()
         return fn.outputs
 
+def _yaw_rows(h) -> dict:
+    """Per domain of the HZD law h whose yaw output is one row of its Bezier coefficients: the
+    descriptor of gd_shift_row (HZDController.shift_rows for that row, in C) and the law's
+    (buffer, alpha*, shift, alpha_c) it points into; the other domains keep h.apply_heading."""
+    out = {}
+    rows_of, alpha = getattr(h, "_yaw_rows", None), getattr(h, "_alpha", None)
+    if not isinstance(rows_of, dict) or not isinstance(alpha, dict):
+        return out
+    for dom, rows in rows_of.items():
+        ent = alpha.get(dom)
+        if not (isinstance(rows, slice) and rows.step in (None, 1) and rows.stop == rows.start + 1
+                and isinstance(ent, tuple) and len(ent) == 4):
+            continue
+        buf, a0, shift, corr = ent
+        arrays = (buf, a0, corr)
+        if not (all(isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 2 and a.shape == buf.shape
+                    and a.strides[0] % 8 == 0 and a.strides[1] % 8 == 0 for a in arrays)
+                and isinstance(shift, np.ndarray) and shift.dtype == np.float64 and shift.shape == (buf.shape[0],)
+                and shift.strides == (8,) and 0 <= rows.start < buf.shape[0]):
+            continue
+        d = [buf.ctypes.data, buf.strides[0] // 8, buf.strides[1] // 8, a0.ctypes.data, a0.strides[0] // 8,
+             a0.strides[1] // 8, corr.ctypes.data, corr.strides[0] // 8, corr.strides[1] // 8, shift.ctypes.data,
+             rows.start, buf.shape[1]]
+        desc = np.array(d, dtype=np.int64)
+        out[dom] = (desc, desc.ctypes.data, ent)
+    return out
+
+
 def row_keys(qp, dd: str, dh: str | None) -> list:
     """Names of the safety QP's canonical rows for a pair of domains (runtime/qp_exact.py: the rows
     of G, then the finite lower and upper bounds), so that an active set carries over a domain
@@ -260,6 +288,9 @@ class FastTick:
                 and isinstance(qp.laws[hu.name], HZDController) and qp.laws[hu.name] is hu.hzd \
                 and qp_kernels.products_match(qp.m, hu.m, hu.hzd.limit):
             self._fused = qp_kernels.library().gd_tick_terms
+        # the dog's yaw rows written in C (gd_shift_row) where its HZD law has one per domain
+        self._yaw = _yaw_rows(d.hzd)
+        self._shift_row = qp_kernels.library().gd_shift_row
         # the heading layer's tick in C (runtime/heading_fast.py) when it is the fixed-obstacle layer
         self._hk = None
         if qp.heading is not None and not qp._track_heading and HeadingKernel.supported(qp.heading):
@@ -400,7 +431,18 @@ class FastTick:
         obs = qp.track.at(t) if qp.track.moves else qp.obstacles  # the reference's obstacles at t
         if self._hk is not None:  # the fixed-obstacle layer in C: psi into the log channel and the leash's input
             psi = self._hk(t, xd, d.model.n, xh)
-            d.hzd.set_heading(psi, lazy=True)
+            h = d.hzd
+            ent = self._yaw.get(dd)
+            if ent is None or h._alpha.get(dd) is not ent[2]:
+                h.set_heading(psi, lazy=True)
+                h.apply_heading(dd)
+            else:  # h.set_heading(psi, lazy=True); h.apply_heading(dd): its one yaw row written in C
+                if psi != h.psi_ref:
+                    h.psi_ref = psi
+                v = h.psi_ref
+                if h._applied[dd] != v:
+                    self._shift_row(ent[1], v, dd in h._corrected)
+                    h._applied[dd] = v
         elif qp.heading is not None:
             nd = d.model.n
             args = (t, xd[:2], xd[nd:nd + 2], xh[:2] if xh is not None else None)
@@ -413,7 +455,9 @@ class FastTick:
                 g = L._geo_in[4]
                 g[0] = psi
                 g[1] = qp.heading.omega
-        d.hzd.apply_heading(dd)
+            d.hzd.apply_heading(dd)
+        else:
+            d.hzd.apply_heading(dd)
         if hu is not None:  # as the reference's hu.hzd.gamma(dh, xh) does (HZDController: its buffers' state)
             hu.hzd.apply_heading(dh)
         if prof is not None:
@@ -433,13 +477,9 @@ class FastTick:
             self._lt_src = None  # the leash's inputs were pointed at this domain pair's terms
             if rc < 0:
                 raise RuntimeError(f"fast path: generated call {-1 - rc} of the tick returned an error")
-            od = T.fn[dd].outputs
-            ix = T.idx
-            A, g0, g1 = od[ix["A"]], od[ix["Gamma0"]], od[ix["Gamma1"]]
-            oh = self.hum.fn[dh].outputs
-            ih = self.hum.idx
+            A = oh = None  # the terms' outputs, looked up where a tick needs them (below)
             E = L.E
-            Fb = L.F_polar.copy()
+            Fb = None  # F_b (L.F_polar, which nothing writes until the next tick's call), copied where used
             G1E = self.G1E
             zb = self.zb.copy()
             if prof is not None:
@@ -482,19 +522,20 @@ class FastTick:
                 raise RuntimeError("fast path: a generated ECBF block or contact check returned an error")
         o = self._chk_out.tolist()
         worst, inside = o[0], o[1] > 0.0
-        mind = np.inf
-        if K:
-            for j, (T_, ag) in enumerate(((T, d), (self.hum, hu))):
-                if T_ is None:
-                    break
-                v = o[2 + 3 * j]
-                if v < qp.closest["distance"]:  # SafetyQP._note_distance
-                    k, i = int(o[3 + 3 * j]), int(o[4 + 3 * j])
-                    ob = obs[k]
-                    qp.closest = {"distance": v, "agent": ag.name, "point": ag.points[i], "obstacle": k,
-                                  "obstacle_xy": [float(ob[0]), float(ob[1])], "time": float(t)}
-                mind = min(mind, v)
-        qp._min_dist[0] = mind
+        if K:  # SafetyQP._note_distance per agent (the dog's smallest distance, then the person's), and their minimum
+            v = o[2]
+            if v < qp.closest["distance"]:
+                self._closest(t, obs, d, v, o[3], o[4])
+            mind = v if v < np.inf else np.inf  # min(inf, v)
+            if hu is not None:
+                v = o[5]
+                if v < qp.closest["distance"]:
+                    self._closest(t, obs, hu, v, o[6], o[7])
+                if v < mind:  # min(mind, v)
+                    mind = v
+            qp._min_dist[0] = mind
+        else:
+            qp._min_dist[0] = np.inf
         if prof is not None:
             t3 = tq = time.perf_counter()
         qp._zb_last = zb
@@ -522,6 +563,11 @@ class FastTick:
             if prof is not None:
                 ta = time.perf_counter()
                 prof["QP: rows assembly (active ticks)"] = prof.get("QP: rows assembly (active ticks)", 0.0) + ta - t3
+            if A is None:
+                od = T.fn[dd].outputs
+                A, g0 = od[T.idx["A"]], od[T.idx["Gamma0"]]
+            if Fb is None:
+                Fb = L.F_polar.copy()
             z, status = self._solve(t, dd, lay, A, g0, G1E, Fb, zb)
             if prof is not None:
                 tq = time.perf_counter()
@@ -543,6 +589,8 @@ class FastTick:
         if z is zb:  # the reference's norm of (z_b - z_b, G1E (F_b - F_b)): exactly 0
             qp._u_change[0] = 0.0
         elif out is None:
+            if Fb is None:
+                Fb = L.F_polar.copy()
             qp._u_change[0] = float(np.linalg.norm(ud - zb[:m] - G1E @ (z[m:] - Fb))) if nF else \
                 float(np.linalg.norm(ud - zb[:m]))
         us = {d.name: ud}
@@ -551,6 +599,8 @@ class FastTick:
                 if (rc == 1 or out == 0) and n == hu.name:  # u = Gamma1 F + Gamma0 within the limits (compiled)
                     us[n] = self._uh.copy()
                 elif hu is not None and n == hu.name and isinstance(law, HZDController) and law is hu.hzd:
+                    if oh is None:
+                        oh, ih = self.hum.fn[dh].outputs, self.hum.idx
                     us[n] = law.law(oh[ih["Gamma0"]], oh[ih["Gamma1"]], F)
                 else:
                     us[n] = law(domains[n], x[n], F)
@@ -565,6 +615,13 @@ class FastTick:
             prof["calls"] = prof.get("calls", 0) + 1
             prof["_controller"] = prof.get("_controller", 0.0) + t5 - t0
         return us, F
+
+    def _closest(self, t: float, obs, ag, v: float, k: float, i: float) -> None:
+        """SafetyQP._note_distance's record of a new smallest distance (agent ag, obstacle k, point i)."""
+        k, i = int(k), int(i)
+        ob = obs[k]
+        self.qp.closest = {"distance": v, "agent": ag.name, "point": ag.points[i], "obstacle": k,
+                           "obstacle_xy": [float(ob[0]), float(ob[1])], "time": float(t)}
 
     def _cost(self, dd: str, A, g0, G1E, Fb) -> tuple[np.ndarray, np.ndarray]:
         """SafetyQP._cost (runtime/qp_cost.py) by its compiled twin (runtime/qp_kernels.py: the same bits)."""

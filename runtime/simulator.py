@@ -111,6 +111,8 @@ class Simulator:
         self.product: ProductGraph = product_of([p.graph for p in plants.values()])
         self._stop_on = None
         self.profile = None  # set to {} to accumulate the fast path's time per part of a tick (make bench)
+        self.fast_loop = None  # the last run's runtime/sim_fast.py loop
+        self._input_shapes = ()  # _check_inputs' table of the plants' input shapes (set by run)
 
     # ------------------------------------------------------------------ helpers
     def initial_state(self, name: str, domain: str, x0: np.ndarray) -> AgentState:
@@ -195,9 +197,11 @@ class Simulator:
         if opt.fast:
             from .sim_fast import FastLoop
 
-            tick = FastLoop(self).tick
+            fast_loop = FastLoop(self)
+            tick = fast_loop.tick
         else:
-            tick = self._tick
+            fast_loop, tick = None, self._tick
+        self.fast_loop = fast_loop  # the run's loop of runtime/sim_fast.py (None: the reference path)
         dt = opt.control_period
         n_ticks = int(round(duration / dt))
         chan = getattr(self.controller, "channels", None) or {}
@@ -216,8 +220,28 @@ class Simulator:
         names = self.names
         agents = log.agents
         dindex = {n: p.domain_index for n, p in self.plants.items()}
+        rows = [(n, agents[n], states[n], dindex[n]) for n in names]  # per agent: its log, state, domain numbers
+
+        def write_rows(k: int, us: dict, F: np.ndarray) -> None:
+            """Row k of the log but its time: the leash force, the channels, per agent domain, x and u."""
+            log.F[k] = F
+            if fast_channels:
+                np.concatenate(chan_values, out=chan_block[k])
+            else:
+                for arr, val in channels:
+                    arr[k:k + 1] = val
+            for n, a, st, di in rows:
+                a.domain[k] = di[st.domain]
+                a.x[k] = st.x
+                a.u[k] = us[n]
+
+        # the fast path writes these rows in its compiled tick (the same copies), all but the last
+        c_rows = fast_loop is not None and fast_loop.log_rows(log, rows, chan_values if fast_channels or not chan
+                                                              else None, chan_block, write_rows)
         t0 = time.perf_counter()
         bar = Progress(duration, "simulate", unit="s", enabled=opt.progress, min_interval=log_every, fmt=".2f")
+        show = bar.mode != "off"
+        self._input_shapes = tuple((n, (p.m,)) for n, p in self.plants.items())
         k = 0
         try:
             xs = {n: states[n].x for n in names}  # the states are updated in place
@@ -232,21 +256,13 @@ class Simulator:
                 t = k * dt - grid_offset if k else 0.0
                 us, F = self._sample(t, domains, xs)
                 log.t[k] = t
-                log.F[k] = F
-                if fast_channels:
-                    np.concatenate(chan_values, out=chan_block[k])
-                else:
-                    for arr, val in channels:
-                        arr[k:k + 1] = val
-                for n in names:
-                    a, st = agents[n], states[n]
-                    a.domain[k] = dindex[n][st.domain]
-                    a.x[k] = st.x
-                    a.u[k] = us[n]
                 if k == n_ticks:
+                    write_rows(k, us, F)
                     break
+                if not c_rows:
+                    write_rows(k, us, F)
                 tick(t, dt - grid_offset if k == 0 else dt, states, us, F, log, k)
-                if (k % 20 == 0 or k == n_ticks - 1) and bar.mode != "off":
+                if show and (k % 20 == 0 or k == n_ticks - 1):
                     bar.update_to(t + dt, lambda: f"{len(log.events)} events, "
                                   f"{(t + dt) / (time.perf_counter() - t0):.2f}x real time")
         except Stop as exc:
@@ -285,12 +301,20 @@ class Simulator:
             raise
         except Exception as exc:
             raise Stop(f"t = {t:.4f} s: controller raised {type(exc).__name__}: {exc}") from exc
-        F = np.asarray(F, dtype=float)
+        if type(F) is not np.ndarray or F.dtype != np.float64:
+            F = np.asarray(F, dtype=float)
         self._check_inputs(t, us, F)
         return us, F
 
     def _check_inputs(self, t: float, us: dict, F: np.ndarray, full: bool = False) -> None:
         """Per-tick shape check; values are checked when the state turns non-finite (`full`)."""
+        if not full and self._input_shapes and type(us) is dict and F.shape == (3,):  # the common case: shapes right
+            for n, shape in self._input_shapes:
+                u = us.get(n)
+                if u is None or getattr(u, "shape", None) != shape:
+                    break
+            else:
+                return
         if F.shape != (3,) or (full and not np.all(np.isfinite(F))):
             raise Stop(f"t = {t:.4f} s: the controller's leash force F must be 3 finite numbers, got {F}")
         for n, p in self.plants.items():

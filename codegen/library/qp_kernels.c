@@ -671,6 +671,72 @@ int gd_tick_agents(int na, const long long *rec, const double *dv, const double 
     return 0;
 }
 
+/* HZDController.shift_rows for one row r of a domain's Bezier coefficients (runtime/hzd.py; the fast
+ * safety tick's heading reference): shift[r] = value and, for every coefficient j,
+ * buf[r, j] = alpha*[r, j] + value, or (alpha*[r, j] + alpha_c[r, j]) + value when the domain's outputs
+ * are corrected (np.add(a0, corr, out=b); b += value): the same operations, elementwise.
+ * d: buf, its strides (doubles), alpha*, its strides, alpha_c, its strides, shift, r, the number of
+ * coefficients. */
+void gd_shift_row(const long long *d, double value, int corrected)
+{
+    double *buf = (double *)(size_t)d[0];
+    const double *a0 = (const double *)(size_t)d[3], *corr = (const double *)(size_t)d[6];
+    long r = (long)d[10], n = (long)d[11];
+    ((double *)(size_t)d[9])[r] = value;
+    for (long j = 0; j < n; ++j) {
+        double a = a0[r * d[4] + j * d[5]];
+        if (corrected)
+            a = a + corr[r * d[7] + j * d[8]];
+        buf[r * d[1] + j * d[2]] = a + value;
+    }
+}
+
+/* Row k of the simulation log as Simulator.run writes it before a tick (the same copies: runtime/sim_fast.py,
+ * FastLoop.log_rows): per agent its state x into its log row, the step's input u (the controller's
+ * input for the agent, copied there by the tick) into the u log, the domain's number into the int16
+ * domain log; the leash force (agent 0's step input F) into the F log and into the other agents' step
+ * inputs F; the controller's channels, one after the other, into the channel block's row.
+ * lg: na, then per agent 9: x, nx, x log (row k at + k * stride bytes), its row stride, u, m, u log,
+ *   its stride, domain log (int16, contiguous); then per agent its domain's number; then per agent
+ *   its step's input F; then the F log, its stride; then nchan, the channel block, its row stride, and
+ *   per channel its address and size. */
+void gd_log_row(const long long *lg, long k)
+{
+    int na = (int)lg[0];
+    const long long *a = lg + 1, *dom = lg + 1 + 9 * na, *Fa = dom + na, *f = Fa + na, *c = f + 2;
+    for (int i = 0; i < na; ++i, a += 9) {
+        const double *x = (const double *)(size_t)a[0], *u = (const double *)(size_t)a[4];
+        double *xl = (double *)((char *)(size_t)a[2] + (ptrdiff_t)k * a[3]);
+        double *ul = (double *)((char *)(size_t)a[6] + (ptrdiff_t)k * a[7]);
+        for (long j = 0; j < a[1]; ++j)
+            xl[j] = x[j];
+        for (long j = 0; j < a[5]; ++j)
+            ul[j] = u[j];
+        ((short *)(size_t)a[8])[k] = (short)dom[i];
+    }
+    const double *F = (const double *)(size_t)Fa[0];
+    for (int i = 1; i < na; ++i) {
+        double *Fi = (double *)(size_t)Fa[i];
+        if (Fi != F) {
+            Fi[0] = F[0];
+            Fi[1] = F[1];
+            Fi[2] = F[2];
+        }
+    }
+    double *Fl = (double *)((char *)(size_t)f[0] + (ptrdiff_t)k * f[1]);
+    Fl[0] = F[0];
+    Fl[1] = F[1];
+    Fl[2] = F[2];
+    long nc = (long)c[0];
+    double *row = (double *)((char *)(size_t)c[1] + (ptrdiff_t)k * c[2]);
+    const long long *ch = c + 3;
+    for (long j = 0; j < nc; ++j) {
+        const double *v = (const double *)(size_t)ch[2 * j];
+        for (long i = 0; i < ch[2 * j + 1]; ++i)
+            *row++ = v[i];
+    }
+}
+
 /* ------------------------------------------------------------------ the safety tick's terms, in one call */
 /* numpy's products of the tick (runtime/safety_fast.py), in the order this machine's OpenBLAS forms
  * them for these shapes and layouts (checked against numpy at start by FastTick: gd_products_check):
