@@ -256,7 +256,11 @@ def campaign(tmp_path_factory):
     """20 runs of 3 s on the LocalCluster, interrupted by SIGINT after its first row (the compiled tick finishes 20 short runs within a second or two: after 4 rows the SIGINT sometimes came too late), then resumed."""
     out = tmp_path_factory.mktemp("campaign") / "c"
     cmd = [sys.executable, "-m", "runtime.campaign", *CI_ARGS, "--out", str(out)]
-    p = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # the child starts with SIGINT at its default, so that Python installs its KeyboardInterrupt handler even when
+    # this test runs in a background job (a non-interactive shell starts those with SIGINT ignored, which the
+    # child would inherit: the campaign then finishes with code 0 instead of stopping)
+    p = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 600
     while len(_rows(out)) < 1 and p.poll() is None and time.monotonic() < deadline:
         time.sleep(0.2)
