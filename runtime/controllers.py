@@ -49,6 +49,13 @@ class Wrapper:
 
     inner = None
 
+    def wrap(self, inner, channels: dict, values: dict) -> None:
+        """Wrap `inner`: its leash, and its logged channels and values followed by this wrapper's own."""
+        self.inner = inner
+        self.leash = getattr(inner, "leash", None)
+        self.channels = {**(getattr(inner, "channels", None) or {}), **channels}
+        self.values = {**(getattr(inner, "values", None) or {}), **values}
+
     def set_fast(self, on: bool) -> None:
         """The wrapped controller's fast path switch (runtime/simulator.py: SimOptions.fast)."""
         f = getattr(self.inner, "set_fast", None)

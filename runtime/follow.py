@@ -73,11 +73,8 @@ class Following(Wrapper):
     leash force remembered after it (the wrapped controller's channels, values and leash kept)."""
 
     def __init__(self, inner, follow: HarnessFollow) -> None:
-        self.inner = inner
+        self.wrap(inner, {"follow/delta": 1}, {"follow/delta": follow.value})
         self.follow = follow
-        self.leash = getattr(inner, "leash", None)
-        self.channels = {**(getattr(inner, "channels", None) or {}), "follow/delta": 1}
-        self.values = {**(getattr(inner, "values", None) or {}), "follow/delta": follow.value}
 
     def __call__(self, t, domains, x):
         self.follow(t, x[self.follow.agent])

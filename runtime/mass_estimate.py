@@ -84,7 +84,7 @@ class ScaleEstimator:
         self.updates = 0
         self.rejected = 0  # periods not taken (GATE)
         self.residual = 0.0  # the last period's |b - s_hat a| / |a|
-        self._prev = None  # (t, x, domain) of the last sample
+        self._prev = None  # (t, x, domain, u, F) of the period held for the next update (hold)
         self._bu = np.zeros(model.n)
         self._ab = np.zeros((model.n, 2))
 
@@ -165,12 +165,9 @@ class MassAdaptive(Wrapper):
     saturation: what the plant got).  Logged as channel `mass_scale/<agent>`."""
 
     def __init__(self, inner, estimators: dict[str, ScaleEstimator]) -> None:
-        self.inner = inner
         self.estimators = estimators
         self._s = {a: np.ones(1) for a in estimators}
-        self.channels = {**(getattr(inner, "channels", None) or {}), **{f"mass_scale/{a}": 1 for a in estimators}}
-        self.values = {**(getattr(inner, "values", None) or {}), **{f"mass_scale/{a}": v for a, v in self._s.items()}}
-        self.leash = getattr(inner, "leash", None)
+        self.wrap(inner, {f"mass_scale/{a}": 1 for a in estimators}, {f"mass_scale/{a}": v for a, v in self._s.items()})
 
     @property
     def sync(self):

@@ -243,15 +243,12 @@ class Disturbed(Wrapper):
     """Controller wrapper: switches the push on the pushed plant at each sample and logs it."""
 
     def __init__(self, inner, plant: ScaledPlant, push: dict) -> None:
-        self.inner = inner
         self.plant = plant
         a = np.radians(push["angle_deg"])
         self.vector = push["force"] * np.array([np.cos(a), np.sin(a), 0.0])
         self.t0, self.t1 = push["time"], push["time"] + push["duration"]
         self._f = np.zeros(3)
-        self.channels = {**(getattr(inner, "channels", None) or {}), "push/force": 3}
-        self.values = {**(getattr(inner, "values", None) or {}), "push/force": self._f}
-        self.leash = getattr(inner, "leash", None)
+        self.wrap(inner, {"push/force": 3}, {"push/force": self._f})
 
     def __call__(self, t, domains, x):
         on = self.t0 - 1e-9 <= t < self.t1 - 1e-9  # samples on the 1 ms grid: exactly duration / dt ticks
