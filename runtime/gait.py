@@ -58,11 +58,12 @@ class Gait:
     def domain_names(self) -> list[str]:
         return [f"{d.index}:{d.name}" for d in self.domains]
 
-    def graph(self, name: str, feet: list[str], liftoff: str = "force") -> HybridGraph:
-        """The gait's directed cycle; liftoff "force" (normal force 0) or "phase" (theta = theta_minus)."""
+    def graph(self, name: str, feet: list[str], liftoff: str = "force", landing_orders: bool = True) -> HybridGraph:
+        """The gait's directed cycle; liftoff "force" (normal force 0) or "phase" (theta = theta_minus);
+        `landing_orders`: with the off-cycle domains of reversed touchdown orders (runtime/hybrid.py)."""
         return graph_from_sequence(name, self.sequence, feet, cycle=True, liftoff=liftoff,
                                    domain_names=self.domain_names(), phase_ends=[d.theta_minus for d in self.domains],
-                                   theta_starts=[d.theta_plus for d in self.domains])
+                                   theta_starts=[d.theta_plus for d in self.domains], landing_orders=landing_orders)
 
     def state(self, k: int = 0, node: int = 0) -> np.ndarray:
         d = self.domains[k]

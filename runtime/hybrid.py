@@ -9,6 +9,14 @@ become edges whose kind follows from what changes:
   * a foot is removed -> liftoff:   guard = the leaving foot's normal force reaches 0 (or the
                          domain's designed end, guard "time"), reset = identity.
 
+With `landing_orders`, a domain whose designed end is the touchdown of feet A while other swing
+feet B land at the end of the next domain (the trot's diagonal support: the front foot lands,
+then the hind foot) also gets the other order: an edge for B landing first into an off-cycle
+domain (contact set = the domain's plus B) that continues the source domain's motion (its
+`phase_of`: the same phase, the same outputs less B's rows), and from there an edge for A's
+touchdown into the domain the designed order reaches after both.  A late front foot then lands
+second instead of ending the run (README "Robustness of the trot").
+
 `strong_product` builds the complex graph G^d [x] G^h of the paper for any two graphs: vertices
 V^d x V^h, an edge when one agent switches while the other stays, or both switch at once; the
 reset of a product edge is the decoupled pair of resets (eq. complex_impact).
@@ -27,6 +35,8 @@ class Domain:
     name: str
     contacts: tuple[str, ...]  # feet on the ground
     contact_set: str  # canonical generated-function suffix ("FL_HR", "flight")
+    phase_of: str | None = None  # off-cycle domain of a reversed landing order: the designed domain it continues
+    landed: tuple[str, ...] = ()  # (with phase_of) the feet that landed out of the designed order
 
 
 @dataclass(frozen=True)
@@ -72,6 +82,12 @@ class HybridGraph:
     def out_edges(self, v: str) -> list[Edge]:
         return self._out[v]
 
+    @property
+    def cycle_edges(self) -> list[Edge]:
+        """The designed cycle's edges, in order (without the reversed-landing-order domains' edges)."""
+        d = self.domains
+        return [e for e in self.edges if d[e.source].phase_of is None and d[e.target].phase_of is None]
+
     def is_cycle(self) -> bool:
         """True if the graph is one directed cycle through every domain."""
         if any(len(self._out[v]) != 1 for v in self.domains) or not self.domains:
@@ -99,6 +115,7 @@ def graph_from_sequence(
     domain_names: Sequence[str] | None = None,
     phase_ends: Sequence[float] | None = None,
     theta_starts: Sequence[float] | None = None,
+    landing_orders: bool = False,
 ) -> HybridGraph:
     """Domains visited in order (closing into a cycle when `cycle`), edges inferred.
 
@@ -106,7 +123,8 @@ def graph_from_sequence(
     stance, instantaneous double support) is a touchdown of the added feet; the removed feet
     leave with the impact.  `liftoff` is "force", "time" (then `durations` gives the designed
     duration of each domain) or "phase" (the domain ends when the phase theta(q) of its contact
-    set reaches `phase_ends[i]`, the designed theta_minus).
+    set reaches `phase_ends[i]`, the designed theta_minus).  `landing_orders`: also the other order
+    of two touchdowns in a row (module docstring; `reversed_landings`).
     """
     if not sequence:
         raise ValueError(f"graph {name}: empty contact sequence")
@@ -146,7 +164,39 @@ def graph_from_sequence(
             edges.append(Edge(names[i], names[j], LIFTOFF, canonical_set(removed, feet)[0], liftoff, dur, pend, pst))
         else:
             raise ValueError(f"graph {name}: consecutive domains {names[i]} and {names[j]} have the same contacts")
+    if landing_orders:
+        for i, j, k, first, second in reversed_landings(sequence, cycle):
+            contacts, cname = canonical_set(set(sequence[i]) | set(second), feet)
+            nm = reversed_name(names[i], canonical_set(second, feet)[0])
+            domains[nm] = Domain(nm, contacts, cname, names[i], canonical_set(second, feet)[0])
+            pend = float(phase_ends[i]) if phase_ends is not None else None
+            pst = float(theta_starts[i]) if theta_starts is not None else None
+            edges.append(Edge(names[i], nm, TOUCHDOWN, canonical_set(second, feet)[0], "height"))
+            # the designed landing, late: timed in the source domain's phase (the simulator shifts it)
+            edges.append(Edge(nm, names[k], TOUCHDOWN, canonical_set(first, feet)[0], "height", None, pend, pst))
     return HybridGraph(name, domains, edges, tuple(feet))
+
+
+def reversed_landings(sequence: Sequence[Sequence[str]], cycle: bool = True) \
+        -> list[tuple[int, int, int, set, set]]:
+    """(i, j, k, A, B) for every domain i whose designed end is a pure touchdown of A (into j)
+    followed by a pure touchdown of B (j into k) with B already in the air in i: the pairs of
+    landings whose order can reverse."""
+    n = len(sequence)
+    out = []
+    for i in range(n):
+        if not cycle and i + 2 >= n:
+            break
+        j, k = (i + 1) % n, (i + 2) % n
+        a, b, c = set(sequence[i]), set(sequence[j]), set(sequence[k])
+        if a < b and b < c and len({i, j, k}) == 3:
+            out.append((i, j, k, b - a, c - b))
+    return out
+
+
+def reversed_name(source: str, landed: Sequence[str]) -> str:
+    """Name of the off-cycle domain of `source` after `landed` touched down out of order."""
+    return f"{source}+{'_'.join(landed)}"
 
 
 @dataclass(frozen=True)

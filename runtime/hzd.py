@@ -57,6 +57,7 @@ class DomainParams:
     theta_limits: np.ndarray  # (theta_plus, theta_minus)
     gains: np.ndarray  # (kp, kd, kv)
     H1: np.ndarray | None = None  # n_h x #feet: rows on the feet heights (task-space outputs); None = 0
+    phase_of: str | None = None  # a reversed-landing domain (runtime/hybrid.py): the domain whose phase it continues
 
 
 @dataclass
@@ -156,6 +157,11 @@ class HZDController:
                 self._yaw_rows[dom] = ix
         self.psi_ref = 0.0
         self._applied = {dom: 0.0 for dom in self._yaw_rows}  # psi_ref each domain's yaw rows hold
+        # reversed-landing domains: their theta_limits are their source domain's (as it is set then:
+        # the stride synchronisation scales it), moved at every entry into their own phase (`enter`)
+        self._limits = {dom: (self._fn[dom].inputs[self._fn[dom].input_names.index("theta_limits")],
+                              self._fn[p.phase_of].inputs[self._fn[p.phase_of].input_names.index("theta_limits")])
+                        for dom, p in params.items() if p.phase_of is not None}
 
     def set_mass_scale(self, s: float) -> None:
         """The law u = s Gamma0 + Gamma1 F (codegen/control/virtual_constraints.py: mass_scale), exact
@@ -215,8 +221,10 @@ class HZDController:
 
     def enter(self, domain: str, x: np.ndarray, kind: str = "touchdown") -> None:
         """A domain entry at the state x (`kind`: "start", "touchdown" or "liftoff", all treated
-        alike): the post-impact correction of `domain`'s outputs (module docstring) if
-        `correction` > 0."""
+        alike): a reversed-landing domain takes its source's phase (`align_phase`); the post-impact
+        correction of `domain`'s outputs (module docstring) if `correction` > 0."""
+        if domain in self._limits:
+            self.align_phase(domain, x)
         if self.correction <= 0.0:
             return
         self.apply_heading(domain)
@@ -249,6 +257,18 @@ class HZDController:
         st.corrections += 1
         st.correction_max = max(st.correction_max, float(np.max(np.abs(y2), initial=0.0)))
         st.correction_max_rate = max(st.correction_max_rate, float(np.max(np.abs(dy), initial=0.0)))
+
+    def align_phase(self, domain: str, x: np.ndarray) -> None:
+        """Set the theta_limits of a reversed-landing domain so that its tau at x is its source
+        domain's: the source's limits moved by theta_domain(x) - theta_source(x), which stays
+        constant while the stance feet hold (up to the yaw's change over the domain's rest)."""
+        own, src = self._limits[domain]
+        own[...] = src
+        th = []
+        for dom in (domain, self.params[domain].phase_of):
+            out = self.evaluate(dom, x)
+            th.append(src[0] + float(out["tau"][0]) * (src[1] - src[0]))
+        own += th[0] - th[1]
 
     def _clear(self, domain: str) -> None:
         """`domain` back to its uncorrected outputs (its shifts stay)."""

@@ -17,6 +17,7 @@ the Bezier fit error), so any full-rank choice is admissible; `output_design.py`
 """
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .gait import Gait, GaitDomain, elevate
+from .hybrid import canonical_set, reversed_landings, reversed_name
 from .hzd import DomainParams, HZDController
 
 CONTROLLER_DIR = Path(__file__).resolve().parents[1] / "generated" / "controllers"  # written by output_design.py
@@ -165,4 +167,57 @@ def gait_controller(model, gait: Gait, H0s: dict[str, np.ndarray] | None = None,
                 if sh and gd.alpha_feet_z is not None else ()
             sels[name] = select_outputs(model, gd, base, landing)
         params[name] = domain_params(model, gd, sels[name].H0, gains, sels[name].H1)
+    names = gait.domain_names()
+    for i, _, _, _, landed in reversed_landings(gait.sequence):
+        params[reversed_name(names[i], canonical_set(landed, model.feet)[0])] = reversed_params(
+            model, params[names[i]], names[i], doms[i], landed)
     return HZDController(model, params), sels
+
+
+LATE = 0.6  # the reversed-landing domain's extra rows are chosen on the source domain's nodes with tau >= LATE
+
+
+def reversed_params(model, p: DomainParams, source: str, gd: GaitDomain, landed) -> DomainParams:
+    """The outputs of a reversed-landing domain (runtime/hybrid.py): the source domain's rows (same
+    curves, same phase: `phase_of`) less the rows of the legs whose feet landed out of order, plus
+    as many stance-leg rows as the new contact set has outputs left, picked greedily as in
+    `select_outputs` (largest sigma_min(A_v) along the source domain's late nodes, where the early
+    foot lands), following the source domain's designed motion."""
+    feet = list(model.feet)
+    legs = {j for f in landed for j in leg_joints(model, f)}
+    H1 = p.H1 if p.H1 is not None else np.zeros((p.H0.shape[0], len(feet)))
+    keep = [i for i, (r0, r1) in enumerate(zip(p.H0, H1))
+            if not ((np.any(r0) and set(np.flatnonzero(np.abs(r0) > 0)) <= legs)
+                    or any(r1[feet.index(f)] != 0 for f in landed))]
+    contact = tuple(f for f in feet if f in gd.contact or f in landed)
+    late = gd.tau >= LATE
+    g2 = dataclasses.replace(gd, contact=contact, q=gd.q[late], dq=gd.dq[late])
+    nh = model.info["control"]["contact_sets"][_cset(model, contact)]["holonomic_outputs"]
+    rows, rows1 = [p.H0[i] for i in keep], [H1[i] for i in keep]
+    if len(rows) > nh:
+        raise ValueError(f"{model.name} domain {source}: without the rows of {sorted(landed)} it keeps {len(rows)} "
+                         f"outputs, contact set {_cset(model, contact)} has {nh}: no controller for the reversed "
+                         "touchdown order")
+    cands = {}
+    stance = [leg_joints(model, f) for f in contact]
+    for js in stance:
+        for j in js:
+            cands[model.coordinates[j]] = np.eye(model.n)[j]
+    for k in range(min(len(js) for js in stance)):
+        idx = [js[k] for js in stance]
+        if len(idx) > 1:
+            cands["mean(" + ",".join(model.coordinates[i] for i in idx) + ")"] = _row(idx, model.n)
+    task = p.H1 is not None
+    while len(rows) < nh:
+        def sig(c):
+            H1c = np.array(rows1 + [np.zeros(len(feet))]) if task else None
+            return sigma_along(model, g2, np.array(rows + [cands[c]]), H1c)
+        best = max(cands, key=sig)
+        rows.append(cands.pop(best))
+        rows1.append(np.zeros(len(feet)))
+    par = domain_params(model, g2, np.array(rows), p.gains, np.array(rows1) if task else None)
+    # the source's coefficients for the rows it keeps (its shifts and corrections are per domain)
+    par.alpha[:len(keep)] = p.alpha[keep]
+    par.theta_limits = p.theta_limits.copy()
+    par.phase_of = source
+    return par

@@ -102,6 +102,13 @@ class Plant:
         z = np.zeros
         return float(self.step(domain, x, z(self.m), z(3), 0.0, z((3, len(self.feet)))).stats[6])
 
+    def phase_shift(self, domain: str, x: np.ndarray) -> float:
+        """theta of `domain` less theta of the designed domain it continues (Domain.phase_of; 0 for
+        a designed domain): constant while the stance feet hold (both phases are the base's
+        distance ahead of a centroid of fixed feet) up to the yaw's change."""
+        src = self.graph.domains[domain].phase_of
+        return 0.0 if src is None else self.theta(domain, x) - self.theta(src, x)
+
     def feet_kinematics(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         fn = self._feet_kin
         fn.inputs[0][...] = x[:self.n]

@@ -558,7 +558,7 @@ def gait_section(agent: str, gait, model, liftoff: str = "phase") -> tuple[Plant
     from .outputs import BASE_ROWS
 
     graph = gait.graph(agent, list(model.feet), liftoff)
-    edge = graph.edges[-1]
+    edge = graph.cycle_edges[-1]
     if not edge.impact:
         raise ValueError(f"the section edge {edge.name} is not a touchdown")
     return Plant(agent, model, graph), edge, "yaw" not in BASE_ROWS[gait.agent]
@@ -617,7 +617,7 @@ def complex_setup(scenario: str = "leashed", kappa_scale: float = 1.0, warmup: f
 
     sc, b = built()
     human, dog = sc.leash.hand, sc.leash.head
-    dog_edge = b.plants[dog].graph.edges[-1].name
+    dog_edge = b.plants[dog].graph.cycle_edges[-1].name
     log(f"  warm-up: {warmup:g} s of '{scenario}' with the leash gains x {kappa_scale:g}")
     wlog = b.simulator.run(b.initial, warmup)
     if wlog.status != "ok":

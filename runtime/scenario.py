@@ -14,6 +14,8 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     sequence = [[], ["FL", "FR", "HL", "HR"]]   # contact sets visited; default: the model's gait cycle
     cycle = false                  # close the sequence into a cycle (default: true for the gait cycle)
     liftoff = "force"              # liftoff guard: "force" (normal force reaches 0), "time" or "phase"
+    landing_orders = true          # with a gait: two touchdowns in a row may also come in the other order
+                                   # (an off-cycle domain each; runtime/hybrid.py), false = the designed order only
     durations = [0.1, 0.2]         # designed domain durations, s > 0 (liftoff = "time")
     initial_domain = 0             # index into the sequence (integer >= 0)
     pose = "stand"                 # "zero" (all coordinates 0), "stand" (feet under the hips) or "gait"
@@ -148,6 +150,7 @@ class AgentSpec:
     sequence: list | None = None
     cycle: bool | None = None
     liftoff: str = "force"
+    landing_orders: bool = True
     durations: list | None = None
     initial_domain: int = 0
     pose: str = "zero"
@@ -213,6 +216,7 @@ AGENT_SCHEMA = Table({
     "sequence": ListOf(ListOf(Text(doc="foot")), min_len=1, doc="contact sets visited"),
     "cycle": Flag(),
     "liftoff": Text(choices=("force", "time", "phase")),
+    "landing_orders": Flag(doc="with a gait: also the other order of two touchdowns in a row (an off-cycle domain)"),
     "durations": ListOf(POSITIVE, min_len=1, doc="designed domain durations, s"),
     "initial_domain": Number(min=0, integer=True),
     "pose": Text(choices=("zero", "stand", "gait")),
@@ -569,7 +573,7 @@ def _build(sc: Scenario) -> Built:
         gait = _gait(an, spec, model) if spec.gait else None
         try:
             if gait is not None and spec.sequence is None:
-                graph = gait.graph(an, feet, spec.liftoff)
+                graph = gait.graph(an, feet, spec.liftoff, spec.landing_orders)
             else:
                 if spec.sequence is None:
                     if not model.gait:
@@ -581,8 +585,9 @@ def _build(sc: Scenario) -> Built:
         except ValueError as exc:
             raise ScenarioError(f"[agents.{an}]: {exc}") from None
         plant = Plant(an, model, graph)
-        if not 0 <= spec.initial_domain < len(graph.vertices):
-            raise ScenarioError(f"[agents.{an}]: initial_domain {spec.initial_domain} is not in 0..{len(graph.vertices) - 1}")
+        designed = [v for v in graph.vertices if graph.domains[v].phase_of is None]  # (first: the sequence's)
+        if not 0 <= spec.initial_domain < len(designed):
+            raise ScenarioError(f"[agents.{an}]: initial_domain {spec.initial_domain} is not in 0..{len(designed) - 1}")
         domain = graph.vertices[spec.initial_domain]
         if spec.pose == "gait":
             x = gait.state(spec.initial_domain)

@@ -64,6 +64,10 @@ class _Domain:
             timed = [e for e in plant.graph.out_edges(domain)
                      if e.guard == "height" and e.phase_end is not None and e.phase_start is not None]
             self.timed = np.array([len(timed)] + [float(v) for e in timed for v in (e.phase_start, e.phase_end)])
+            if timed and plant.graph.domains[domain].phase_of is not None:
+                # timed in another domain's phase (Plant.phase_shift, set per entry): every step's
+                # acceptance goes to the reference _accept, which shifts it (tau = 1e10 > 1 here)
+                self.timed[1:] = np.tile([-1e10, -1e10 + 1.0], len(timed))
             # the contacts Simulator._report skips for a pulling normal force (the feet a force guard lifts)
             leaving = {f for e in plant.graph.out_edges(domain) if e.guard == "force" for f in e.feet}
             self.report = np.array([len(contacts)] + [1.0 if f in leaving else 0.0 for f in contacts])

@@ -63,19 +63,22 @@ class AgentState:
     anchors: np.ndarray  # 3 x nfeet: where each stance foot touched down
     armed: np.ndarray  # per foot: has the swing foot risen above `arm_height` since it lifted off
     theta: float = 0.0  # phase theta(q) of the current contact set (from the last step)
-    timed: list = field(default_factory=list)  # touchdown edges with a designed phase (overdue check)
+    timed: list = field(default_factory=list)  # (edge, theta at tau 0, theta at tau 1): touchdowns that can be overdue
     late_since: float | None = None  # time at which the designed touchdown phase (tau = 1) was passed
 
-    def rearm(self, plant: Plant, feet_z: np.ndarray, arm_height: float, keep: np.ndarray | None = None) -> None:
+    def rearm(self, plant: Plant, feet_z: np.ndarray, arm_height: float, keep: np.ndarray | None = None,
+              shift: float = 0.0) -> None:
         """On entering a domain: which touchdown guards must arm, and which can be overdue.
         `keep`: feet that were already in the air before this domain keep their armed state (a
-        foot that rose above arm_height two domains ago and is low now, about to land, stays armed)."""
+        foot that rose above arm_height two domains ago and is low now, about to land, stays armed).
+        `shift`: the domain's phase less the phase its edges are timed in (Plant.phase_shift)."""
         armed = feet_z > arm_height
         if keep is not None:
             armed |= keep & self.armed
         self.armed = armed
         out = plant.graph.out_edges(self.domain)
-        self.timed = [e for e in out if e.guard == "height" and e.phase_end is not None and e.phase_start is not None]
+        self.timed = [(e, e.phase_start + shift, e.phase_end + shift) for e in out
+                      if e.guard == "height" and e.phase_end is not None and e.phase_start is not None]
         self.late_since = None
 
 
@@ -140,7 +143,7 @@ class Simulator:
         # a swing foot is armed when it is clear of the ground or already coming down (a state given
         # mid-swing, e.g. by a return map, has no memory of the foot having risen)
         st = AgentState(domain, x, 0.0, fp.copy(), (fp[2] > self.opt.arm_height) | ((fv[2] < 0) & (fp[2] > 0)))
-        st.rearm(p, fp[2], self.opt.arm_height)
+        st.rearm(p, fp[2], self.opt.arm_height, shift=p.phase_shift(domain, st.x))
         st.theta = p.theta(domain, x)
         return st
 
@@ -390,8 +393,8 @@ class Simulator:
             self._report(n, p, st, res, t_end, log)
             if zmin < -opt.ground_stop:
                 self._off_cycle_touchdown(n, p, st, res, t_end)
-        for e in st.timed:
-            tau = (st.theta - e.phase_start) / (e.phase_end - e.phase_start)
+        for e, ps, pe in st.timed:
+            tau = (st.theta - ps) / (pe - ps)
             if tau > 1.0:
                 if st.late_since is None:
                     st.late_since = t_end
@@ -467,7 +470,7 @@ class Simulator:
         for f in new.contacts:
             st.anchors[:, p.foot_index[f]] = fp[:, p.foot_index[f]]
         old_swing = np.array([f not in p.graph.domains[e.source].contacts for f in p.feet])
-        st.rearm(p, fp[2], self.opt.arm_height, keep=old_swing)
+        st.rearm(p, fp[2], self.opt.arm_height, keep=old_swing, shift=p.phase_shift(e.target, st.x))
         st.theta = p.theta(st.domain, st.x)
         notify_reset(self.controller, n, e.target, st.x, e.kind)
         ev = {"time": tau, "agent": n, "edge": e.name, "kind": e.kind, "feet": list(e.feet),

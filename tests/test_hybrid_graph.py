@@ -98,3 +98,36 @@ def test_graph_errors():
         graph_from_sequence("x", [["A"], ["A"]], ("A", "B"))
     with pytest.raises(ValueError, match="one duration per domain"):
         graph_from_sequence("x", [["A"], ["B"]], ("A", "B"), liftoff="time")
+
+
+def test_reversed_landing_orders_of_the_trot():
+    """Each diagonal support's two touchdowns (front, then hind) get the other order: an edge for the
+    hind foot first into {support + hind}, then the front foot's into the four-leg domain the
+    designed order reaches; the designed cycle is unchanged."""
+    feet = ("FL", "FR", "HL", "HR")
+    seq = [feet, ("FL", "HL", "HR"), ("FL", "HR"), ("FL", "FR", "HR"), feet, ("FR", "HL", "HR"), ("FR", "HL"),
+           ("FL", "FR", "HL")]
+    plain = graph_from_sequence("dog", seq, feet)
+    g = graph_from_sequence("dog", seq, feet, landing_orders=True, phase_ends=[float(i) for i in range(8)],
+                            theta_starts=[0.1 * i for i in range(8)])
+    assert g.vertices[:8] == plain.vertices and len(g.vertices) == 10
+    assert [(e.source, e.target, e.feet) for e in g.cycle_edges] == [(e.source, e.target, e.feet) for e in plain.edges]
+    assert not g.is_cycle()
+    for src, landed, first, after in (("2:FL_HR", "HL", "FR", "4:FL_FR_HL_HR"), ("6:FR_HL", "HR", "FL", "0:FL_FR_HL_HR")):
+        d = g.domains[f"{src}+{landed}"]
+        assert d.phase_of == src and d.landed == (landed,)
+        assert set(d.contacts) == set(g.domains[src].contacts) | {landed}
+        (e_in,) = [e for e in g.edges if e.target == d.name]
+        (e_out,) = g.out_edges(d.name)
+        assert (e_in.source, e_in.kind, e_in.feet, e_in.guard, e_in.phase_end) == (src, "touchdown", (landed,), "height", None)
+        assert (e_out.target, e_out.kind, e_out.feet, e_out.guard) == (after, "touchdown", (first,), "height")
+        # the late designed touchdown is timed in the source domain's phase
+        i = int(src[0])
+        assert (e_out.phase_start, e_out.phase_end) == (0.1 * i, float(i))
+    # the other domains have no second order: a liftoff or a single touchdown follows them
+    assert {e.source for e in g.edges} == set(g.vertices)
+    assert len(g.edges) == 12
+    # the human's step (one touchdown per step) has none
+    assert len(graph_from_sequence("h", [["R"], ["L"]], ("R", "L"), landing_orders=True).vertices) == 2
+    P = strong_product(g, walk())
+    assert len(P.vertices) == 20 and len(P.edges) == 12 * 2 + 10 * 2 + 12 * 2
