@@ -149,10 +149,11 @@ def select_outputs(model, gd: GaitDomain, base_rows: list[str], landing: tuple[s
 
 
 def gait_controller(model, gait: Gait, H0s: dict[str, np.ndarray] | None = None, gains=DEFAULT_GAINS,
-                    base_rows: list[str] | None = None, swing_height: bool | None = None) \
-        -> tuple[HZDController, dict[str, Selection]]:
-    """HZD controller for every domain of the gait (domain names as in Gait.domain_names());
-    `swing_height` (default: SWING_HEIGHT[agent]) puts the swing feet's heights among the outputs."""
+                    base_rows: list[str] | None = None, swing_height: bool | None = None,
+                    landing_orders: bool = True) -> tuple[HZDController, dict[str, Selection]]:
+    """HZD controller for every domain of the gait (domain names as in Gait.domain_names()) and,
+    with `landing_orders`, of its reversed-landing domains (Gait.graph); `swing_height` (default:
+    SWING_HEIGHT[agent]) puts the swing feet's heights among the outputs."""
     base = base_rows if base_rows is not None else BASE_ROWS[gait.agent]
     sh = SWING_HEIGHT.get(gait.agent, False) if swing_height is None else swing_height
     params, sels = {}, {}
@@ -168,7 +169,7 @@ def gait_controller(model, gait: Gait, H0s: dict[str, np.ndarray] | None = None,
             sels[name] = select_outputs(model, gd, base, landing)
         params[name] = domain_params(model, gd, sels[name].H0, gains, sels[name].H1)
     names = gait.domain_names()
-    for i, _, _, _, landed in reversed_landings(gait.sequence):
+    for i, _, _, _, landed in (reversed_landings(gait.sequence) if landing_orders else []):
         params[reversed_name(names[i], canonical_set(landed, model.feet)[0])] = reversed_params(
             model, params[names[i]], names[i], doms[i], landed)
     return HZDController(model, params), sels

@@ -22,10 +22,10 @@ from common.progress import Progress
 
 def trial(norm: float, seed: int, duration: float = 4.0, width: float = 0.01,
           window: tuple[float, float] = (1.0, 2.0), swing_height: bool | None = None,
-          landing_orders: bool = True, keep: bool = False) -> dict:
+          landing_orders: bool = True, keep: bool = False, fast: bool | None = None) -> dict:
     """One run; returns {norm, seed, t0, status, reason, reversed, clean} (reversed: touchdowns out
     of the designed order, runtime/hybrid.py; clean: no stance foot pulled or slipped), and with
-    `keep` the run's `built` scenario and `log`."""
+    `keep` the run's `built` scenario and `log`; `fast`: the simulator's path (None: its default)."""
     from .scenario import build, load_scenario
 
     sc = load_scenario("dog")
@@ -61,6 +61,8 @@ def trial(norm: float, seed: int, duration: float = 4.0, width: float = 0.01,
         ctrl.on_reset = inner.on_reset  # domain entries still reach the laws (phase, estimate)
     b.simulator.controller = ctrl
     b.simulator.opt.progress = False
+    if fast is not None:
+        b.simulator.opt.fast = fast
     log = b.simulator.run(b.initial, duration)
     graph = b.plants["dog"].graph
     reversed_ = sum(graph.domains[e["domain_after"]].phase_of is not None for e in log.events)

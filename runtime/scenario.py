@@ -731,7 +731,7 @@ def _hzd(agent: str, spec: AgentSpec, model, gait):
             H0s = {k: np.array(v) for k, v in d["H0"].items()}
         elif design != "auto":
             raise ScenarioError(f"[agents.{agent}.controller]: design file {path} not found")
-    ctl, _ = gait_controller(model, gait, H0s)
+    ctl, _ = gait_controller(model, gait, H0s, landing_orders=spec.landing_orders and spec.sequence is None)
     ctl.saturate = bool(spec.controller.saturate)
     ctl.correction = float(spec.controller.correction)
     ctl.design = "default" if H0s is None else (path.name if design == "auto" else str(design))

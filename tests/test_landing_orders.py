@@ -88,3 +88,31 @@ def test_no_stance_foot_pulls_in_the_reversed_domain(runs):
         for f in p.graph.domains[dom].contacts:
             fx, fy, fz = a.lam[k, 3 * p.foot_index[f]:3 * p.foot_index[f] + 3]
             assert fz > 0, (log.t[k], f, fz)
+
+
+def test_landing_orders_off_gives_the_designed_cycle_to_every_layer(tmp_path):
+    """`[agents.dog] landing_orders = false`: the graph and the controller (and the safety QP built on
+    it) have the eight designed domains only."""
+    from runtime.scenario import build, load_scenario
+
+    f = tmp_path / "off.toml"
+    f.write_text('extends = "obstacles"\nduration = 0.05\n[agents.dog]\nlanding_orders = false\n')
+    b = build(load_scenario(str(f)))
+    assert len(b.plants["dog"].graph.vertices) == 8 and len(b.controllers["dog"].params) == 8
+    b.simulator.opt.progress = False
+    assert b.simulator.run(b.initial, 0.05).status == "ok"
+    on = build(load_scenario("obstacles"))
+    assert len(on.plants["dog"].graph.vertices) == 10
+    assert set(on.controllers["dog"].params) == set(on.plants["dog"].graph.vertices)
+
+
+def test_the_reversed_order_is_the_same_on_the_fast_and_the_reference_path(runs):
+    """The fast path times the late touchdown in the reference's acceptance (sim_fast: the shifted
+    phase); both give the same bits."""
+    new, _ = runs
+    ref = trial(20.0, 1, keep=True, fast=False)
+    a, c = new["log"], ref["log"]
+    assert new["built"].simulator.opt.fast and not ref["built"].simulator.opt.fast
+    assert [e["edge"] for e in a.events] == [e["edge"] for e in c.events]
+    assert [e["time"] for e in a.events] == [e["time"] for e in c.events]
+    assert np.array_equal(a.agents["dog"].x, c.agents["dog"].x)
