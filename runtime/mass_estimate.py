@@ -37,19 +37,11 @@ variants) s_hat is the best uniform fit.
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg.lapack import dposv
 
 from .controllers import Wrapper
 
-
-def _posv(M: np.ndarray, R: np.ndarray):
-    """Solve M X = R for a symmetric positive definite M (LAPACK dposv: no numpy overhead)."""
-    _, x, info = dposv(M, R)
-    return x, info
-
-
 CLIP = 0.3  # s_hat in [1 - CLIP, 1 + CLIP]
-EVERY = 5  # one control period in EVERY enters the regression (the cost: ~40 us per update here)
+EVERY = 5  # one control period in EVERY enters the regression (the cost: ~4 us per update here)
 GATE = 0.2  # a period whose own scale |b - s_hat a| / |a| is off s_hat by more than this is not taken
 # the forgetting time (s) per kind of agent (the gait's `agent`) when a scenario does not set
 # [agents.<name>.controller] mass_estimate: on for the guide robot (README "Robustness campaign":
@@ -62,31 +54,24 @@ class ScaleEstimator:
 
     def __init__(self, model, law, contacts_of: dict, window: float, dt: float) -> None:
         self.model, self.law = model, law
-        self.n = model.n
         self.window, self.dt = float(window), float(dt)
         self.forget = float(np.exp(-EVERY * dt / window))  # per update (one period in EVERY)
         self._count = 0
-        self._dyn = model.function("dynamics_terms", private=True)  # buffers written directly (DESIGN section 4)
-        self._jac = model.function("frame_jacobians", private=True)
-        self._act = np.array([model.coordinate_index(j) for j in model.actuated])
-        fr = {f: model.frame_index(model.feet[f]) for f in model.feet}
-        self._rows = {dom: np.concatenate([np.arange(3 * fr[f], 3 * fr[f] + 3) for f in cs]) if cs else None
-                      for dom, cs in contacts_of.items()}
-        lf = model.leash
-        if lf:
-            k = model.frame_index(lf["frame"])
-            self._leash = (slice(3 * k, 3 * k + 3), float(lf["sign"]))
-        else:
-            self._leash = None
+        # one generated call per update (codegen/library/functions.py: scale_regression), its buffers
+        # written directly (DESIGN section 4): x0, u, F when a period is held, x1, w, s when it ends
+        self._fn = fn = model.function("scale_regression", private=True)
+        self._x0, self._x1, dtb, self._u, self._F, self._w, self._s = fn.inputs
+        dtb[0] = self.dt
+        self._aa, self._ab, self._rr, self._pivot = fn.outputs
+        feet = list(model.feet)
+        self._mask = {dom: np.array([1.0 if f in cs else 0.0 for f in feet]) for dom, cs in contacts_of.items()}
         self.saa = 0.0
         self.sab = 0.0
         self.s = 1.0
         self.updates = 0
         self.rejected = 0  # periods not taken (GATE)
         self.residual = 0.0  # the last period's |b - s_hat a| / |a|
-        self._prev = None  # (t, x, domain, u, F) of the period held for the next update (hold)
-        self._bu = np.zeros(model.n)
-        self._ab = np.zeros((model.n, 2))
+        self._prev = None  # (t, domain) of the period held for the next update (x0, u, F: in the buffers)
 
     def invalidate(self) -> None:
         """A domain change: the next period is not a flow of one domain (the schedule of the periods
@@ -98,8 +83,8 @@ class ScaleEstimator:
         """The state sampled at t ends the period held since the last `hold`: update (if it was one
         whole control period in one domain) and return s_hat."""
         prev = self._prev
-        if prev is not None and prev[2] == domain and abs(t - prev[0] - self.dt) < 1e-9:
-            self._update(prev[1], x, prev[3], prev[4])
+        if prev is not None and prev[1] == domain and abs(t - prev[0] - self.dt) < 1e-9:
+            self._update(x, domain)
         self._prev = None
         return self.s
 
@@ -108,50 +93,28 @@ class ScaleEstimator:
         self._count += 1
         if self._count >= EVERY:
             self._count = 0
-            self._prev = (t, x.copy(), domain, np.array(u, dtype=float), np.array(F, dtype=float))
+            self._prev = (t, domain)
+            self._x0[...] = x
+            self._u[...] = u
+            self._F[...] = F
 
-    def _update(self, x0: np.ndarray, x1: np.ndarray, u: np.ndarray, F: np.ndarray) -> None:
-        n = self.n
-        xm = 0.5 * (x0 + x1)
-        dyn, jac = self._dyn, self._jac
-        dyn.inputs[0][...] = xm[:n]
-        dyn.inputs[1][...] = xm[n:]
-        dyn.eval()
-        D, H = dyn.outputs[0], dyn.outputs[1]
-        a = D @ ((x1[n:] - x0[n:]) / self.dt) + H.reshape(-1)
-        b = self._bu
-        b[:] = 0.0
-        b[self._act] = u
-        rows = self._rows[self._prev[2]]
-        if self._leash is not None or rows is not None:
-            jac.inputs[0][...] = xm[:n]
-            jac.eval()
-            J = jac.outputs[0]
-            if self._leash is not None:
-                sl, sign = self._leash
-                b += sign * (J[sl].T @ F)
-            if rows is not None:
-                # the component orthogonal to the contact forces' range J_c^T: P v = v - J_c^T (J_c J_c^T)^-1 J_c v
-                # (a . P b = N^T a . N^T b for an orthonormal null-space basis N of J_c)
-                Jc = J[rows]
-                ab = self._ab
-                ab[:, 0] = a
-                ab[:, 1] = b
-                c, info = _posv(Jc @ Jc.T, Jc @ ab)
-                if info != 0:  # a singular stance Jacobian (not on a trot): skip the period
-                    return
-                ab -= Jc.T @ c
-                a, b = ab[:, 0], ab[:, 1]
-        aa = float(a @ a)
+    def _update(self, x1: np.ndarray, domain: str) -> None:
+        """One period of the regression (a . a, a . b, |b - s_hat a|^2 in one generated call)."""
+        self._x1[...] = x1
+        self._w[...] = self._mask[domain]
+        self._s[0] = self.s
+        self._fn.eval()
+        if not self._pivot[0] > 0.0:  # a singular stance Jacobian (not on a trot): skip the period
+            return
+        aa = float(self._aa[0])
         if self.saa > 0.0 and aa > 0.0:
-            r = b - self.s * a
-            self.residual = float(np.sqrt((r @ r) / aa))
+            self.residual = float(np.sqrt(self._rr[0] / aa))
             if self.residual > GATE:  # an unmeasured force (a push), not the plant's inertia
                 self.rejected += 1
                 return
         f = self.forget
         self.saa = f * self.saa + aa
-        self.sab = f * self.sab + float(a @ b)
+        self.sab = f * self.sab + float(self._ab[0])
         self.updates += 1
         if self.saa > 0.0:
             self.s = min(max(self.sab / self.saa, 1.0 - CLIP), 1.0 + CLIP)

@@ -21,6 +21,9 @@ manifest records names and shapes so that nobody relies on an implicit order.
   ecbf_rows(r, dr, ddr0, Ddr, obstacle, params) -> (h, dh, A, b)   one obstacle, all critical points (control/cbf.py)
   feet_kinematics(q, dq) -> (p, v)               feet positions / velocities (3 x #feet)
   leash_point(q, dq) -> (p, v)                   the leash frame's position / velocity (models with a [leash])
+  scale_regression(x0, x1, dt, u, F, w, s) -> (aa, ab, rr, pivot)
+                                              one period of the inertia-scale regression (runtime/mass_estimate.py)
+                                                 with the stance feet's mask w (scale_regression_function)
 """
 from __future__ import annotations
 
@@ -30,8 +33,8 @@ import casadi as ca
 
 from ..control.cbf import affine_function, ecbf_rows_function
 from ..control.virtual_constraints import PHASE_DEFINITION, controller_function, phase
-from ..model.contact import ConstrainedSolver
-from ..model.cse import exact_cse
+from ..model.contact import ConstrainedSolver, masked_projection
+from ..model.cse import compose, exact_cse, exact_symbolics
 from ..model.dynamics import PointFrame, SymbolicModel
 from ..model.errors import ModelError
 from ..model.spec import RobotSpec, contact_set_name
@@ -108,6 +111,37 @@ def rk4_step(dyn: ca.Function, feet_kin: ca.Function, n: int, m: int, name: str,
     return ca.Function(name, [x, u, F, h, anchors], [xn, lam0, lam1, p, v, stats],
                        ["x", "u", "F", "h", "anchors"], ["x_next", "lambda_start", "lambda_end", "feet_p", "feet_v",
                                                          "stats"])
+
+
+def scale_regression_function(m: SymbolicModel, B: ca.SX, J_feet: ca.SX, leash_J: ca.SX | None,
+                              leash_sign: float) -> ca.Function:
+    """scale_regression(x0, x1, dt, u, F, w, s) -> (aa, ab, rr, pivot): the regression s a = b of
+    one control period (runtime/mass_estimate.py) from its two sampled states x0, x1 (ddq = (dq1 -
+    dq0) / dt, everything else at the mid-point), a = P (D ddq + H) (inverse dynamics, RNEA),
+    b = P (B u + sign J_l^T F), P the projector off the range of the stance feet's J_c^T (w_f = 1:
+    foot f down; contact.masked_projection); aa = a . a, ab = a . b, rr = |b - s a|^2, pivot the
+    smallest pivot of J_c J_c^T (> 0: non-singular)."""
+    n = m.n
+    ddq = ca.SX.sym("ddq", n)
+    u = ca.SX.sym("u", B.shape[1])
+    F = ca.SX.sym("F", 3)
+    w = ca.SX.sym("w", J_feet.shape[0] // 3)
+    s = ca.SX.sym("s")
+    a = m.rnea(ddq)
+    b = B @ u
+    if leash_J is not None:
+        b = b + leash_sign * (leash_J.T @ F)
+    (pa, pb), pivot = masked_projection(J_feet, w, [[a[i] for i in range(n)], [b[i] for i in range(n)]])
+    pa, pb = ca.vertcat(*pa), ca.vertcat(*pb)
+    r = pb - s * pa
+    inner = ca.Function("regression", [m.q, m.dq, ddq, u, F, w, s], [ca.dot(pa, pa), ca.dot(pa, pb), ca.dot(r, r), pivot])
+    x0, x1 = ca.SX.sym("x0", 2 * n), ca.SX.sym("x1", 2 * n)
+    dt = ca.SX.sym("dt")
+    with exact_symbolics():
+        xm = 0.5 * (x0 + x1)
+        outs = inner.call([xm[:n], xm[n:], (x1[n:] - x0[n:]) / dt, u, F, w, s])
+    return compose("scale_regression", [("x0", x0), ("x1", x1), ("dt", dt), ("u", u), ("F", F), ("w", w), ("s", s)],
+                   [(nm, e) for nm, e in zip(("aa", "ab", "rr", "pivot"), outs)])
 
 
 def output_counts(spec: RobotSpec, cname: str, n: int, m: int, k: int) -> tuple[int, bool]:
@@ -197,6 +231,12 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
         out.append(Generated("leash_point", "kinematics",
                              _fn("leash_point", [("q", q), ("dq", dq)], [("p", P[k]), ("v", leash_J @ dq)]),
                              f"world position and velocity of the leash point '{spec.leash_frame}'"))
+    J_feet = ca.vertcat(*[Jcat[3 * fidx[spec.feet[f]]:3 * fidx[spec.feet[f]] + 3, :] for f in feet]) if feet \
+        else ca.SX(0, n)
+    out.append(Generated("scale_regression", "regression",
+                         scale_regression_function(m, B, J_feet, leash_J, spec.leash_sign),
+                         "one control period of the online inertia-scale regression s a = b projected off the "
+                         "stance feet's contact forces (mask w: foot down = 1; runtime/mass_estimate.py)"))
     for cset in spec.contact_sets():
         cname = contact_set_name(cset)
         rows = [fidx[spec.feet[f]] for f in cset]

@@ -18,8 +18,8 @@ import casadi as ca
 from .dynamics import ltdl, ltdl_solve_stage1, ltdl_solve_stage2
 
 
-def _dense_ldl_solve(S: list[list], rhs: list[list]) -> list[list]:
-    """Solve S X = R for symmetric positive definite S (k x k) by LDL^T; rhs is a list of columns."""
+def _dense_ldl(S: list[list]) -> tuple[list[list], list]:
+    """S = L diag(d) L^T (unit lower L) of a symmetric positive definite S (k x k)."""
     k = len(S)
     L = [[None] * k for _ in range(k)]
     d = [None] * k
@@ -33,6 +33,12 @@ def _dense_ldl_solve(S: list[list], rhs: list[list]) -> list[list]:
             for m in range(j):
                 lij = lij - L[i][m] * L[j][m] * d[m]
             L[i][j] = lij / dj
+    return L, d
+
+
+def _ldl_solve(L: list[list], d: list, rhs: list[list]) -> list[list]:
+    """X with L diag(d) L^T X = R (rhs: a list of columns)."""
+    k = len(d)
     out = []
     for col in rhs:
         y = list(col)
@@ -45,6 +51,12 @@ def _dense_ldl_solve(S: list[list], rhs: list[list]) -> list[list]:
                 y[i] = y[i] - L[m][i] * y[m]
         out.append(y)
     return out
+
+
+def _dense_ldl_solve(S: list[list], rhs: list[list]) -> list[list]:
+    """Solve S X = R for symmetric positive definite S (k x k) by LDL^T; rhs is a list of columns."""
+    L, d = _dense_ldl(S)
+    return _ldl_solve(L, d, rhs)
 
 
 def _is_zero(x) -> bool:
@@ -108,3 +120,33 @@ class ConstrainedSolver:
         Jdq = self.J @ dq_minus
         y, lam = self._solve_full([ca.SX(0)] * n, [-Jdq[a] for a in range(self.k)])
         return dq_minus + ca.vertcat(*y), ca.vertcat(*lam)
+
+
+def masked_projection(J: ca.SX, w: ca.SX, vectors: list[list]) -> tuple[list[list], ca.SX]:
+    """P v = v - J_c^T (J_c J_c^T)^-1 J_c v for every v of `vectors` (lists of n entries), J_c the
+    rows of J (3 per foot) of the feet with mask w_f = 1, and the LDL^T's smallest pivot.
+
+    One expression for every contact set: with W = diag(w) repeated per row,
+    M = W J J^T W + (I - W) is J_c J_c^T on the stance rows and the identity on the others, with
+    no coupling (w in {0, 1}: the products are exact zeros), so c = M^-1 W J v vanishes on the
+    masked rows and P v = v - J^T c; no foot down (flight): P = I, pivot 1.  The smallest pivot
+    is > 0 exactly when J_c J_c^T is numerically positive definite (else the results are not
+    meaningful: a singular stance Jacobian)."""
+    k, n = J.shape
+    rows = [[J[r, c] for c in range(n)] for r in range(k)]
+    wr = [w[r // 3] for r in range(k)]
+    M = [[None] * k for _ in range(k)]
+    for i in range(k):
+        for j in range(i + 1):
+            g = _dot(rows[i], rows[j])
+            if i == j:
+                M[i][i] = wr[i] * g + (1 - wr[i])
+            else:
+                wij = wr[i] if i // 3 == j // 3 else wr[i] * wr[j]
+                M[i][j] = M[j][i] = wij * g
+    if k == 0:
+        return [list(v) for v in vectors], ca.SX(1.0)
+    L, d = _dense_ldl(M)
+    cs = _ldl_solve(L, d, [[wr[i] * _dot(rows[i], v) for i in range(k)] for v in vectors])
+    out = [[v[col] - _dot([rows[i][col] for i in range(k)], c) for col in range(n)] for v, c in zip(vectors, cs)]
+    return out, ca.mmin(ca.vertcat(*d))
