@@ -12,7 +12,9 @@ left, linear in s:
     s a = b,   a = N^T (D ddq + H),   b = N^T (B u + sign J_l^T F)
 
 (18 - 3k equations for k stance feet; computed with the orthogonal projector
-P = I - J_c^T (J_c J_c^T)^-1 J_c, since N^T a . N^T b = a . P b).  Per control period taken the
+P = I - J_c^T (J_c J_c^T)^-1 J_c, since N^T a . N^T b = a . P b; all of it, for any contact set
+given as a mask of the feet, is one generated call, `scale_regression`: codegen/library/
+functions.py, codegen/model/contact.py: masked_projection).  Per control period taken the
 estimator uses the two sampled states of the period, ddq = (dq_k - dq_{k-1}) / dt and D, H, J_c,
 J_l at the mid-point, and the inputs u and F the controller returned for that period (held by the
 zero-order hold), and updates the exponentially weighted least-squares estimate
@@ -20,9 +22,10 @@ zero-order hold), and updates the exponentially weighted least-squares estimate
     s_hat = sum_j w_j a_j . b_j / sum_j w_j a_j . a_j,   w_j = exp(-(t_k - t_j) / T)
 
 (T the forgetting time, the key `mass_estimate`), clipped to [1 - CLIP, 1 + CLIP].  One control
-period in every EVERY = 5 is taken (an update costs ~40 us here, a few times a control tick's own
-work for the dog alone); periods with a domain change (an impact, a liftoff) are skipped (the
-velocity jump is not a flow), and so is a period whose own scale is off the estimate,
+period in every EVERY = 5 is taken (an update costs ~4 us here, 2.5 us of it the generated call;
+it was ~40 us with numpy and LAPACK); periods with a domain change (an impact, a liftoff: the
+velocity jump is not a flow) or a singular stance Jacobian (the smallest pivot of J_c J_c^T not
+> 0) are skipped, and so is a period whose own scale is off the estimate,
 |b - s_hat a| / |a| > GATE = 0.2: an unmeasured external force (a push: 1.0-1.2 for the campaign's
 106 N push on the dog; a uniform scale: 0; the campaign's per-link variants: <= 0.14), which would
 otherwise drive s_hat to its clip.  What it uses is proprioception and the commands: the joint and
