@@ -133,6 +133,7 @@ class MassAdaptive(Wrapper):
     def __init__(self, inner, estimators: dict[str, ScaleEstimator]) -> None:
         self.estimators = estimators
         self._s = {a: np.ones(1) for a in estimators}
+        self._items = [(a, e, self._s[a]) for a, e in estimators.items()]  # the per-tick loop's tuples
         self.wrap(inner, {f"mass_scale/{a}": 1 for a in estimators}, {f"mass_scale/{a}": v for a, v in self._s.items()})
 
     @property
@@ -147,12 +148,15 @@ class MassAdaptive(Wrapper):
         super().on_reset(agent, domain, x, kind)
 
     def __call__(self, t, domains, x):
-        for a, est in self.estimators.items():
-            s = est.advance(t, domains[a], x[a])
-            est.law.set_mass_scale(s)
-            self._s[a][0] = s
+        for a, est, s_log in self._items:
+            if est._prev is not None:  # a held period ends (one in EVERY; advance does nothing otherwise)
+                est.advance(t, domains[a], x[a])
+            s = est.s
+            if s != est.law.mass_scale:  # (set_mass_scale does nothing otherwise)
+                est.law.set_mass_scale(s)
+            s_log[0] = s
         us, F = self.inner(t, domains, x)
-        for a, est in self.estimators.items():
+        for a, est, _ in self._items:
             est.hold(t, domains[a], x[a], us[a], F)
         return us, F
 
