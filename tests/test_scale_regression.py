@@ -89,3 +89,22 @@ def test_a_uniformly_scaled_plant_gives_its_scale(pair, rng):
         assert aa[0] > 0.0
         assert abs(ab[0] / aa[0] - scale) < 1e-9, name
         assert np.sqrt(rr[0] / aa[0]) < 1e-9, name
+
+
+def test_the_estimator_skips_a_period_whose_stance_factorisation_fails(dog, rng):
+    """A period whose J_c J_c^T has no positive pivot (here: a non-finite state) is skipped, as the
+    LAPACK solve's failure was before; a good period is taken."""
+    from runtime.mass_estimate import EVERY, ScaleEstimator
+
+    est = ScaleEstimator(dog, None, {"4": list(dog.feet)}, 0.1, DT)
+    x0, x1, *_ = _states(dog, rng)
+    u, F = rng.uniform(-20.0, 20.0, dog.m), np.zeros(3)
+    for k in range(EVERY):
+        est.hold(0.0, "4", x0, u, F)
+    est.advance(DT, "4", x1)
+    assert est.updates == 1 and est.saa > 0.0
+    s, saa = est.s, est.saa
+    for k in range(EVERY):
+        est.hold(0.0, "4", x0, u, F)
+    est.advance(DT, "4", np.full_like(x1, np.nan))
+    assert est.updates == 1 and est.s == s and est.saa == saa and est.rejected == 0
