@@ -478,7 +478,8 @@ class Simulator:
               "x_minus": x_minus.tolist(), "x_plus": st.x.tolist()}
         if impulse is not None:
             ev["impulse"] = impulse.tolist()
-            ev["landing_foot_speed"] = float(max(np.linalg.norm(fv[:, p.foot_index[f]]) for f in e.feet))
+            _, fv_minus = p.feet_kinematics(x_minus)  # the speed it lands with (after the impact it is 0)
+            ev["landing_foot_speed"] = float(max(np.linalg.norm(fv_minus[:, p.foot_index[f]]) for f in e.feet))
             D = p.model.function("mass_matrix")(x_minus[:p.n])
             ev["kinetic_energy"] = [0.5 * float(x_minus[p.n:] @ D @ x_minus[p.n:]),
                                     0.5 * float(st.x[p.n:] @ D @ st.x[p.n:])]

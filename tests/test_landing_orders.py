@@ -116,3 +116,16 @@ def test_the_reversed_order_is_the_same_on_the_fast_and_the_reference_path(runs)
     assert [e["edge"] for e in a.events] == [e["edge"] for e in c.events]
     assert [e["time"] for e in a.events] == [e["time"] for e in c.events]
     assert np.array_equal(a.agents["dog"].x, c.agents["dog"].x)
+
+
+def test_an_impact_event_records_the_speed_the_foot_lands_with(runs):
+    """`landing_foot_speed` is the landing foot's speed before the impact (it was read after it: 0)."""
+    new, _ = runs
+    b, log = new["built"], new["log"]
+    p = b.plants["dog"]
+    td = [e for e in log.events if e["kind"] == "touchdown"]
+    assert td
+    for e in td:
+        _, fv = p.feet_kinematics(np.array(e["x_minus"]))
+        v = max(np.linalg.norm(fv[:, p.foot_index[f]]) for f in e["feet"])
+        assert e["landing_foot_speed"] == pytest.approx(v, rel=1e-12) and v > 1e-3
