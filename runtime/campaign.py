@@ -24,8 +24,9 @@ options and DIR, or `--resume --out DIR`, computes only the missing runs.
 Outcome categories (column `category`, from the simulator's stop reasons, runtime/simulator.py):
   ok          finished the duration
   fall        "<agent> fell: base height ... below ..."
-  trip        a swing foot "went ... into the ground" (touchdown order left the designed cycle) or a
-              designed simultaneous touchdown that was not
+  trip        a swing foot "went ... into the ground" (the touchdown order left the designed cycle, or
+              the foot was driven back down before its guard armed) or a designed simultaneous
+              touchdown that was not
   overdue     "touchdown ... is overdue": the swing foot did not reach the ground in time
   diverged    "runaway velocity" or "the state became NaN/Inf"
   error       the controller raised or returned a bad input (the simulator stopped the run)

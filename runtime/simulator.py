@@ -426,6 +426,11 @@ class Simulator:
         waiting = [f for e in p.graph.out_edges(st.domain) if e.guard == "height" for f in e.feet]
         deep = {f: round(float(res.feet_p[2, p.foot_index[f]]), 4) for f in p.feet
                 if f not in d.contacts and res.feet_p[2, p.foot_index[f]] < -self.opt.ground_stop}
+        unarmed = sorted(f for f in deep if f in waiting and not st.armed[p.foot_index[f]])
+        if unarmed:
+            raise Stop(f"t = {t:.4f} s: {n}: swing foot {unarmed} went {deep} m into the ground in domain {st.domain} "
+                       f"without having risen {1e3 * self.opt.arm_height:g} mm (arm_height) since its liftoff, so its "
+                       "touchdown guard was not armed: the foot was driven back into the ground")
         raise Stop(f"t = {t:.4f} s: {n}: swing foot {sorted(deep)} went {deep} m into the ground in domain {st.domain}"
                    + (f", which waits for the touchdown of {waiting}" if waiting else "")
                    + ": the touchdown order left the designed cycle")

@@ -180,6 +180,9 @@ def test_categories_from_the_simulator_reasons():
         "t = 2.7440 s: human fell: base height 0.500 m is below 0.500 m (domain 1:L)": ("fall", "human"),
         "t = 2.3500 s: human: swing foot ['L'] went {'L': -0.0054} m into the ground in domain 0:R, which waits "
         "for the touchdown of ['L']: the touchdown order left the designed cycle": ("trip", "human"),
+        "t = 1.7090 s: dog: swing foot ['HR'] went {'HR': -0.0056} m into the ground in domain 6:FR_HL without "
+        "having risen 2 mm (arm_height) since its liftoff, so its touchdown guard was not armed: the foot was "
+        "driven back into the ground": ("trip", "dog"),
         "t = 2.489 s: dog: touchdown of ['FL', 'HR'] (x) was designed to be simultaneous, but ...": ("trip", "dog"),
         "t = 2.4890 s: human: touchdown of ['R'] is overdue (40 ms after its designed phase, ...": ("overdue", "human"),
         "t = 2.1830 s: dog: runaway velocity dHR_knee = 219 (limit 200)": ("diverged", "dog"),

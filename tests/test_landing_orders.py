@@ -129,3 +129,11 @@ def test_an_impact_event_records_the_speed_the_foot_lands_with(runs):
         _, fv = p.feet_kinematics(np.array(e["x_minus"]))
         v = max(np.linalg.norm(fv[:, p.foot_index[f]]) for f in e["feet"])
         assert e["landing_foot_speed"] == pytest.approx(v, rel=1e-12) and v > 1e-3
+
+
+def test_a_foot_driven_back_into_the_ground_before_its_guard_armed_is_named_so():
+    """The 80 N m correction of seed 0 drives the hind foot back down right after its liftoff: the
+    stop names the unarmed guard, not the touchdown order (HR has an edge there)."""
+    r = trial(80.0, 0)
+    assert r["status"] != "ok"
+    assert "touchdown guard was not armed" in r["reason"] and "['HR']" in r["reason"]
