@@ -63,7 +63,8 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
                                    #   only, slack for r <= r_max; one actuator in the QP, 0 <= T <= F_max)
     stride_sync = false            # the dog adapts its stride to make sync_ratio strides per human stride with a
     sync_ratio = 3                 #   locked relative phase (runtime/sync.py); sync_gain = 0.35, sync_offset = 0.0,
-                                   #   sync_scale = nominal span scale (default: from the designed stride lengths)
+                                   #   sync_scale = nominal span scale (default: from the designed stride lengths),
+                                   #   sync_scale_min = 0.75, sync_scale_max = 1.15: the span scale's bounds
 
     [safety]                       # the safety QP (runtime/safety.py); the table's presence enables it
     qp = true                      # false: baseline controllers only; obstacles are still monitored
@@ -242,6 +243,7 @@ LEASH_SCHEMA = Table({  # LeashParams + enabled; agent names, r_min < r_max: _le
     "F_max": POSITIVE, "kappa_scale": NONNEGATIVE, "psi_ref": Number(doc="rad"),
     "stride_sync": Flag(), "sync_ratio": Number(min=1, integer=True), "sync_gain": NONNEGATIVE,
     "sync_gain_i": NONNEGATIVE, "sync_scale": POSITIVE, "sync_offset": Number(doc="strides"),
+    "sync_scale_min": POSITIVE, "sync_scale_max": POSITIVE,
     "kind": Text(choices=("rigid", "cable"), doc="rigid actuated leash or a cable that only pulls"),
     "follow_gain": NONNEGATIVE, "follow_tau": POSITIVE,
 })
@@ -366,7 +368,7 @@ def parse_scenario(data: dict, name: str, source: str = "") -> Scenario:
 
 
 SYNC_KEYS = {"stride_sync": "enabled", "sync_ratio": "ratio", "sync_gain": "gain", "sync_gain_i": "gain_i",
-             "sync_scale": "scale", "sync_offset": "offset"}
+             "sync_scale": "scale", "sync_offset": "offset", "sync_scale_min": "s_lo", "sync_scale_max": "s_hi"}
 
 
 def _leash(where: str, table, agents: dict) -> LeashParams | None:
@@ -387,9 +389,11 @@ def _leash(where: str, table, agents: dict) -> LeashParams | None:
                 if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                     raise ScenarioError(f"{where} [leash] {k}: must be a positive integer, got {v!r}")
             else:
-                v = _number(f"{where} [leash]", k, v, 0.0 if attr in ("gain", "gain_i", "scale") else None,
-                            attr == "scale")
+                v = _number(f"{where} [leash]", k, v, 0.0 if attr in ("gain", "gain_i", "scale", "s_lo", "s_hi") else None,
+                            attr in ("scale", "s_lo", "s_hi"))
             setattr(sync, attr, v)
+    if not sync.s_lo < sync.s_hi:
+        raise ScenarioError(f"{where} [leash]: needs sync_scale_min < sync_scale_max, got {sync.s_lo:g} and {sync.s_hi:g}")
     enabled = t.pop("enabled", True)
     if not isinstance(enabled, bool):
         raise ScenarioError(f"{where} [leash] enabled: must be true or false, got {enabled!r}")
