@@ -243,7 +243,7 @@ LEASH_SCHEMA = Table({  # LeashParams + enabled; agent names, r_min < r_max: _le
     "F_max": POSITIVE, "kappa_scale": NONNEGATIVE, "psi_ref": Number(doc="rad"),
     "stride_sync": Flag(), "sync_ratio": Number(min=1, integer=True), "sync_gain": NONNEGATIVE,
     "sync_gain_i": NONNEGATIVE, "sync_scale": POSITIVE, "sync_offset": Number(doc="strides"),
-    "sync_scale_min": POSITIVE, "sync_scale_max": POSITIVE,
+    "sync_scale_min": POSITIVE, "sync_scale_max": POSITIVE, "sync_rate": POSITIVE,
     "kind": Text(choices=("rigid", "cable"), doc="rigid actuated leash or a cable that only pulls"),
     "follow_gain": NONNEGATIVE, "follow_tau": POSITIVE,
 })
@@ -368,7 +368,8 @@ def parse_scenario(data: dict, name: str, source: str = "") -> Scenario:
 
 
 SYNC_KEYS = {"stride_sync": "enabled", "sync_ratio": "ratio", "sync_gain": "gain", "sync_gain_i": "gain_i",
-             "sync_scale": "scale", "sync_offset": "offset", "sync_scale_min": "s_lo", "sync_scale_max": "s_hi"}
+             "sync_scale": "scale", "sync_offset": "offset", "sync_scale_min": "s_lo", "sync_scale_max": "s_hi",
+             "sync_rate": "rate"}
 
 
 def _leash(where: str, table, agents: dict) -> LeashParams | None:
@@ -389,8 +390,8 @@ def _leash(where: str, table, agents: dict) -> LeashParams | None:
                 if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                     raise ScenarioError(f"{where} [leash] {k}: must be a positive integer, got {v!r}")
             else:
-                v = _number(f"{where} [leash]", k, v, 0.0 if attr in ("gain", "gain_i", "scale", "s_lo", "s_hi") else None,
-                            attr in ("scale", "s_lo", "s_hi"))
+                v = _number(f"{where} [leash]", k, v, 0.0 if attr in ("gain", "gain_i", "scale", "s_lo", "s_hi", "rate")
+                            else None, attr in ("scale", "s_lo", "s_hi", "rate"))
             setattr(sync, attr, v)
     if not sync.s_lo < sync.s_hi:
         raise ScenarioError(f"{where} [leash]: needs sync_scale_min < sync_scale_max, got {sync.s_lo:g} and {sync.s_hi:g}")

@@ -46,6 +46,7 @@ class SyncParams:
     offset: float = 0.0  # c: target relative phase (strides); 0 puts the person's touchdown mid-stride of the dog
     s_lo: float = 0.75
     s_hi: float = 1.15
+    rate: float | None = None  # largest change of a domain's span scale per stride (None: unlimited)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -99,7 +100,10 @@ class StrideSync:
         e = (self.p.ratio * phi_h - self.phase_d[dd] - self.p.offset + 0.5) % 1.0 - 0.5
         self.errors.append(float(e))
         self.s_i = float(np.clip(self.s_i - self.p.gain_i * e, self.p.s_lo, self.p.s_hi))
-        self._apply(dd, float(np.clip(self.s_i - self.p.gain * e, self.p.s_lo, self.p.s_hi)))
+        s = float(np.clip(self.s_i - self.p.gain * e, self.p.s_lo, self.p.s_hi))
+        if self.p.rate is not None:  # the stride changes gradually (a jump of the span trips the trot)
+            s = min(max(s, self.scales[dd] - self.p.rate), self.scales[dd] + self.p.rate)
+        self._apply(dd, s)
 
     def state(self) -> np.ndarray:
         return np.array([self.scales[nm] for nm in self.domains] + [self.s_i])

@@ -46,3 +46,26 @@ def test_a_bounded_span_keeps_the_dog_trotting_where_the_default_bound_trips_it(
     assert log.status == "ok", log.reason
     assert max(sync.scales.values()) <= 1.05 + 1e-12
     assert abs(np.mean(sync.errors[-6:])) < 0.05  # the lock settles (at 5 s: -0.13 stride and falling)
+
+
+def test_the_span_changes_by_at_most_sync_rate_per_stride(tmp_path):
+    """`sync_rate`: a domain's span scale moves by at most this per update (a jump of the span, e.g.
+    when the phase error wraps through half a stride, trips the trot: README "Theorem 1")."""
+    sc = _scenario(tmp_path, "sync_rate = 0.01\nsync_scale_max = 1.05\n")
+    assert sc.leash.sync.rate == 0.01
+    b = build(sc)
+    b.simulator.opt.progress = False
+    sync = _sync(b.simulator.controller)
+    seen = {nm: [s] for nm, s in sync.scales.items()}
+    orig = sync._apply
+
+    def apply(nm, s):
+        seen[nm].append(s)
+        orig(nm, s)
+
+    sync._apply = apply
+    log = b.simulator.run(b.initial, 6.0)
+    assert log.status == "ok", log.reason
+    steps = np.concatenate([np.abs(np.diff(v)) for v in seen.values()])
+    assert len(steps) >= 20 and steps.max() <= 0.01 + 1e-12
+    assert steps.max() > 0.009  # the bound acts (the unbounded law moves faster here)
