@@ -64,7 +64,8 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     stride_sync = false            # the dog adapts its stride to make sync_ratio strides per human stride with a
     sync_ratio = 3                 #   locked relative phase (runtime/sync.py); sync_gain = 0.35, sync_offset = 0.0,
                                    #   sync_scale = nominal span scale (default: from the designed stride lengths),
-                                   #   sync_scale_min = 0.75, sync_scale_max = 1.15: the span scale's bounds
+                                   #   sync_scale_min = 0.75, sync_scale_max = 1.15: the span scale's bounds;
+                                   #   sync_rate: its largest change per stride (default: unlimited)
 
     [safety]                       # the safety QP (runtime/safety.py); the table's presence enables it
     qp = true                      # false: baseline controllers only; obstacles are still monitored

@@ -20,8 +20,10 @@ sets that domain's phase span to s (theta_plus, theta_plus + s (theta_minus - th
 
     s = clip(s_i - g e, s_lo, s_hi),     s_i <- s_i - g_i e
 
-(a PI law): the body travels s times the designed distance before the swing feet land, so the
-stride lengthens or shortens.  s_i starts at s0, the scale at which N dog strides match the
+(a PI law), then moved by at most `rate` from the domain's previous scale if that is set: the body
+travels s times the designed distance before the swing feet land, so the stride lengthens or
+shortens (gradually: a jump of the span, e.g. when e wraps through half a stride, trips the trot,
+README "Robustness campaign").  s_i starts at s0, the scale at which N dog strides match the
 designed human stride; the integral absorbs the person's actual stride under the leash, so the
 lock settles at e = 0 (the relative phase c) whatever it is.  The scales of the sync domains and
 s_i are part of the closed loop's state (`state()` / `set_state()`: the complex Poincare map
