@@ -56,6 +56,11 @@ class Wrapper:
         self.channels = {**(getattr(inner, "channels", None) or {}), **channels}
         self.values = {**(getattr(inner, "values", None) or {}), **values}
 
+    @property
+    def sync(self):
+        """The wrapped controller's stride synchronisation (runtime/sync.py), if any."""
+        return getattr(self.inner, "sync", None)
+
     def set_fast(self, on: bool) -> None:
         """The wrapped controller's fast path switch (runtime/simulator.py: SimOptions.fast)."""
         f = getattr(self.inner, "set_fast", None)

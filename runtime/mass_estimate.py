@@ -136,11 +136,6 @@ class MassAdaptive(Wrapper):
         self._items = [(a, e, self._s[a]) for a, e in estimators.items()]  # the per-tick loop's tuples
         self.wrap(inner, {f"mass_scale/{a}": 1 for a in estimators}, {f"mass_scale/{a}": v for a, v in self._s.items()})
 
-    @property
-    def sync(self):
-        """The wrapped controller's stride synchronisation (runtime/sync.py), if any."""
-        return getattr(self.inner, "sync", None)
-
     def on_reset(self, agent: str, domain: str, x: np.ndarray, kind: str) -> None:
         est = self.estimators.get(agent)
         if est is not None:

@@ -18,9 +18,16 @@ def _scenario(tmp_path, extra: str = ""):
 
 
 def _sync(ctrl):
-    while getattr(ctrl, "sync", None) is None and getattr(ctrl, "inner", None) is not None:
+    while getattr(ctrl, "inner", None) is not None and getattr(ctrl, "sync", None) is None:
         ctrl = ctrl.inner
     return ctrl.sync
+
+
+def test_every_controller_wrapper_shows_the_synchronisation(tmp_path):
+    """The follow reflex's and the mass estimate's wrappers pass `sync` on (Following did not)."""
+    b = build(_scenario(tmp_path))
+    c = b.simulator.controller
+    assert type(c).__name__ in ("Following", "MassAdaptive") and c.sync is not None and c.sync is _sync(c.inner)
 
 
 def test_the_span_scale_bounds_are_scenario_keys(tmp_path):
