@@ -167,11 +167,12 @@ def graph_from_sequence(
     if landing_orders:
         for i, j, k, first, second in reversed_landings(sequence, cycle):
             contacts, cname = canonical_set(set(sequence[i]) | set(second), feet)
-            nm = reversed_name(names[i], canonical_set(second, feet)[0])
-            domains[nm] = Domain(nm, contacts, cname, names[i], canonical_set(second, feet)[0])
+            landed = canonical_set(second, feet)[0]
+            nm = reversed_name(names[i], landed)
+            domains[nm] = Domain(nm, contacts, cname, names[i], landed)
             pend = float(phase_ends[i]) if phase_ends is not None else None
             pst = float(theta_starts[i]) if theta_starts is not None else None
-            edges.append(Edge(names[i], nm, TOUCHDOWN, canonical_set(second, feet)[0], "height"))
+            edges.append(Edge(names[i], nm, TOUCHDOWN, landed, "height"))
             # the designed landing, late: timed in the source domain's phase (the simulator shifts it)
             edges.append(Edge(nm, names[k], TOUCHDOWN, canonical_set(first, feet)[0], "height", None, pend, pst))
     return HybridGraph(name, domains, edges, tuple(feet))

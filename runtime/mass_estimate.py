@@ -76,6 +76,11 @@ class ScaleEstimator:
         self.residual = 0.0  # the last period's |b - s_hat a| / |a|
         self._prev = None  # (t, domain) of the period held for the next update (x0, u, F: in the buffers)
 
+    @property
+    def pending(self) -> bool:
+        """A period is held, to be taken by the next `advance`."""
+        return self._prev is not None
+
     def invalidate(self) -> None:
         """A domain change: the next period is not a flow of one domain (the schedule of the periods
         taken restarts here, so that it is a function of the time since the last event)."""
@@ -144,7 +149,7 @@ class MassAdaptive(Wrapper):
 
     def __call__(self, t, domains, x):
         for a, est, s_log in self._items:
-            if est._prev is not None:  # a held period ends (one in EVERY; advance does nothing otherwise)
+            if est.pending:  # a held period ends (one in EVERY; advance does nothing otherwise)
                 est.advance(t, domains[a], x[a])
             s = est.s
             if s != est.law.mass_scale:  # (set_mass_scale does nothing otherwise)

@@ -89,6 +89,19 @@ def sigma_along(model, gd: GaitDomain, H0: np.ndarray, H1: np.ndarray | None = N
     return sigma_min(HZDController(model, {"d": domain_params(model, gd, H0, H1=H1)}, saturate=False), "d", gd)
 
 
+def stance_candidates(model, contact) -> dict[str, np.ndarray]:
+    """The rows the greedy selection picks from: every stance-leg joint, and the mean of the like
+    joints (k-th of each leg) across the stance legs."""
+    n = model.n
+    legs = [leg_joints(model, f) for f in contact]
+    cands = {model.coordinates[j]: np.eye(n)[j] for js in legs for j in js}
+    for k in range(min(len(js) for js in legs)):
+        idx = [js[k] for js in legs]
+        if len(idx) > 1:
+            cands["mean(" + ",".join(model.coordinates[i] for i in idx) + ")"] = _row(idx, n)
+    return cands
+
+
 def select_outputs(model, gd: GaitDomain, base_rows: list[str], landing: tuple[str, ...] = (),
                    replace: dict[str, int] | None = None) -> Selection:
     """Outputs of one domain (module docstring); `landing`: feet whose height replaces one of their
@@ -109,7 +122,6 @@ def select_outputs(model, gd: GaitDomain, base_rows: list[str], landing: tuple[s
         rows.append(np.eye(n)[model.coordinate_index(b)])
         task.append(None)
         names.append(b)
-    stance_legs = {f: leg_joints(model, f) for f in gd.contact}
     for f in model.feet:
         if f in gd.contact:
             continue
@@ -124,14 +136,8 @@ def select_outputs(model, gd: GaitDomain, base_rows: list[str], landing: tuple[s
                 names.append(model.coordinates[j])
     if len(rows) > nh:
         raise ValueError(f"{model.name} domain {gd.name}: {len(rows)} base + swing rows exceed the {nh} outputs")
-    cands: dict[str, np.ndarray] = {}
-    for f, js in stance_legs.items():
-        for j in js:
-            cands[model.coordinates[j]] = np.eye(n)[j]
-    for k in range(min(len(js) for js in stance_legs.values())):
-        idx = [js[k] for js in stance_legs.values()]
-        if len(idx) > 1:
-            cands["mean(" + ",".join(model.coordinates[i] for i in idx) + ")"] = _row(idx, n)
+    cands = stance_candidates(model, gd.contact)
+
     def H1_of(tk):
         H1 = np.zeros((len(tk), len(feet)))
         for i, f in enumerate(tk):
@@ -168,7 +174,7 @@ def gait_controller(model, gait: Gait, H0s: dict[str, np.ndarray] | None = None,
                 if sh and gd.alpha_feet_z is not None else ()
             sels[name] = select_outputs(model, gd, base, landing)
         params[name] = domain_params(model, gd, sels[name].H0, gains, sels[name].H1)
-    names = gait.domain_names()
+    names = list(params)  # the designed domains, in order
     for i, _, _, _, landed in (reversed_landings(gait.sequence) if landing_orders else []):
         params[reversed_name(names[i], canonical_set(landed, model.feet)[0])] = reversed_params(
             model, params[names[i]], names[i], doms[i], landed)
@@ -199,15 +205,7 @@ def reversed_params(model, p: DomainParams, source: str, gd: GaitDomain, landed)
         raise ValueError(f"{model.name} domain {source}: without the rows of {sorted(landed)} it keeps {len(rows)} "
                          f"outputs, contact set {_cset(model, contact)} has {nh}: no controller for the reversed "
                          "touchdown order")
-    cands = {}
-    stance = [leg_joints(model, f) for f in contact]
-    for js in stance:
-        for j in js:
-            cands[model.coordinates[j]] = np.eye(model.n)[j]
-    for k in range(min(len(js) for js in stance)):
-        idx = [js[k] for js in stance]
-        if len(idx) > 1:
-            cands["mean(" + ",".join(model.coordinates[i] for i in idx) + ")"] = _row(idx, model.n)
+    cands = stance_candidates(model, contact)
     task = p.H1 is not None
     while len(rows) < nh:
         def sig(c):
