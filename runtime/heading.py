@@ -81,6 +81,7 @@ class HeadingParams:
     shrink_margins: bool = True  # where the rows conflict, the largest common fraction of margin and person_margin
     route: list = field(default_factory=list)  # [[x, y], ...] waypoints (m); empty: the line y = y_ref (TrackHeadingCBF)
     turn_radius: float = 10.0  # m, the route's corners are arcs of this radius (turn rate v / turn_radius)
+    route_bend: bool = True  # on a route, miss distances from the route's bend ahead (TrackHeadingCBF); False: the tangent line
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -274,6 +275,20 @@ class TrackHeadingCBF(HeadingCBF):
     conflict, the margins shrink as in HeadingCBF; an obstacle dead ahead, l = 0, is passed on the
     side of the route).
 
+    On a curved route (`route_bend`, the default) the pair is steered along the route, not along its
+    tangent, so an obstacle's miss distance is taken from the route's bend ahead: with s the route's
+    arc length at p and b(s, a) how far the route a metres ahead lies left of its tangent at s
+    (Route.bend), l_b = l - b(s, a) and
+
+        dl_b/dt = dl/dt - db/da da/dt - db/ds ds/dt,   da/dt = -v + l omega (a fixed obstacle),
+        ds/dt = v cos(psi - psi_r) / (1 - kappa e),
+
+    i.e. c1 -> c1 - l db/da and c0 -> c0 + v db/da - ds/dt db/ds (on a straight b = 0 and nothing
+    changes).  Measured from the tangent, the posts 1 m inside a 40 m radius turn 8 m ahead lie
+    0.2 m from the line (b = 0.8 m) and the rows steer the pair out of the turn; from the bend they
+    lie 1 m from it, where they are.  (For a moving obstacle da/dt has further terms; its rows keep
+    the fixed-obstacle correction.)
+
     Nominal steering and bounds, relative to the route (runtime/route.py; default: the line
     y = y_ref, heading 0): at the route point nearest to p, with its heading psi_r, curvature kappa
     and the signed lateral offset e of p,
@@ -308,10 +323,13 @@ class TrackHeadingCBF(HeadingCBF):
         self.margin_min = 1.0
 
     def _rows(self, p: np.ndarray, e: np.ndarray, ep: np.ndarray, R: np.ndarray, v: float, L: float | None,
-              ob: np.ndarray, side_sign: float, off: np.ndarray | None = None, M: float = 0.0):
+              ob: np.ndarray, side_sign: float, off: np.ndarray | None = None, M: float = 0.0,
+              ahead: tuple[float, float] | None = None):
         """The rows c omega >= b for the point p (L: None for the dog's base, else the person's
         in-track point p = p_dog - L e); R without rho (the margin M inside it), off the critical
-        points' offsets: arrays (c, b, g, side, R, M, b_x) with b = g (side^2 - R^2) + b_x."""
+        points' offsets: arrays (c, b, g, side, R, M, b_x) with b = g (side^2 - R^2) + b_x.
+        `ahead` = (s, ds/dt): the route's arc length at the pair and its rate, for miss distances
+        measured from the route's bend ahead (class docstring, "On a curved route")."""
         P = self.p
         d = ob[:, :2] - p
         w = v * e - ob[:, 3:5]
@@ -322,14 +340,26 @@ class TrackHeadingCBF(HeadingCBF):
             R = R + np.max(np.abs(wh[:, 0:1] * o[None, :, 1] - wh[:, 1:2] * o[None, :, 0]), axis=1)
         a = np.einsum("ij,ij->i", d, wh)
         l = _cross(wh, d)
-        near = (a > -P.a_min) & (a / nw < P.lookahead / v) & (np.abs(l) < R + 1.0)
-        d, w, nw, wh, a, l, R, ao = d[near], w[near], nw[near], wh[near], a[near], l[near], R[near], ob[near, 5:7]
+        if ahead is not None:  # the miss distance from the route's bend ahead
+            b, b_a, b_s = self.route.bend(ahead[0], a)
+            lb = l - b
+        else:
+            lb = l
+        near = (a > -P.a_min) & (a / nw < P.lookahead / v) & (np.abs(lb) < R + 1.0)
+        d, w, nw, wh, a, l, lb, R, ao = (d[near], w[near], nw[near], wh[near], a[near], l[near], lb[near], R[near],
+                                         ob[near, 5:7])
+        if ahead is not None:
+            b_a, b_s = b_a[near], b_s[near]
         # dead ahead: pass on the side of the route (l -> the sign that moves p toward it)
         side = np.where(np.abs(l) < 1e-3, side_sign * 1e-3, l)
-        h = side ** 2 - R ** 2
         Lv = 0.0 if L is None else L
         c1 = (-v * (d @ e) + Lv * (w @ e)) / nw - side * v * (wh @ ep) / nw
         c0 = (-_cross(ao, d) + side * np.einsum("ij,ij->i", wh, ao)) / nw
+        if ahead is not None:  # minus db/dt = db/da da/dt + db/ds ds/dt, with da/dt = -v + l omega
+            c1 = c1 - b_a * l
+            c0 = c0 + b_a * v - b_s * ahead[1]
+            side = np.where(np.abs(lb) < 1e-3, side_sign * 1e-3, lb)
+        h = side ** 2 - R ** 2
         g = -P.k * nw / np.maximum(a, P.a_min)
         bx = -2 * side * c0
         return 2 * side * c1, g * h + bx, g, side, R, np.full(len(R), M), bx
@@ -346,8 +376,11 @@ class TrackHeadingCBF(HeadingCBF):
         e = np.array([np.cos(self.psi), np.sin(self.psi)])
         ep = np.array([-e[1], e[0]])
         v = max(float(v_xy @ e), 0.1)
+        ahead = None
         if self.route is not None:
-            _, psi_r, kappa, lat = self.route.project(np.asarray(p, float))
+            s_r, psi_r, kappa, lat = self.route.project(np.asarray(p, float))
+            if P.route_bend:  # the arc length along the route and its rate
+                ahead = (s_r, v * float(np.cos(self.psi - psi_r)) / (1.0 - kappa * lat))
         else:
             psi_r, kappa, lat = 0.0, 0.0, float(p[1] - P.y_ref)
         self.psi_route, self.kappa = psi_r, kappa
@@ -359,12 +392,13 @@ class TrackHeadingCBF(HeadingCBF):
         rows = []
         side = float(np.sign(lat + 1e-9))
         if self.rows and len(ob):
-            rows.append(self._rows(p, e, ep, ob[:, 2] + self.h_min + P.margin, v, None, ob, side, self.off_d, P.margin))
+            rows.append(self._rows(p, e, ep, ob[:, 2] + self.h_min + P.margin, v, None, ob, side, self.off_d, P.margin,
+                                   ahead))
             if P.person_rows and p_person is not None:
                 off = float((p_person - p) @ ep)
                 self.delta = off if self.delta is None else self.delta + min(dt / 1.0, 1.0) * (off - self.delta)
                 rows.append(self._rows(p + self.delta * ep, e, ep, ob[:, 2] + self.h_min + P.person_margin, v, None,
-                                       ob, side, self.off_h, P.person_margin))
+                                       ob, side, self.off_h, P.person_margin, ahead))
         worst: list = []
         for r in rows:
             lo, hi = _intersect(zip(*r), lo, hi, worst)

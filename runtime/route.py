@@ -99,5 +99,32 @@ class Route:
             return self.length + along, psi, 0.0, float(-rel[0] * e_t[1] + rel[1] * e_t[0])
         return float(self.s[k] + along), psi, float(self.kappa[k]), float(-rel[0] * e_t[1] + rel[1] * e_t[0])
 
+    def point(self, s: np.ndarray) -> np.ndarray:
+        """The route's points at arc lengths s ((k, 2); before the start the first leg and beyond
+        the end the last leg continue)."""
+        s = np.asarray(s, float)
+        P = np.stack([np.interp(s, self.s, self.points[:, 0]), np.interp(s, self.s, self.points[:, 1])], axis=-1)
+        for mask, s0, i in ((s < 0.0, 0.0, 0), (s > self.length, self.length, -1)):
+            if np.any(mask):
+                t = np.array([np.cos(self.psi[i]), np.sin(self.psi[i])])
+                P[mask] = self.points[i] + (s[mask] - s0)[:, None] * t
+        return P
+
+    def bend(self, s: float, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """How far the route a metres of arc length ahead of s lies to the left of its tangent at s,
+        b(s, a) = (P(s + a) - P(s)) . n(s) (n the left normal; 0 on a straight, about kappa a^2 / 2
+        on an arc of curvature kappa), and its partial derivatives
+
+            db/da = t(s + a) . n(s) = sin(psi_r(s + a) - psi_r(s)),
+            db/ds = db/da - kappa(s) (P(s + a) - P(s)) . t(s)        (dn/ds = -kappa t)."""
+        a = np.asarray(a, float)
+        psi0 = float(np.interp(s, self.s, self.psi))
+        t0 = np.array([np.cos(psi0), np.sin(psi0)])
+        n0 = np.array([-t0[1], t0[0]])
+        k = int(np.clip(np.searchsorted(self.s, s), 0, len(self.s) - 1))
+        dP = self.point(s + a) - self.point(np.array([s]))[0]
+        b_a = np.sin(np.interp(s + a, self.s, self.psi) - psi0)
+        return dP @ n0, b_a, b_a - self.kappa[k] * (dP @ t0)
+
     def reset(self) -> None:
         self._k = 0

@@ -131,3 +131,64 @@ def test_heading_layer_steers_behind_a_crossing_pedestrian():
     assert d_dog > res[False][0] + 0.25, res
     assert psi_min == pytest.approx(-HeadingParams().psi_max, abs=1e-3) and conflicts > 0
     assert d_person > res[False][1]  # the person's point, 1.75 m behind, is not put in the way
+
+
+def test_route_bend_and_the_bent_collision_cone_rate_against_finite_differences():
+    """On a route, the miss distance from the route's bend ahead, l_b = l - b(s, a)
+    (runtime/heading.py, "On a curved route"): b against the arc's exact geometry, and
+    dl_b/dt = c1 omega + c0 from the rows against central differences along a unicycle that
+    turns at its own rate omega near the route (s(t) from Route.project).  Tolerance: the route
+    is sampled every 2 cm, so b and its derivatives are piecewise linear; 2e-3 m/s."""
+    R = 40.0
+    route = Route([[0.0, 0.0], [60.0, 0.0], [60.0, 60.0]], R)
+    x0 = 60.0 - R  # the arc starts here
+    for a in (2.0, 5.0, 8.0):  # from the arc's start: b = R (1 - cos(a / R)) exactly
+        b, b_a, b_s = route.bend(x0, np.array([a]))
+        assert b[0] == pytest.approx(R * (1 - np.cos(a / R)), abs=2e-4)
+        assert b_a[0] == pytest.approx(np.sin(a / R), abs=1e-3)
+    assert np.all(route.bend(5.0, np.array([0.0, 3.0, 10.0]))[0] == 0.0)  # on the straight, before the arc
+    rng = np.random.default_rng(5)
+    checked = 0
+    for _ in range(30):
+        s0 = rng.uniform(x0 - 6.0, x0 + 20.0)
+        P0 = route.point(np.array([s0]))[0]
+        psi_r0 = float(np.interp(s0, route.s, route.psi))
+        n0 = np.array([-np.sin(psi_r0), np.cos(psi_r0)])
+        p0 = P0 + rng.uniform(-0.3, 0.3) * n0
+        psi0 = psi_r0 + rng.uniform(-0.08, 0.08)
+        v, om = rng.uniform(0.8, 1.4), rng.uniform(-0.1, 0.1) + 1.2 / R * rng.choice([0.0, 1.0])
+        a_ob = rng.uniform(2.0, 8.0)
+        r_o = route.point(np.array([s0 + a_ob]))[0] + rng.uniform(-1.2, 1.2) * n0
+        ob = np.array([[*r_o, 0.0, 0.0, 0.0, 0.0, 0.0]])
+        par = HeadingParams(k=1.0, lookahead=1e6, a_min=1e6, route=[[0.0, 0.0], [60.0, 0.0], [60.0, 60.0]], turn_radius=R)
+        H = TrackHeadingCBF(par, ob, 0.0, 0.0, 0.0)
+
+        def state(t):
+            psi = psi0 + om * t
+            p = p0 + v / om * np.array([np.sin(psi) - np.sin(psi0), np.cos(psi0) - np.cos(psi)]) if om != 0 else \
+                p0 + v * t * np.array([np.cos(psi0), np.sin(psi0)])
+            return p, psi
+
+        def l_b(t):
+            p, psi = state(t)
+            e = np.array([np.cos(psi), np.sin(psi)])
+            d = r_o - p
+            s = H.route.project(p)[0]
+            return float(_cross(e, d)) - float(H.route.bend(s, np.array([d @ e]))[0][0])
+
+        s_r, psi_r, kappa, lat = H.route.project(p0)
+        e = np.array([np.cos(psi0), np.sin(psi0)])
+        ep = np.array([-e[1], e[0]])
+        ds = v * np.cos(psi0 - psi_r) / (1.0 - kappa * lat)
+        c, b = H._rows(p0, e, ep, np.array([50.0]), v, None, ob, 1.0, ahead=(s_r, ds))[:2]
+        lb0 = l_b(0.0)
+        if abs(lb0) < 1e-2:
+            continue
+        h = lb0 ** 2 - 50.0 ** 2
+        a = float((r_o - p0) @ e)
+        c1 = c[0] / (2 * lb0)
+        c0 = -(b[0] + H.p.k * v / max(a, H.p.a_min) * h) / (2 * lb0)
+        fd = (l_b(2e-3) - l_b(-2e-3)) / 4e-3
+        assert abs(c1 * om + c0 - fd) < 2e-3, (c1 * om + c0, fd)
+        checked += 1
+    assert checked >= 25
