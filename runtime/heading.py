@@ -82,6 +82,8 @@ class HeadingParams:
     route: list = field(default_factory=list)  # [[x, y], ...] waypoints (m); empty: the line y = y_ref (TrackHeadingCBF)
     turn_radius: float = 10.0  # m, the route's corners are arcs of this radius (turn rate v / turn_radius)
     route_bend: bool = True  # on a route, miss distances from the route's bend ahead (TrackHeadingCBF); False: the tangent line
+    plan: bool = False  # steer along a path planned through the fixed obstacles at the start (runtime/passable.py)
+    plan_half_width: float = 1.2  # m, the planned path keeps the dog's base within this of its start line
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -95,9 +97,16 @@ class HeadingCBF:
     psi_route = 0.0
 
     def __init__(self, params: HeadingParams, obstacles: np.ndarray, h_min: float, rho_dog: float,
-                 rho_person: float) -> None:
+                 rho_person: float, offsets: np.ndarray | None = None, speed: float = 1.2) -> None:
+        """offsets: every critical point's (along, lateral) offset from its base, both agents ((k, 2),
+        m), and speed: the dog's designed speed (m/s): what a planned path (`plan`) is made for."""
         self.p = params
         self.ob = np.asarray(obstacles, float).reshape(-1, 7)
+        self.h_min = h_min
+        self.offsets = offsets
+        self.speed = float(speed)
+        self.planned = None  # the planned path {x, y, psi, margin, ...} (plan), made at the first call
+        self._y_now = params.y_ref  # the line the rows' dead-ahead obstacles are passed toward
         self.R_d = self.ob[:, 2] + h_min + rho_dog + params.margin
         self.R_h = self.ob[:, 2] + h_min + rho_person + params.person_margin
         # the clearances as floats, and R + 1 m: an obstacle counts while |l| < R + 1 (the rows in floats)
@@ -129,7 +138,7 @@ class HeadingCBF:
                 continue
             if abs(l) < 1e-3:  # dead ahead: pass on the side of the reference line (the sign that moves p toward it)
                 if s_ref is None:
-                    s_ref = float(np.sign(p[1] - P.y_ref + 1e-9) * 1e-3)
+                    s_ref = float(np.sign(p[1] - self._y_now + 1e-9) * 1e-3)
                 side = s_ref
             else:
                 side = l
@@ -145,6 +154,9 @@ class HeadingCBF:
         e = np.array([np.cos(self.psi), np.sin(self.psi)])
         ep = np.array([-e[1], e[0]])
         v = max(float(v_xy @ e), 0.1)
+        # the line to steer back to: y = y_ref, or the planned path's y_ref(x) with its heading psi_ff
+        y_ref, psi_ff = self.reference(p) if P.plan else (P.y_ref, 0.0)
+        self._y_now = y_ref
         b_lo = max(-P.omega_max, 2.0 * (-P.psi_max - self.psi))  # keep |psi| <= psi_max (rate 2 1/s toward it)
         b_hi = min(P.omega_max, 2.0 * (P.psi_max - self.psi))
         lo, hi = b_lo, b_hi
@@ -157,7 +169,10 @@ class HeadingCBF:
                 off = float((p_person - p) @ ep)
                 self.delta = off if self.delta is None else self.delta + min(dt / 1.0, 1.0) * (off - self.delta)
                 lo, hi = _intersect(self._rows(p, aa, (lat - self.delta).tolist(), "person", v), lo, hi, worst)
-        psi_goal = float(-np.arctan(P.k_y * (p[1] - P.y_ref)))
+        if P.plan:  # along the planned path: its heading fed forward, its offset y_ref(x) steered back to
+            psi_goal = psi_ff - float(np.arctan(P.k_y * (p[1] - y_ref)))
+        else:
+            psi_goal = float(-np.arctan(P.k_y * (p[1] - P.y_ref)))
         nom = _clip(P.k_psi * (_clip(psi_goal, -P.psi_max, P.psi_max) - self.psi), -P.omega_max, P.omega_max)
         if lo <= hi:
             w = _clip(nom, lo, hi)
@@ -166,6 +181,28 @@ class HeadingCBF:
         self.active = int(w != nom)
         self.omega = w
         return self.psi
+
+    def reference(self, p: np.ndarray) -> tuple[float, float]:
+        """(y_ref, psi) of the planned path at the dog's x (`plan`; planned at the first call, from
+        the dog's base p, at the designed speed, on a 0.2 m grid: runtime/passable.py, plan).  An impassable field
+        (no path within the heading limits and the half-width) keeps the line y_ref."""
+        if self.planned is None:
+            from .passable import PairLimits, plan
+
+            P = self.p
+            ob = self.ob[:, :3]
+            off = self.offsets if self.offsets is not None else np.zeros((1, 2))
+            x1 = float(np.max(ob[:, 0] + ob[:, 2])) + 5.0 if len(ob) else float(p[0]) + 5.0
+            lim = PairLimits(speed=self.speed, psi_max=P.psi_max, omega_max=P.omega_max, h_min=self.h_min,
+                             dx=0.2, half_width=P.plan_half_width)
+            self.planned = plan(ob, off, float(p[0]), max(x1, float(p[0]) + 1.0), P.y_ref, lim) or {}
+        pl = self.planned
+        if not pl:
+            return self.p.y_ref, 0.0
+        x = float(p[0])
+        if x >= pl["x"][-1]:
+            return float(pl["y"][-1]), 0.0
+        return float(np.interp(x, pl["x"], pl["y"])), float(np.interp(x, pl["x"], pl["psi"]))
 
     def _resolve(self, rows: list, nom: float, b_lo: float, b_hi: float) -> float:
         """The rows conflict with the full margins: the omega of the largest common fraction f of

@@ -100,7 +100,7 @@ class HeadingKernel:
                           dtype=float).reshape(4, K)
         self.par = np.concatenate([[P.a_min, P.lookahead, P.k, P.omega_max, P.psi_max, P.k_psi, P.k_y, P.y_ref,
                                     1.0 if P.person_rows else 0.0, float(order), layer._M["dog"], layer._M["person"],
-                                    1.0 if P.shrink_margins else 0.0], _F]).astype(float)
+                                    1.0 if P.shrink_margins else 0.0], _F, [0.0]]).astype(float)  # + psi_ff (plan)
         if _F.size != 21:
             raise RuntimeError("HeadingKernel: heading._F has changed size (codegen/library/heading_rate.c)")
         self.st = np.zeros(8)
@@ -141,6 +141,8 @@ class HeadingKernel:
             st[0], st[1] = L.psi, L.omega
             st[2], st[3] = (0.0, 0.0) if L.t is None else (L.t, 1.0)
             st[4], st[5] = (0.0, 0.0) if L.delta is None else (L.delta, 1.0)
+        if L.p.plan:  # the planned path's y_ref(x) and heading at the dog (HeadingCBF.reference)
+            self.par[7], self.par[34] = L.reference(xd[:2])
         d = self._d
         if d is None or d[1] is not xd or d[2] is not xh or d[3] != nd:
             # the call's arguments in one descriptor (gd_heading_d), rebuilt when the state arrays change

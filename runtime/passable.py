@@ -122,47 +122,65 @@ def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pai
 
 
 def plan(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: PairLimits | None = None,
-         margins=(0.4, 0.3, 0.2, 0.15, 0.1, 0.05, 0.0)) -> dict | None:
-    """A path through the field within the limits: the largest of `margins` (m, added to h_min)
-    at which the sweep passes inside its corridor, and a path of reachable cells traced back
-    from the end (from the end cell nearest psi = 0 and y = y0; back through the predecessor
-    with the smallest |psi|).  {"margin", "x", "y", "psi"} (arrays every dx), or None when the
-    field is impassable even without a margin."""
+         margins=(0.4, 0.3, 0.2, 0.15, 0.1, 0.05, 0.0), w_y: float = 0.01) -> dict | None:
+    """A path through the field within the limits, for the heading layer to follow (`[safety.heading]
+    plan`): the largest of `margins` (m, added to h_min) at which the sweep passes inside its
+    corridor, then, among the paths of reachable cells that reach x1, the one of least
+
+        J = sum_k (psi_k^2 + w_y (y_k - y0)^2) dx
+
+    (small headings: early, gentle manoeuvres that a person lagging behind the dog can follow; the
+    line y0 preferred), by a backward pass of the cost-to-go over the reachable cells.  Returns
+    {"margin", "x", "y", "psi", "dy"} (arrays every dx from x0), or None when the field is
+    impassable even without a margin."""
     lim = limits or PairLimits()
+    if len(np.asarray(obstacles, float).reshape(-1, 3)) == 0:
+        n = int(np.ceil((x1 - x0) / lim.dx)) + 1
+        return {"margin": margins[0], "x": x0 + lim.dx * np.arange(n), "y": np.full(n, float(y0)), "psi": np.zeros(n),
+                "dy": 0.0}
     for m in margins:
         keep: list = []
         lm = PairLimits(lim.speed, lim.psi_max, lim.omega_max, lim.h_min + m, lim.dx, lim.half_width)
-        if len(np.asarray(obstacles, float).reshape(-1, 3)) == 0:
-            n = int(np.ceil((x1 - x0) / lim.dx)) + 1
-            return {"margin": m, "x": x0 + lim.dx * np.arange(n), "y": np.full(n, y0), "psi": np.zeros(n)}
         if not sweep(obstacles, offsets, x0, x1, y0, lm, keep)["passable"]:
             continue
         g, sets = keep[0], keep[1:]
         yc, shift = g["yc"], g["shift"]
         n_psi = (len(shift) - 1) // 2
-        dy = yc[1] - yc[0]
-        last = sets[-1]
-        ii, jj = np.nonzero(last)
-        k = int(np.argmin(np.abs(ii - n_psi) * 1e3 + np.abs(yc[jj] - y0)))
-        i, j = int(ii[k]), int(jj[k])
+        psi = (np.arange(len(shift)) - n_psi) * lim.omega_max * lim.dx / lim.speed
+        cost = (psi[:, None] ** 2 + w_y * (yc[None, :] - y0) ** 2) * lim.dx
+        J = np.where(sets[-1], cost, np.inf)
+        choice = []  # per step k: the psi change (-1, 0, +1) from each cell toward k + 1
+        for r in sets[-2::-1]:
+            best = np.full_like(J, np.inf)
+            arg = np.zeros(J.shape, np.int8)
+            for d in (0, -1, 1):  # successor psi row i + d, reached at y + shift[i]
+                Jd = np.full_like(J, np.inf)
+                lo_, hi_ = max(0, -d), len(shift) - max(0, d)
+                Jd[lo_:hi_] = J[lo_ + d:hi_ + d]
+                for i, sft in enumerate(shift):  # J at (i + d, j + shift[i]) for every j
+                    row = np.full(J.shape[1], np.inf)
+                    if sft > 0:
+                        row[:-sft] = Jd[i, sft:]
+                    elif sft < 0:
+                        row[-sft:] = Jd[i, :sft]
+                    else:
+                        row[:] = Jd[i]
+                    better = row < best[i]
+                    best[i, better] = row[better]
+                    arg[i, better] = d
+            J = np.where(r, cost + best, np.inf)
+            choice.append(arg)
+        choice.reverse()
+        i, j = n_psi, int(np.argmax(sets[0][n_psi]))  # the start cell
+        if not np.isfinite(J[i, j]):
+            raise RuntimeError("passable.plan: the start cell does not reach the end")  # cannot happen: passable
         path = [(i, j)]
-        for r in sets[-2::-1]:  # predecessor: (i', j - shift[i']) with |i' - i| <= 1, reachable
-            best = None
-            for ip in (i, i - 1, i + 1) if abs(i - 1 - n_psi) < abs(i + 1 - n_psi) else (i, i + 1, i - 1):
-                if 0 <= ip < len(shift):
-                    jp = j - int(shift[ip])
-                    if 0 <= jp < len(yc) and r[ip, jp]:
-                        best = (ip, jp)
-                        break
-            if best is None:  # cannot happen: every reachable cell has a reachable predecessor
-                raise RuntimeError("passable.plan: lost the path while tracing it back")
-            i, j = best
-            path.append(best)
-        path.reverse()
+        for arg in choice:
+            i, j = i + int(arg[i, j]), j + int(shift[i])
+            path.append((i, j))
         idx = np.array(path)
-        n = len(path)
-        return {"margin": m, "x": x0 + lim.dx * np.arange(n), "y": yc[idx[:, 1]],
-                "psi": (idx[:, 0] - n_psi) * lim.omega_max * lim.dx / lim.speed, "dy": dy}
+        return {"margin": m, "x": x0 + lim.dx * np.arange(len(path)), "y": yc[idx[:, 1]], "psi": psi[idx[:, 0]],
+                "dy": float(yc[1] - yc[0])}
     return None
 
 

@@ -1,8 +1,9 @@
 """The heading layer's tick in C (runtime/heading_fast.py, codegen/library/heading_rate.c) gives the
 bits of the Python layer (runtime/heading.py: HeadingCBF), tick by tick, on planar walks through
 obstacle fields: the rows of the dog and of the person (its filtered offset delta), obstacles dead
-ahead (the side of the reference line), one obstacle (numpy's other product order), no person, and
-conflicting rows (the margins shrunk in C; the least violating rate by the Python layer's own call)."""
+ahead (the side of the reference line), one obstacle (numpy's other product order), no person,
+conflicting rows (the margins shrunk in C; the least violating rate by the Python layer's own call),
+and a planned path (`plan`: its y_ref(x) and heading set per tick)."""
 from __future__ import annotations
 
 import copy
@@ -92,6 +93,16 @@ def test_small_fields(xy, person, params):
     _supported()
     _, _, active = _lockstep(_field(xy), params, person, T=10.0, y0=1e-4)
     assert active > 0
+
+
+def test_planned_path_layer():
+    """`plan`: the C layer steers along the planned path's y_ref(x), psi_ff(x) as the Python layer does
+    (both plan at their first call, from the same state), through the obstacles field."""
+    _supported()
+    ob = _field(load_scenario("obstacles").safety.obstacles)
+    H, H2, active = _lockstep(ob, HeadingParams(plan=True), 0.08, T=30.0, wobble=0.05)
+    assert H.planned and H2.planned and np.array_equal(H.planned["y"], H2.planned["y"])
+    assert np.ptp(H.planned["y"]) > 0.3 and active >= 0  # the plan moves off the line around the field
 
 
 def test_rows_order_matches_numpy_for_every_field_size():

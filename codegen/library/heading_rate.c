@@ -120,7 +120,8 @@ void gd_heading_check(int K, const double *ob, double p0, double p1, double e0, 
 /* One call of HeadingCBF.__call__ at time t, the dog's state xd (base x, y at 0, 1; their rates at
  * nd, nd + 1) and the person's xh (NULL: none; x, y at 0, 1).
  * par: a_min, lookahead, k, omega_max, psi_max, k_psi, k_y, y_ref, person_rows, fma_rows, margin,
- *      person_margin, shrink_margins, then the 21 fractions of runtime/heading.py: _F.
+ *      person_margin, shrink_margins, then the 21 fractions of runtime/heading.py: _F, then psi_ff
+ *      (the planned path's heading at the dog, `plan`; 0 without: psi_goal = psi_ff - atan(...)).
  * ob: K x 2 obstacle positions (row-major); R: 4 x K (R_d, R_d + 1, R_h, R_h + 1).
  * st: psi, omega, t_last, has_t, delta, has_delta, active (read; written on success), f (the fraction
  *     of the margins used, on return 2).
@@ -172,7 +173,7 @@ int gd_heading(int K, const double *ob, const double *R, const double *par, doub
             rows(K, aa, lh, R + 2 * K, R + 3 * K, par[11], v, par, yside, &lo, &hi, worst, &nw);
         }
     }
-    double psi_goal = -atan(par[6] * (p1 - par[7]));
+    double psi_goal = par[34] - atan(par[6] * (p1 - par[7]));  /* par[34]: a planned path's heading, else 0 */
     double nom = clip(par[5] * (clip(psi_goal, -psi_max, psi_max) - psi), -om_max, om_max);
     int rc = 0;
     double w;
