@@ -433,6 +433,10 @@ def run_campaign(args) -> int:
         if s["min_distance"]:
             print(f"campaign: min distance {s['min_distance']['min']:.3f} m (median {s['min_distance']['median']:.3f} m; "
                   f"h_min {h_min:g} m)")
+        if s["by_field_margin"]:  # runtime/passable.py: the clearance the field leaves within the heading limits
+            print("campaign: by the field's margin (m beyond h_min that a path within the heading limits keeps): "
+                  + ", ".join(f"{b['field_margin']}: {b['runs']} runs, {b['collisions']} collisions, {b['falls']} falls"
+                              for b in s["by_field_margin"]))
         print(f"campaign: {computed} runs computed in {time.perf_counter() - t_session:.0f} s elapsed; the wall times "
               f"of all {s['runs']} rows add up to {s['wall_time']['total']:.0f} s")
         print(f"campaign: wrote {out / 'runs.csv'}, {out / 'summary.json'}"

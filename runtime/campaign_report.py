@@ -48,6 +48,21 @@ def density_bins(rows: list[dict], k: int = 5) -> list[dict]:
     return out
 
 
+def margin_bins(rows: list[dict]) -> list[dict]:
+    """Runs, collisions and falls by `field_margin` (runtime/passable.py: the clearance beyond h_min
+    that some path within the heading limits keeps; "impassable": none, even at h_min)."""
+    keys = sorted({r["field_margin"] for r in rows if r.get("field_margin") is not None})
+    out = []
+    for k in [None] + keys:
+        sel = [r for r in rows if r.get("field_passable") is not None and r.get("field_margin") == k]
+        if not sel:
+            continue
+        n, c, f = len(sel), sum(r["collision"] for r in sel), sum(r["fall"] for r in sel)
+        out.append({"field_margin": "impassable" if k is None else k, "runs": n, "collisions": c, "falls": f,
+                    "ok": sum(r["category"] == "ok" and not r["collision"] for r in sel)})
+    return out
+
+
 def summarize(rows: list[dict], config: dict, requested: int) -> dict:
     n = len(rows)
     cat = {c: sum(r["category"] == c for r in rows) for c in CATEGORIES}
@@ -74,6 +89,7 @@ def summarize(rows: list[dict], config: dict, requested: int) -> dict:
         "speed_human": _stats(r["speed_human"] for r in rows if r["category"] == "ok"),
         "wall_time": {**(_stats(r["wall_time"] for r in rows) or {}), "total": sum(r["wall_time"] or 0 for r in rows)},
         "by_density": density_bins(rows),
+        "by_field_margin": margin_bins(rows),
         "failing_runs": [r["run"] for r in rows if r["category"] != "ok" or r["collision"]],
         "config": config,
     }

@@ -24,6 +24,7 @@ COLUMNS: list[tuple[str, str]] = [
     ("qp_infeasible", "int"), ("fallback_slack", "int"), ("fallback_baseline", "int"), ("qp_active_ticks", "int"),
     ("heading_conflicts", "int"), ("speed_dog", "float"), ("speed_human", "float"), ("leash_r_max", "float"),
     ("leash_F_max", "float"), ("leash_kind", "str"), ("n_obstacles", "int"), ("obstacle_density", "float"),
+    ("field_margin", "float"), ("field_passable", "bool"),
     ("push_agent", "str"), ("push_time", "float"), ("push_angle_deg", "float"), ("push_force", "float"),
     ("push_duration", "float"), ("mass_scale_dog", "float"), ("mass_scale_human", "float"),
     ("noise_sigma_r", "float"), ("noise_sigma_theta", "float"), ("noise_bias_r", "float"),

@@ -90,12 +90,20 @@ def _execute(task: dict) -> tuple[dict, dict]:
 
     built, inst = build_run(task)
     sc = built.scenario
+    ob = task["params"].get("obstacles")
+    fm = None
+    if ob is not None and built.safety is not None:  # what the field leaves the pair (runtime/passable.py)
+        from .passable import field_margin
+
+        fm = field_margin(built, ob["list"], ob["path"][1])
     log = built.simulator.run(built.initial, sc.duration, meta={
         "scenario": sc.resolved(), "description": sc.description,
         "campaign": {"run": task["run"], "seed": task["seed"], "variation": task["params"]}})
     inst.remove()
     add_results(built, log)
     row = _base_row(task)
+    if ob is not None:
+        row.update(field_margin=fm, field_passable=fm is not None)
     cat, agent = categorize(log.status, log.reason)
     res = log.results
     S, Q, L = res.get("safety") or {}, res.get("qp") or {}, res.get("leash") or {}

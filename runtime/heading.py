@@ -84,6 +84,7 @@ class HeadingParams:
     route_bend: bool = True  # on a route, miss distances from the route's bend ahead (TrackHeadingCBF); False: the tangent line
     plan: bool = False  # steer along a path planned through the fixed obstacles at the start (runtime/passable.py)
     plan_half_width: float = 1.2  # m, the planned path keeps the dog's base within this of its start line
+    plan_straight: float = 3.0  # m, the planned path starts straight (the trot's start transient) where the field allows
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -98,8 +99,9 @@ class HeadingCBF:
 
     def __init__(self, params: HeadingParams, obstacles: np.ndarray, h_min: float, rho_dog: float,
                  rho_person: float, offsets: np.ndarray | None = None, speed: float = 1.2) -> None:
-        """offsets: every critical point's (along, lateral) offset from its base, both agents ((k, 2),
-        m), and speed: the dog's designed speed (m/s): what a planned path (`plan`) is made for."""
+        """offsets: every critical point's (along, lateral) offset from its base and its margin beyond
+        h_min, both agents ((k, 3), m), and speed: the dog's designed speed (m/s): what a planned
+        path (`plan`) is made for."""
         self.p = params
         self.ob = np.asarray(obstacles, float).reshape(-1, 7)
         self.h_min = h_min
@@ -191,11 +193,16 @@ class HeadingCBF:
 
             P = self.p
             ob = self.ob[:, :3]
-            off = self.offsets if self.offsets is not None else np.zeros((1, 2))
+            off = self.offsets if self.offsets is not None else np.zeros((1, 3))
             x1 = float(np.max(ob[:, 0] + ob[:, 2])) + 5.0 if len(ob) else float(p[0]) + 5.0
             lim = PairLimits(speed=self.speed, psi_max=P.psi_max, omega_max=P.omega_max, h_min=self.h_min,
-                             dx=0.2, half_width=P.plan_half_width)
-            self.planned = plan(ob, off, float(p[0]), max(x1, float(p[0]) + 1.0), P.y_ref, lim) or {}
+                             dx=0.2, half_width=P.plan_half_width, straight=P.plan_straight)
+            x0, x1 = float(p[0]), max(x1, float(p[0]) + 1.0)
+            self.planned = plan(ob, off, x0, x1, P.y_ref, lim)
+            if self.planned is None and lim.straight > 0.0:  # a field that needs turning from the start
+                lim.straight = 0.0
+                self.planned = plan(ob, off, x0, x1, P.y_ref, lim)
+            self.planned = self.planned or {}
         pl = self.planned
         if not pl:
             return self.p.y_ref, 0.0

@@ -43,6 +43,7 @@ class PairLimits:
     h_min: float = 0.25  # m, clearance of every critical point from an obstacle's edge
     dx: float = 0.1  # m, the sweep's step along the path
     half_width: float | None = None  # m, the base keeps |y - y0| <= half_width (a sidewalk); None: no bound
+    straight: float = 0.0  # m, the heading stays 0 over the first `straight` metres (the gait's start)
 
 
 def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: PairLimits | None = None,
@@ -50,7 +51,8 @@ def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pai
     """Sweep the reachable set from (x0, y0, psi = 0) to x1 (module docstring).
 
     obstacles: [[x, y, radius], ...] (m); offsets: the critical points' (alpha, rho) offsets from
-    the base in the heading frame, both agents' ((k, 2), m).  Returns {"passable": bool,
+    the base in the heading frame, both agents' ((k, 2), m), optionally with a third column: that
+    point's clearance beyond h_min (m; e.g. a margin for the person's lag, `plan`).  Returns {"passable": bool,
     "blocked_x": x where nothing was reachable any more (None when passable), "y_range":
     [lowest, highest] y reachable at x1 (None when blocked, or when a path got beyond every
     obstacle, which leaves it free to the end)}.  `keep`: a list that receives the reachable set
@@ -58,14 +60,16 @@ def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pai
     beyond the outermost disc instead of stopping when a path gets beyond every disc."""
     lim = limits or PairLimits()
     ob = np.asarray(obstacles, float).reshape(-1, 3)
-    off = np.asarray(offsets, float).reshape(-1, 2)
+    off = np.asarray(offsets, float)
+    off = off.reshape(-1, off.shape[-1] if off.ndim > 1 else 2)
+    extra = off[:, 2] if off.shape[1] > 2 else np.zeros(len(off))
     dpsi = lim.omega_max * lim.dx / lim.speed
     dy = lim.dx * dpsi
     n_psi = int(np.floor(lim.psi_max / dpsi + 1e-9))
     # discs of the base's forbidden region: each obstacle seen from each critical point
     cx = (ob[:, None, 0] - off[None, :, 0]).ravel()
     cy = (ob[:, None, 1] - off[None, :, 1]).ravel()
-    cr = np.repeat(ob[:, 2] + lim.h_min, len(off))
+    cr = (ob[:, None, 2] + lim.h_min + np.maximum(extra[None, :], -lim.h_min)).ravel()
     if not len(cx):
         return {"passable": True, "blocked_x": None, "y_range": None}
     # beyond every disc by `out` a path is free for good: from the outermost heading it turns
@@ -105,6 +109,9 @@ def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pai
         if lim.half_width is not None:
             reach[:, :w_lo] = False
             reach[:, w_hi:] = False
+        if x - x0 < lim.straight:
+            reach[:n_psi] = False
+            reach[n_psi + 1:] = False
         near = np.abs(cx - x) < cr
         for j in np.flatnonzero(near):
             w = np.sqrt(cr[j] ** 2 - (cx[j] - x) ** 2)
@@ -122,10 +129,11 @@ def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pai
 
 
 def plan(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: PairLimits | None = None,
-         margins=(0.4, 0.3, 0.2, 0.15, 0.1, 0.05, 0.0), w_y: float = 0.01) -> dict | None:
+         margins=(0.3, 0.2, 0.15, 0.1, 0.05, 0.0, -0.05, -0.1), w_y: float = 0.01) -> dict | None:
     """A path through the field within the limits, for the heading layer to follow (`[safety.heading]
-    plan`): the largest of `margins` (m, added to h_min) at which the sweep passes inside its
-    corridor, then, among the paths of reachable cells that reach x1, the one of least
+    plan`): the largest of `margins` (m, added to every point's clearance beyond h_min: the offsets'
+    third column, none below h_min) at which the sweep passes inside its corridor, then, among the
+    paths of reachable cells that reach x1, the one of least
 
         J = sum_k (psi_k^2 + w_y (y_k - y0)^2) dx
 
@@ -138,10 +146,13 @@ def plan(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pair
         n = int(np.ceil((x1 - x0) / lim.dx)) + 1
         return {"margin": margins[0], "x": x0 + lim.dx * np.arange(n), "y": np.full(n, float(y0)), "psi": np.zeros(n),
                 "dy": 0.0}
+    off = np.asarray(offsets, float)
+    off = off.reshape(-1, off.shape[-1] if off.ndim > 1 else 2)
+    extra = off[:, 2] if off.shape[1] > 2 else np.zeros(len(off))
     for m in margins:
         keep: list = []
-        lm = PairLimits(lim.speed, lim.psi_max, lim.omega_max, lim.h_min + m, lim.dx, lim.half_width)
-        if not sweep(obstacles, offsets, x0, x1, y0, lm, keep)["passable"]:
+        om = np.column_stack([off[:, :2], np.maximum(extra + m, 0.0)])
+        if not sweep(obstacles, om, x0, x1, y0, lim, keep)["passable"]:
             continue
         g, sets = keep[0], keep[1:]
         yc, shift = g["yc"], g["shift"]
@@ -184,17 +195,27 @@ def plan(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pair
     return None
 
 
-def field_of(built, obstacles, x1: float) -> dict:
-    """`sweep` for a built scenario (runtime/scenario.py: Built) with a fixed obstacle field along
-    +x: the limits from its `[safety.heading]` and h_min, the critical points' offsets from its
-    safety layer, the dog's speed from its gait, the start at the dog's base."""
+def margin(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: PairLimits | None = None,
+           margins=(0.3, 0.2, 0.15, 0.1, 0.05, 0.0)) -> float | None:
+    """The largest of `margins` (m) that every critical point can keep beyond h_min along some path
+    within the limits (the sweep at each, largest first), or None: impassable even at h_min."""
+    off = np.asarray(offsets, float).reshape(-1, 2)
+    for m in margins:
+        if sweep(obstacles, np.column_stack([off, np.full(len(off), m)]), x0, x1, y0, limits)["passable"]:
+            return m
+    return None
+
+
+def field_margin(built, obstacles, x1: float) -> float | None:
+    """`margin` for a built scenario (runtime/scenario.py: Built) and a fixed obstacle field along
+    +x up to x1: the limits of its `[safety.heading]` (psi_max, omega_max, plan_half_width) and
+    h_min, its critical points' offsets, the dog's designed speed, from the dog's start."""
     qp = built.safety
     hp = qp.p.heading
     offsets = [qp._rho(a) for a in (qp.dog, qp.human) if a is not None and a.points]
-    dog = qp.dog.name
-    x = built.initial[dog].x
-    gait = built.controllers.get(dog).gait if built.controllers.get(dog) is not None else None
-    speed = float(gait.speed) if gait is not None and getattr(gait, "speed", None) else 1.2
-    lim = PairLimits(speed=speed, psi_max=hp.psi_max, omega_max=hp.omega_max, h_min=qp.p.h_min)
-    return sweep(obstacles, np.vstack(offsets) if offsets else np.zeros((1, 2)), float(x[0]), float(x1),
-                 float(x[1]), lim)
+    x = built.initial[qp.dog.name].x
+    gait = getattr(qp.dog.hzd, "gait", None)
+    lim = PairLimits(speed=float(getattr(gait, "speed", 1.2) or 1.2), psi_max=hp.psi_max, omega_max=hp.omega_max,
+                     h_min=qp.p.h_min, dx=0.2, half_width=hp.plan_half_width)
+    return margin(obstacles, np.vstack(offsets) if offsets else np.zeros((1, 2)), float(x[0]), float(x1), float(x[1]),
+                  lim)

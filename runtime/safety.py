@@ -196,7 +196,9 @@ class SafetyQP:
             else:  # fixed obstacles along y = y_ref: the layer the fast path reproduces (largest lateral offsets)
                 self.heading = HeadingCBF(params.heading, self.obstacles, params.h_min,
                                           float(np.max(np.abs(off_d[:, 1]))), float(np.max(np.abs(off_h[:, 1]))),
-                                          offsets=np.vstack([off_d] + ([off_h] if self.human is not None else [])),
+                                          offsets=np.vstack([np.column_stack([off_d, np.full(len(off_d), params.heading.margin)])]
+                                                            + ([np.column_stack([off_h, np.full(len(off_h), params.heading.person_margin)])]
+                                                               if self.human is not None else [])),
                                           speed=float(getattr(getattr(self.dog.hzd, "gait", None), "speed", 1.2) or 1.2))
             self.channels["safety/psi_ref"] = 1
             self._psi = np.zeros(1)

@@ -99,7 +99,8 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     turn_radius = 10.0             #   omega_max bound psi_ref around the route's heading; corners: arcs of this radius (m)
     route_bend = true              #   miss distances measured from the route's bend ahead (false: from the tangent line)
     plan = false                   # steer along a path planned at the start through the fixed obstacles within the
-    plan_half_width = 1.2          #   heading limits, the dog's base within this (m) of the line (runtime/passable.py)
+    plan_half_width = 1.2          #   heading limits, the dog's base within this (m) of the line (runtime/passable.py),
+    plan_straight = 3.0            #   straight over its first metres (m: the trot's start transient)
     [[safety.moving]]              # an obstacle on a waypoint path (one table per obstacle; runtime/obstacles.py)
     path = [[0.0, 8.0, -4.0], [6.0, 8.0, 3.2]]   # [t, x, y] (s, m), t increasing; held before / after
     radius = 0.25                  # m
@@ -259,7 +260,7 @@ HEADING_SCHEMA = Table({  # HeadingParams ([safety.heading])
     "turn_radius": POSITIVE,
     "route_bend": Flag(doc="on a route, obstacles' miss distances from the route's bend ahead (false: the tangent line)"),
     "plan": Flag(doc="steer along a path planned through the fixed obstacles at the start (runtime/passable.py)"),
-    "plan_half_width": POSITIVE,
+    "plan_half_width": POSITIVE, "plan_straight": NONNEGATIVE,
 })
 MOVING_SCHEMA = Table({  # MovingObstacle ([[safety.moving]]); increasing times: _safety
     "path": ListOf(ListOf(Number(), min_len=3, max_len=3), min_len=2, required=True,

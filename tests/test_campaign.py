@@ -322,6 +322,16 @@ def test_summary_matches_the_rows(campaign):
             assert r["speed_dog"] is not None and r["speed_human"] is not None
     assert (out / "distributions.png").stat().st_size > 1000 and (out / "rates.png").stat().st_size > 1000
     assert sum(b["runs"] for b in s["by_density"]) == 20
+    # the field's margin (runtime/passable.py), recomputed here from the row's obstacles
+    from runtime.passable import PairLimits, margin
+
+    assert sum(b["runs"] for b in s["by_field_margin"]) == 20
+    r = rows[0]
+    off = np.array([[0.32, 0.1575], [0.32, -0.1575], [-0.32, 0.1575], [-0.32, -0.1575], [0.0, 0.0897], [0.0, -0.0897]])
+    x1 = max(o[0] for o in r["obstacles"]) + 5.0
+    m = margin(r["obstacles"], off, 0.0, x1, 0.0, PairLimits(dx=0.2, half_width=1.2))
+    assert r["field_passable"] == (r["field_margin"] is not None)
+    assert (m is None) == (r["field_margin"] is None) and (m is None or abs(m - r["field_margin"]) <= 0.05)
 
 
 def test_failing_runs_keep_their_run_folder(campaign):
