@@ -80,6 +80,8 @@ def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pai
         return {"passable": True, "blocked_x": None, "y_range": None}
     y_lo, y_hi = min(y_lo, y0), max(y_hi, y0)
     lo, hi = y_lo - 0.5, y_hi + 0.5
+    if lim.half_width is not None:  # the grid covers the sidewalk
+        lo, hi = min(lo, y0 - lim.half_width - dy), max(hi, y0 + lim.half_width + dy)
     ny = int(np.ceil((hi - lo) / dy)) + 1
     yc = lo + dy * np.arange(ny)
     i_lo, i_hi = int(np.searchsorted(yc, y_lo)), int(np.searchsorted(yc, y_hi, "right"))
@@ -196,7 +198,7 @@ def plan(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pair
 
 
 def margin(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: PairLimits | None = None,
-           margins=(0.3, 0.2, 0.15, 0.1, 0.05, 0.0)) -> float | None:
+           margins=(0.5, 0.4, 0.3, 0.25, 0.2, 0.15, 0.1, 0.05, 0.0)) -> float | None:
     """The largest of `margins` (m) that every critical point can keep beyond h_min along some path
     within the limits (the sweep at each, largest first), or None: impassable even at h_min."""
     off = np.asarray(offsets, float).reshape(-1, 2)
