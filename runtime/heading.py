@@ -203,13 +203,20 @@ class HeadingCBF:
                 lim.straight = 0.0
                 self.planned = plan(ob, off, x0, x1, P.y_ref, lim)
             self.planned = self.planned or {}
-        pl = self.planned
-        if not pl:
+            if self.planned:  # the samples as floats (a uniform grid: one index per call)
+                pl = self.planned
+                self._plan_f = (float(pl["x"][0]), float(pl["x"][1] - pl["x"][0]), pl["y"].tolist(), pl["psi"].tolist())
+        if not self.planned:
             return self.p.y_ref, 0.0
-        x = float(p[0])
-        if x >= pl["x"][-1]:
-            return float(pl["y"][-1]), 0.0
-        return float(np.interp(x, pl["x"], pl["y"])), float(np.interp(x, pl["x"], pl["psi"]))
+        x0, dx, Y, S = self._plan_f
+        u = (float(p[0]) - x0) / dx
+        if u >= len(Y) - 1:
+            return Y[-1], 0.0
+        if u <= 0.0:
+            return Y[0], S[0]
+        k = int(u)
+        f = u - k
+        return Y[k] + f * (Y[k + 1] - Y[k]), S[k] + f * (S[k + 1] - S[k])
 
     def _resolve(self, rows: list, nom: float, b_lo: float, b_hi: float) -> float:
         """The rows conflict with the full margins: the omega of the largest common fraction f of
