@@ -36,6 +36,8 @@ class LeashParams:
     psi_ref: float = 0.0  # rad, reference heading theta is measured from (0 = +x, the direction of travel)
     follow_gain: float = 0.0  # rad/N, the person steps into a sideways pull (runtime/follow.py); 0: off
     follow_tau: float = 0.3  # s, its time constant
+    lateral_damping: float = 0.0  # N s/rad, F_theta += s c_slow w, w the touchdown-sampled slow rate of theta (runtime/lateral.py); 0: off
+    lateral_steer: float = 0.0  # rad/rad, the dog's yaw reference psi_ref + g (stride-mean theta) (runtime/lateral.py); 0: off
     kind: str = "rigid"  # "rigid": actuated (F_r, F_theta), pushes and pulls; "cable": F = T e_r, 0 <= T (pulls only,
     #                      zero when slack: r <= r_max), one actuator (codegen/control/leash.py: cable_baseline)
 

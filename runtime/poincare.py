@@ -327,8 +327,8 @@ class _FollowState:
 def discrete_parts(controller) -> list[tuple[str, object, list[str]]]:
     """The controller's own state that a return map has to carry, as (name, object with state() and
     set_state(s, current_domain=...), entry names), found through its wrappers (`.inner`): the
-    stride synchronisation's span scales and integral, the harness-following reflex, the plants'
-    inertia-scale estimates (runtime/mass_estimate.py: s_hat and its weight).  The one
+    stride synchronisation's span scales and integral, the harness-following reflex, the stride-scale
+    lateral action's touchdown samples (runtime/lateral.py), the plants' inertia-scale estimates (runtime/mass_estimate.py: s_hat and its weight).  The one
     place to add a further controller state (e.g. the post-impact correction of the virtual
     constraints of an agent that is mid-domain at the section)."""
     parts, c, seen = [], controller, set()
@@ -340,6 +340,9 @@ def discrete_parts(controller) -> list[tuple[str, object, list[str]]]:
         follow = getattr(c, "follow", None)
         if follow is not None and not any(n == "follow" for n, _, _ in parts):
             parts.append(("follow", _FollowState(follow), ["delta", "F_x", "F_y"]))
+        lateral = getattr(c, "lateral", None)  # runtime/lateral.py: theta's last two touchdown samples, the slow rate
+        if lateral is not None and not any(n == "lateral" for n, _, _ in parts):
+            parts.append(("lateral", lateral, ["theta_prev", "theta_last", "w"]))
         if getattr(c, "estimators", None) and not any(n == "mass" for n, _, _ in parts):  # runtime/mass_estimate.py
             parts.append(("mass", c, c.state_names()))
         c = getattr(c, "inner", None)

@@ -59,6 +59,11 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     psi_ref = 0.0                  # rad, heading theta is measured from
     follow_gain = 0.0              # rad/N: the person steps into a sideways pull (swing hip-roll shift, runtime/follow.py);
     follow_tau = 0.3               #   s, its time constant (0 gain: off)
+    lateral_damping = 0.0          # N s/rad (signed): F_theta += kappa_scale c_slow w, w = (theta_k - theta_{k-2}) / T^h with
+                                   #   theta sampled at the hand agent's touchdowns (the slow rate, sway removed;
+                                   #   runtime/lateral.py); 0: off
+    lateral_steer = 0.0            # rad/rad (signed): the head agent's yaw output reference psi_ref + g thbar, thbar the
+                                   #   mean of the last two touchdown samples of theta (runtime/lateral.py); 0: off
     kind = "rigid"                 # "rigid" (F_r, F_theta: pushes and pulls) or "cable" (F = T e_r, T >= 0: pulls
                                    #   only, slack for r <= r_max; one actuator in the QP, 0 <= T <= F_max)
     stride_sync = false            # the dog adapts its stride to make sync_ratio strides per human stride with a
@@ -247,6 +252,7 @@ LEASH_SCHEMA = Table({  # LeashParams + enabled; agent names, r_min < r_max: _le
     "sync_scale_min": POSITIVE, "sync_scale_max": POSITIVE, "sync_rate": POSITIVE,
     "kind": Text(choices=("rigid", "cable"), doc="rigid actuated leash or a cable that only pulls"),
     "follow_gain": NONNEGATIVE, "follow_tau": POSITIVE,
+    "lateral_damping": Number(doc="N s/rad"), "lateral_steer": Number(doc="rad/rad"),
 })
 HEADING_SCHEMA = Table({  # HeadingParams ([safety.heading])
     "enabled": Flag(), "margin": NONNEGATIVE, "person_margin": NONNEGATIVE, "k": POSITIVE, "lookahead": POSITIVE, "a_min": POSITIVE,
@@ -414,7 +420,7 @@ def _leash(where: str, table, agents: dict) -> LeashParams | None:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
                 raise ScenarioError(f"{where} [leash] {k}: must be a finite number, got {v!r}")
             v = float(v)
-            if k != "psi_ref" and v < 0:
+            if k not in ("psi_ref", "lateral_damping", "lateral_steer") and v < 0:
                 raise ScenarioError(f"{where} [leash] {k}: must be >= 0, got {v:g}")
         setattr(p, k, v)
     if p.head not in agents or p.hand not in agents or p.head == p.hand:
@@ -655,6 +661,19 @@ def _build(sc: Scenario) -> Built:
             raise ScenarioError(f"[leash] follow_gain: the hand agent '{hand}' needs an hzd controller")
         try:
             ctrl = Following(ctrl, HarnessFollow(controllers[hand], hand, sc.leash.follow_gain, sc.leash.follow_tau))
+        except ValueError as exc:
+            raise ScenarioError(f"[leash] {exc}") from None
+    if sc.leash is not None and (sc.leash.lateral_damping or sc.leash.lateral_steer):
+        from .lateral import Lateral, StrideLateral
+
+        hand = sc.leash.hand
+        if hand not in controllers:
+            raise ScenarioError(f"[leash] lateral_damping / lateral_steer: the hand agent '{hand}' needs an hzd "
+                                "controller (its stride period)")
+        try:
+            ctrl = Lateral(ctrl, StrideLateral(leash, controllers.get(sc.leash.head), hand,
+                                               controllers[hand].gait.period, sc.leash.lateral_damping,
+                                               sc.leash.lateral_steer))
         except ValueError as exc:
             raise ScenarioError(f"[leash] {exc}") from None
     from .mass_estimate import DEFAULT_WINDOW
