@@ -82,8 +82,12 @@ def test_theta_is_sampled_at_every_touchdown_of_the_person(tmp_path):
     lat = _lateral(b.simulator.controller).lateral
     tds = [e for e in log.events if e["agent"] == "human" and e["kind"] == "touchdown"]
     assert log.status == "ok" and lat.n == len(tds) >= 3
-    k = int(np.searchsorted(log.t, tds[-1]["time"]))  # the tick just after the last touchdown
-    assert lat.samples[1] == pytest.approx(log.channels["leash/theta"][k].item(), abs=2e-5)
+    te = tds[-1]["time"]
+    k = int(np.searchsorted(log.t, te)) - 1  # the tick before the last touchdown
+    th, dth = log.channels["leash/theta"][k].item(), log.channels["leash/dtheta"][k].item()
+    # theta peaks at the touchdown (dtheta, +-0.3 rad/s of sway, flips sign at the impact): the sample is
+    # the value at the event, not at the next tick
+    assert lat.samples[1] == pytest.approx(th + dth * (te - log.t[k]), abs=1e-5)
 
 
 def test_lateral_damping_needs_a_theta_damper(tmp_path):
