@@ -13,6 +13,7 @@ kv = dict(a.split("=") for a in sys.argv[3:])
 sc = load_scenario("leashed_matched_lift")
 sc.leash.follow_gain = 0.005
 y0 = float(kv.pop("y0", 0.0))
+SKIP = float(kv.pop("skip", 20.0))  # s of the start left out of the fits
 for k, v in kv.items():
     if k.startswith("sync_"):
         setattr(sc.leash.sync, {"sync_scale_max": "s_hi", "sync_gain": "gain", "sync_gain_i": "gain_i"}[k], float(v))
@@ -54,11 +55,13 @@ def ar2(s):
     return [f"{abs(v):.4f}" + (f" at {np.degrees(np.angle(v)):+.1f} deg" if abs(v.imag) > 1e-12 else "") for v in z]
 
 
-skip = int(20.0 / 1.2)  # the first 20 s: the start's transient
+skip = int(SKIP / 1.2)  # the start's transient
 out["ar2_theta_bar"] = ar2(thb[skip:])
 out["ar2_rel_y"] = ar2(dy[skip:])
+out["ar2_theta_bar_second_half"] = ar2(thb[len(thb) // 2:])
 out["theta_bar_every_5_strides"] = [round(float(v), 5) for v in thb[::5]]
 out["rel_y_every_5_strides"] = [round(float(v), 4) for v in dy[::5]]
 out["theta_bar_range_last_half"] = [float(thb[len(thb) // 2:].min()), float(thb[len(thb) // 2:].max())] if len(thb) else None
 print(json.dumps(out, indent=1))
+np.save(f"out/slow_{tag}.npy", np.array(rows, dtype=object), allow_pickle=True)
 json.dump(out, open(f"out/slow_{tag}.json", "w"), indent=1)
