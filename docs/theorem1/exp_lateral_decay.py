@@ -3,12 +3,13 @@ state at the end of a long warm-up, P^c iterated N times without Jacobians twice
 the person moved DY metres sideways (a relative translation: only the leash sees it); the difference
 of the two, per stride, in theta and the relative y, and its per-stride multiplier(s) (AR(2) fit).
 
-usage: python docs/theorem1/exp_lateral_decay.py SCENARIO_FILE WARMUP N DY TAG"""
+usage: python docs/theorem1/exp_lateral_decay.py SCENARIO_FILE WARMUP N DY[,DY...] TAG"""
 import json, sys
 import numpy as np
 from runtime import poincare as pc
 
-scen, warm, N, dy, tag = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]), sys.argv[5]
+scen, warm, N, tag = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), sys.argv[5]
+dys = [float(v) for v in sys.argv[4].split(",")]  # several shifts: one unperturbed run for all
 rm, x0, rep = pc.complex_setup(scen, 1.0, warm, lambda *a: None)
 x0 = pc.auto_grid_offset(rm, x0, log=lambda *a: None)
 human = rm.agent
@@ -29,13 +30,11 @@ def run(x):
 
 
 xs = rm.split(x0)
-xp = {k: v.copy() for k, v in xs.items()}
-xp[human][iy] += dy
 base, s0 = run(x0)
-pert, s1 = run(rm.join(xp))
-n = min(len(base), len(pert))
-d_th = np.array([pert[k]["theta"] - base[k]["theta"] for k in range(n)])
-d_y = np.array([pert[k]["relative_y"] - base[k]["relative_y"] for k in range(n)])
+out = {"scenario": scen, "warmup": warm, "base_status": s0, "r": base[-1]["r"], "human_yaw": base[-1]["human_yaw"],
+       "base_theta_first_last": [base[0]["theta"], base[-1]["theta"]],
+       "base_rel_y_first_last": [base[0]["relative_y"], base[-1]["relative_y"]],
+       "base_step_theta": [round(float(base[k + 1]["theta"] - base[k]["theta"]), 7) for k in range(len(base) - 1)]}
 
 
 def ar2(s):
@@ -47,12 +46,15 @@ def ar2(s):
     return [f"{abs(v):.4f}" + (f" at {np.degrees(np.angle(v)):+.1f} deg" if abs(v.imag) > 1e-12 else "") for v in z]
 
 
-out = {"scenario": scen, "warmup": warm, "dy": dy, "status": [s0, s1], "strides": n - 1,
-       "base_theta_first_last": [base[0]["theta"], base[n - 1]["theta"]],
-       "base_rel_y_first_last": [base[0]["relative_y"], base[n - 1]["relative_y"]],
-       "r": base[n - 1]["r"], "human_yaw": base[n - 1]["human_yaw"],
-       "d_theta": [round(float(v), 6) for v in d_th], "d_rel_y": [round(float(v), 6) for v in d_y],
-       "ar2_d_theta": ar2(d_th), "ar2_d_rel_y": ar2(d_y),
-       "mean_ratio_per_stride_d_rel_y": float(np.exp(np.mean(np.diff(np.log(np.abs(d_y) + 1e-12))))) if n > 2 else None}
+for dy in dys:
+    xp = {k: v.copy() for k, v in xs.items()}
+    xp[human][iy] += dy
+    pert, s1 = run(rm.join(xp))
+    n = min(len(base), len(pert))
+    d_th = np.array([pert[k]["theta"] - base[k]["theta"] for k in range(n)])
+    d_y = np.array([pert[k]["relative_y"] - base[k]["relative_y"] for k in range(n)])
+    out[f"dy={dy:g}"] = {"status": s1, "strides": n - 1, "d_theta_over_dy": [round(float(v / dy), 4) for v in d_th],
+                         "d_rel_y_over_dy": [round(float(v / dy), 4) for v in d_y],
+                         "ar2_d_theta": ar2(d_th), "ar2_d_rel_y": ar2(d_y)}
 print(json.dumps(out, indent=1))
 json.dump(out, open(f"out/decay_{tag}.json", "w"), indent=1)
