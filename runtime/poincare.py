@@ -466,17 +466,29 @@ class ComplexReturnMap:
             k += self.sizes[n]
         return x
 
+    chart_exact = False  # ComplexChart(exact=...): `--chart exact` (coords the inverse of point; see there)
+
     def chart(self, x_ref: np.ndarray) -> "ComplexChart":
-        return ComplexChart(self, x_ref)
+        return ComplexChart(self, x_ref, exact=self.chart_exact)
 
 
 class ComplexChart:
     """Section coordinates of the pair: per agent, q tangent to its stance-foot heights and dq in
     the null space of its stance Jacobian (the dog's current domain, the person's new stance),
-    minus the common planar translation."""
+    minus the common planar translation.
 
-    def __init__(self, rmap: ComplexReturnMap, x_ref: np.ndarray) -> None:
+    `exact` False (the default, as before): coords() first shifts the pair so that the person's
+    stance foot is where x_ref's is (ComplexReturnMap.reduce), which point() does not undo, so
+    coords(point(xi)) != xi to first order (the chart directions that move the person's stance
+    foot pick up a relative translation; measured max |d(coords o point) - I| = 5.7 on
+    `leashed_matched_lift`) and the finite-difference D = d(coords o P o point) is DP^c in two
+    different coordinate systems: its eigenvalues are not the multipliers (README "Theorem 1",
+    issue 9: a spurious real 1.15).  `exact` True: coords() drops the common translation by the
+    projection point() uses (Bq is orthogonal to it), so coords(point(xi)) = xi + O(|xi|^2)."""
+
+    def __init__(self, rmap: ComplexReturnMap, x_ref: np.ndarray, exact: bool = False) -> None:
         self.rmap = rmap
+        self.exact = bool(exact)
         self.x_ref = x_ref.copy()
         blocks_q, blocks_v, self.offsets = [], [], {}
         xs = rmap.split(x_ref)
@@ -534,7 +546,7 @@ class ComplexChart:
         return self.rmap.join(xs)
 
     def coords(self, x: np.ndarray) -> np.ndarray:
-        xr = self.rmap.reduce(x, self.x_ref)
+        xr = x if self.exact else self.rmap.reduce(x, self.x_ref)
         q, v = self._qv(xr)
         q0, v0 = self._qv(self.x_ref)
         return np.concatenate([self.Bq.T @ (q - q0), self.Bv.T @ (v - v0),
@@ -670,7 +682,8 @@ def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup:
                     eps: float = 1e-6, log=print, qp: bool = True, sync: bool | None = None,
                     fd_steps: list[float] | None = None, recenter: bool = False, grid: str = "designed",
                     solver: str = "newton", start_gap: float | None = None,
-                    follow_gain: float | None = None, sync_gains: tuple[float, float] | None = None) -> dict:
+                    follow_gain: float | None = None, sync_gains: tuple[float, float] | None = None,
+                    chart: str = "stance") -> dict:
     """Theorem 1 for the leashed pair at one kappa scale: the quasi-periodicity report and, when the
     relative phase does not drift, the fixed point of P^c with its multipliers.  `fd_steps`: also
     compare finite-difference Jacobians with these steps at the point found (`fd_agreement`).
@@ -678,6 +691,8 @@ def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup:
     Levenberg-Marquardt from the warm-up state, `newton` steps; the near-neutral directions and the
     physical reading of the leading multipliers are reported)."""
     rm, x0, rep = complex_setup(scenario, kappa_scale, warmup, log, qp, sync, start_gap, follow_gain, sync_gains)
+    rm.chart_exact = chart == "exact"  # ComplexChart's docstring
+    rep["chart"] = chart
     rep["follow_gain"] = follow_gain
     rep["sync_gains"] = list(sync_gains) if sync_gains is not None else None
     if solver == "lm":
@@ -985,6 +1000,10 @@ def main(argv: list[str] | None = None) -> int:
                          "runtime/follow.py; its state rides in the map)")
     ap.add_argument("--sync-gains", type=float, nargs=2, default=None, metavar=("G", "G_I"),
                     help="--complex: override [leash] sync_gain and sync_gain_i (the stride synchronisation's PI)")
+    ap.add_argument("--chart", choices=["stance", "exact"], default="stance",
+                    help="--complex: section chart; 'stance' (as before: coordinates relative to the person's stance "
+                         "foot, not the inverse of the chart's parametrisation, so the multipliers are those of a "
+                         "mixed Jacobian) or 'exact' (ComplexChart docstring)")
     ap.add_argument("--recenter", action="store_true",
                     help="move the chart to the accepted point after every Newton step (see analyse)")
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout (progress on stderr)")
@@ -1042,7 +1061,7 @@ def _main_complex(args, log) -> int:
         if scales is None:
             out = analyse_complex(args.kappa, args.scenario, args.warmup, args.newton, args.eps, log, not args.no_qp,
                                   sync, args.fd_check, args.recenter, args.grid, args.solver, args.start_gap,
-                                  args.follow_gain, args.sync_gains)
+                                  args.follow_gain, args.sync_gains, args.chart)
         else:
             scales = scales or [0.0, 0.25, 0.5, 0.75, 1.0]
             sweep = []
@@ -1051,7 +1070,8 @@ def _main_complex(args, log) -> int:
                 try:
                     sweep.append(analyse_complex(sc, args.scenario, args.warmup, args.newton, args.eps, log,
                                                  not args.no_qp, sync, args.fd_check, args.recenter, args.grid,
-                                                 args.solver, args.start_gap, args.follow_gain, args.sync_gains))
+                                                 args.solver, args.start_gap, args.follow_gain, args.sync_gains,
+                                                 args.chart))
                 except RuntimeError as exc:
                     sweep.append({"kappa_scale": sc, "period_one": False, "reason": str(exc), "spectral_radius": None,
                                   "multipliers": []})
