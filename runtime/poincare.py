@@ -188,6 +188,10 @@ def jacobian(rmap: ReturnMap, chart: SectionChart, xi0: np.ndarray, eps: float =
         xp, _ = rmap(chart.point(xi0 + e))
         xm, _ = rmap(chart.point(xi0 - e))
         D[:, i] = (chart.coords(xp) - chart.coords(xm)) / (2 * eps)
+    if getattr(chart, "exact", False):  # in the chart's own coordinates (ComplexChart docstring)
+        M = chart.tangent(xi0)
+        P0 = xi0 + np.linalg.solve(M, P0 - chart.coords(chart.point(xi0)))
+        D = np.linalg.solve(M, D)
     return P0, D
 
 
@@ -466,7 +470,7 @@ class ComplexReturnMap:
             k += self.sizes[n]
         return x
 
-    chart_exact = False  # ComplexChart(exact=...): `--chart exact` (coords the inverse of point; see there)
+    chart_exact = False  # ComplexChart(exact=...): `--chart exact` (the Jacobian in one coordinate system; see there)
 
     def chart(self, x_ref: np.ndarray) -> "ComplexChart":
         return ComplexChart(self, x_ref, exact=self.chart_exact)
@@ -477,14 +481,14 @@ class ComplexChart:
     the null space of its stance Jacobian (the dog's current domain, the person's new stance),
     minus the common planar translation.
 
-    `exact` False (the default, as before): coords() first shifts the pair so that the person's
-    stance foot is where x_ref's is (ComplexReturnMap.reduce), which point() does not undo, so
-    coords(point(xi)) != xi to first order (the chart directions that move the person's stance
-    foot pick up a relative translation; measured max |d(coords o point) - I| = 5.7 on
-    `leashed_matched_lift`) and the finite-difference D = d(coords o P o point) is DP^c in two
-    different coordinate systems: its eigenvalues are not the multipliers (README "Theorem 1",
-    issue 9: a spurious real 1.15).  `exact` True: coords() drops the common translation by the
-    projection point() uses (Bq is orthogonal to it), so coords(point(xi)) = xi + O(|xi|^2)."""
+    coords() does not invert point() to first order: point() projects dq onto the stance
+    constraints at the perturbed q, so M = d(coords o point) = [[I, 0], [K, I]] with a
+    velocity-by-position block K (max |K| = 7.1 on `leashed_matched_lift`).  The finite-difference
+    D = d(coords o P o point) is then M DP (DP in point's coordinates): its eigenvalues are not the
+    multipliers (README "Theorem 1", issue 9: a spurious real 1.15 where iterating P^c contracts at
+    0.92).  `exact` True: `jacobian` returns M^-1 D and the residual M^-1 (P - coords(point(xi)))
+    (`tangent`), so the multipliers and the Newton / LM steps are in one coordinate system.
+    `exact` False: as before (the default, so that earlier numbers reproduce)."""
 
     def __init__(self, rmap: ComplexReturnMap, x_ref: np.ndarray, exact: bool = False) -> None:
         self.rmap = rmap
@@ -545,8 +549,17 @@ class ComplexChart:
             xs[n] = p.project(self.rmap.domains[n], xs[n], anchors)
         return self.rmap.join(xs)
 
+    def tangent(self, xi0: np.ndarray, h: float = 1e-6) -> np.ndarray:
+        """M = d(coords o point) at xi0 by central differences (kinematics and projections only)."""
+        M = np.zeros((self.dim, self.dim))
+        for i in range(self.dim):
+            e = np.zeros(self.dim)
+            e[i] = h
+            M[:, i] = (self.coords(self.point(xi0 + e)) - self.coords(self.point(xi0 - e))) / (2 * h)
+        return M
+
     def coords(self, x: np.ndarray) -> np.ndarray:
-        xr = x if self.exact else self.rmap.reduce(x, self.x_ref)
+        xr = self.rmap.reduce(x, self.x_ref)
         q, v = self._qv(xr)
         q0, v0 = self._qv(self.x_ref)
         return np.concatenate([self.Bq.T @ (q - q0), self.Bv.T @ (v - v0),
@@ -1001,9 +1014,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sync-gains", type=float, nargs=2, default=None, metavar=("G", "G_I"),
                     help="--complex: override [leash] sync_gain and sync_gain_i (the stride synchronisation's PI)")
     ap.add_argument("--chart", choices=["stance", "exact"], default="stance",
-                    help="--complex: section chart; 'stance' (as before: coordinates relative to the person's stance "
-                         "foot, not the inverse of the chart's parametrisation, so the multipliers are those of a "
-                         "mixed Jacobian) or 'exact' (ComplexChart docstring)")
+                    help="--complex: 'stance' (as before: the finite-difference Jacobian mixes two coordinate systems, "
+                         "its eigenvalues are not the multipliers) or 'exact' (corrected by M = d(coords o point): "
+                         "ComplexChart docstring)")
     ap.add_argument("--recenter", action="store_true",
                     help="move the chart to the accepted point after every Newton step (see analyse)")
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout (progress on stderr)")

@@ -1,7 +1,7 @@
-"""The complex return map's section chart (runtime/poincare.py: ComplexChart): with `exact` its
-coordinates invert its parametrisation, coords(point(xi)) = xi to second order; the default chart
-(coordinates relative to the person's stance foot) does not, so its finite-difference Jacobian mixes
-two coordinate systems (README "Theorem 1", issue 9)."""
+"""The complex return map's section chart (runtime/poincare.py: ComplexChart): coords() does not
+invert point() to first order (point projects dq onto the stance constraints at the perturbed q),
+so the default finite-difference Jacobian is M DP with M = d(coords o point); with `exact` the
+Jacobian is corrected to DP in one coordinate system (README "Theorem 1", issue 9)."""
 from __future__ import annotations
 
 import numpy as np
@@ -16,36 +16,32 @@ def map_and_state():
     return rm, x0
 
 
-def _M(chart, h=1e-5):
-    M = np.zeros((chart.dim, chart.dim))
-    for i in range(chart.dim):
-        e = np.zeros(chart.dim)
-        e[i] = h
-        M[:, i] = (chart.coords(chart.point(e)) - chart.coords(chart.point(-e))) / (2 * h)
-    return M
-
-
-def test_the_exact_chart_inverts_its_parametrisation(map_and_state):
-    rm, x0 = map_and_state
-    rm.chart_exact = True
-    try:
-        ch = rm.chart(x0)
-        assert np.abs(_M(ch) - np.eye(ch.dim)).max() < 1e-4
-        xi = 1e-4 * np.random.default_rng(0).standard_normal(ch.dim)
-        assert np.abs(ch.coords(ch.point(xi)) - xi).max() < 1e-6
-        # the common translation is not a coordinate: shifting both agents leaves coords unchanged
-        xs = rm.split(x0)
-        for n in rm.names:
-            xs[n] = xs[n].copy()
-            ci = rm.plants[n].model.coordinate_index
-            xs[n][ci("x")] += 0.3
-            xs[n][ci("y")] -= 0.2
-        assert np.abs(ch.coords(rm.join(xs))).max() < 1e-9
-    finally:
-        rm.chart_exact = False
-
-
-def test_the_stance_foot_chart_does_not(map_and_state):
+def test_coords_do_not_invert_point_in_the_velocities(map_and_state):
     rm, x0 = map_and_state
     ch = rm.chart(x0)
-    assert np.abs(_M(ch) - np.eye(ch.dim)).max() > 0.5
+    M = ch.tangent(np.zeros(ch.dim))
+    kq = ch.Bq.shape[1]
+    E = M - np.eye(ch.dim)
+    assert np.abs(np.delete(E, np.s_[kq:kq + ch.Bv.shape[1]], axis=0)).max() < 1e-6  # q and the extras: identity
+    assert np.abs(E[kq:kq + ch.Bv.shape[1], :kq]).max() > 0.5  # dq by q: the projection's K block
+
+
+def test_the_exact_jacobian_of_the_identity_map_is_the_identity(map_and_state):
+    """A map that returns its input: the default Jacobian is M (not I), the exact one I."""
+    rm, x0 = map_and_state
+
+    class Same:
+        def __call__(self, x):
+            return x.copy(), 1.0
+
+    same = Same()
+    for exact in (False, True):
+        rm.chart_exact = exact
+        try:
+            ch = rm.chart(x0)
+            P0, D = pc.jacobian(same, ch, np.zeros(ch.dim), 1e-5)
+        finally:
+            rm.chart_exact = False
+        err = np.abs(D - np.eye(ch.dim)).max()
+        assert (err < 1e-4) if exact else (err > 0.5)
+        assert np.abs(P0).max() < 1e-6  # point(0) is x_ref projected onto its constraints
