@@ -188,6 +188,10 @@ def jacobian(rmap: ReturnMap, chart: SectionChart, xi0: np.ndarray, eps: float =
         xp, _ = rmap(chart.point(xi0 + e))
         xm, _ = rmap(chart.point(xi0 - e))
         D[:, i] = (chart.coords(xp) - chart.coords(xm)) / (2 * eps)
+    if getattr(chart, "exact", False):  # in the chart's own coordinates (ComplexChart docstring)
+        M = chart.tangent(xi0)
+        P0 = xi0 + np.linalg.solve(M, P0 - chart.coords(chart.point(xi0)))
+        D = np.linalg.solve(M, D)
     return P0, D
 
 
@@ -327,8 +331,8 @@ class _FollowState:
 def discrete_parts(controller) -> list[tuple[str, object, list[str]]]:
     """The controller's own state that a return map has to carry, as (name, object with state() and
     set_state(s, current_domain=...), entry names), found through its wrappers (`.inner`): the
-    stride synchronisation's span scales and integral, the harness-following reflex, the plants'
-    inertia-scale estimates (runtime/mass_estimate.py: s_hat and its weight).  The one
+    stride synchronisation's span scales and integral, the harness-following reflex, the stride-scale
+    lateral action's touchdown samples (runtime/lateral.py), the plants' inertia-scale estimates (runtime/mass_estimate.py: s_hat and its weight).  The one
     place to add a further controller state (e.g. the post-impact correction of the virtual
     constraints of an agent that is mid-domain at the section)."""
     parts, c, seen = [], controller, set()
@@ -340,6 +344,9 @@ def discrete_parts(controller) -> list[tuple[str, object, list[str]]]:
         follow = getattr(c, "follow", None)
         if follow is not None and not any(n == "follow" for n, _, _ in parts):
             parts.append(("follow", _FollowState(follow), ["delta", "F_x", "F_y"]))
+        lateral = getattr(c, "lateral", None)  # runtime/lateral.py: theta's last two touchdown samples, the slow rate
+        if lateral is not None and not any(n == "lateral" for n, _, _ in parts):
+            parts.append(("lateral", lateral, ["theta_prev", "theta_last", "w"]))
         if getattr(c, "estimators", None) and not any(n == "mass" for n, _, _ in parts):  # runtime/mass_estimate.py
             parts.append(("mass", c, c.state_names()))
         c = getattr(c, "inner", None)
@@ -463,17 +470,29 @@ class ComplexReturnMap:
             k += self.sizes[n]
         return x
 
+    chart_exact = False  # ComplexChart(exact=...): `--chart exact` (the Jacobian in one coordinate system; see there)
+
     def chart(self, x_ref: np.ndarray) -> "ComplexChart":
-        return ComplexChart(self, x_ref)
+        return ComplexChart(self, x_ref, exact=self.chart_exact)
 
 
 class ComplexChart:
     """Section coordinates of the pair: per agent, q tangent to its stance-foot heights and dq in
     the null space of its stance Jacobian (the dog's current domain, the person's new stance),
-    minus the common planar translation."""
+    minus the common planar translation.
 
-    def __init__(self, rmap: ComplexReturnMap, x_ref: np.ndarray) -> None:
+    coords() does not invert point() to first order: point() projects dq onto the stance
+    constraints at the perturbed q, so M = d(coords o point) = [[I, 0], [K, I]] with a
+    velocity-by-position block K (max |K| = 7.1 on `leashed_matched_lift`).  The finite-difference
+    D = d(coords o P o point) is then M DP (DP in point's coordinates): its eigenvalues are not the
+    multipliers (README "Theorem 1", issue 9: a spurious real 1.15 where iterating P^c contracts at
+    0.92).  `exact` True: `jacobian` returns M^-1 D and the residual M^-1 (P - coords(point(xi)))
+    (`tangent`), so the multipliers and the Newton / LM steps are in one coordinate system.
+    `exact` False: as before (the default, so that earlier numbers reproduce)."""
+
+    def __init__(self, rmap: ComplexReturnMap, x_ref: np.ndarray, exact: bool = False) -> None:
         self.rmap = rmap
+        self.exact = bool(exact)
         self.x_ref = x_ref.copy()
         blocks_q, blocks_v, self.offsets = [], [], {}
         xs = rmap.split(x_ref)
@@ -529,6 +548,15 @@ class ComplexChart:
             anchors[2] = 0.0
             xs[n] = p.project(self.rmap.domains[n], xs[n], anchors)
         return self.rmap.join(xs)
+
+    def tangent(self, xi0: np.ndarray, h: float = 1e-6) -> np.ndarray:
+        """M = d(coords o point) at xi0 by central differences (kinematics and projections only)."""
+        M = np.zeros((self.dim, self.dim))
+        for i in range(self.dim):
+            e = np.zeros(self.dim)
+            e[i] = h
+            M[:, i] = (self.coords(self.point(xi0 + e)) - self.coords(self.point(xi0 - e))) / (2 * h)
+        return M
 
     def coords(self, x: np.ndarray) -> np.ndarray:
         xr = self.rmap.reduce(x, self.x_ref)
@@ -667,7 +695,8 @@ def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup:
                     eps: float = 1e-6, log=print, qp: bool = True, sync: bool | None = None,
                     fd_steps: list[float] | None = None, recenter: bool = False, grid: str = "designed",
                     solver: str = "newton", start_gap: float | None = None,
-                    follow_gain: float | None = None, sync_gains: tuple[float, float] | None = None) -> dict:
+                    follow_gain: float | None = None, sync_gains: tuple[float, float] | None = None,
+                    chart: str = "stance") -> dict:
     """Theorem 1 for the leashed pair at one kappa scale: the quasi-periodicity report and, when the
     relative phase does not drift, the fixed point of P^c with its multipliers.  `fd_steps`: also
     compare finite-difference Jacobians with these steps at the point found (`fd_agreement`).
@@ -675,6 +704,8 @@ def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup:
     Levenberg-Marquardt from the warm-up state, `newton` steps; the near-neutral directions and the
     physical reading of the leading multipliers are reported)."""
     rm, x0, rep = complex_setup(scenario, kappa_scale, warmup, log, qp, sync, start_gap, follow_gain, sync_gains)
+    rm.chart_exact = chart == "exact"  # ComplexChart's docstring
+    rep["chart"] = chart
     rep["follow_gain"] = follow_gain
     rep["sync_gains"] = list(sync_gains) if sync_gains is not None else None
     if solver == "lm":
@@ -982,6 +1013,10 @@ def main(argv: list[str] | None = None) -> int:
                          "runtime/follow.py; its state rides in the map)")
     ap.add_argument("--sync-gains", type=float, nargs=2, default=None, metavar=("G", "G_I"),
                     help="--complex: override [leash] sync_gain and sync_gain_i (the stride synchronisation's PI)")
+    ap.add_argument("--chart", choices=["stance", "exact"], default="stance",
+                    help="--complex: 'stance' (as before: the finite-difference Jacobian mixes two coordinate systems, "
+                         "its eigenvalues are not the multipliers) or 'exact' (corrected by M = d(coords o point): "
+                         "ComplexChart docstring)")
     ap.add_argument("--recenter", action="store_true",
                     help="move the chart to the accepted point after every Newton step (see analyse)")
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout (progress on stderr)")
@@ -1039,7 +1074,7 @@ def _main_complex(args, log) -> int:
         if scales is None:
             out = analyse_complex(args.kappa, args.scenario, args.warmup, args.newton, args.eps, log, not args.no_qp,
                                   sync, args.fd_check, args.recenter, args.grid, args.solver, args.start_gap,
-                                  args.follow_gain, args.sync_gains)
+                                  args.follow_gain, args.sync_gains, args.chart)
         else:
             scales = scales or [0.0, 0.25, 0.5, 0.75, 1.0]
             sweep = []
@@ -1048,7 +1083,8 @@ def _main_complex(args, log) -> int:
                 try:
                     sweep.append(analyse_complex(sc, args.scenario, args.warmup, args.newton, args.eps, log,
                                                  not args.no_qp, sync, args.fd_check, args.recenter, args.grid,
-                                                 args.solver, args.start_gap, args.follow_gain, args.sync_gains))
+                                                 args.solver, args.start_gap, args.follow_gain, args.sync_gains,
+                                                 args.chart))
                 except RuntimeError as exc:
                     sweep.append({"kappa_scale": sc, "period_one": False, "reason": str(exc), "spectral_radius": None,
                                   "multipliers": []})
