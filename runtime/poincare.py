@@ -73,6 +73,7 @@ class ReturnMap:
         after a sample (`Simulator.run(grid_offset=...)`)."""
         self.plant = plant
         self.law = law  # (domain, x) -> u
+        self.chart_exact = False  # SectionChart(exact=...): `--chart exact` (chart_tangent)
         self.edge = section_edge
         self.yaw_invariant = yaw_invariant
         self.max_time = max_time
@@ -132,10 +133,25 @@ class ReturnMap:
         return x
 
 
-class SectionChart:
-    """Coordinates xi on the section around x*: x = project(x* + B xi), xi = B^T (reduce(x) - x*)."""
+def chart_tangent(chart, xi0: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """M = d(coords o point) at xi0 by central differences (kinematics and projections only): the
+    identity only if point's projection onto the stance constraints leaves the coordinates alone;
+    it does not (the velocities are projected at the perturbed positions), so a finite-difference
+    D = d(coords o P o point) is M DP in the chart, and `jacobian` with `chart.exact` returns M^-1 D."""
+    M = np.zeros((chart.dim, chart.dim))
+    for i in range(chart.dim):
+        e = np.zeros(chart.dim)
+        e[i] = h
+        M[:, i] = (chart.coords(chart.point(xi0 + e)) - chart.coords(chart.point(xi0 - e))) / (2 * h)
+    return M
 
-    def __init__(self, rmap: ReturnMap, x_ref: np.ndarray) -> None:
+
+class SectionChart:
+    """Coordinates xi on the section around x*: x = project(x* + B xi), xi = B^T (reduce(x) - x*).
+    `exact`: `jacobian` corrects the finite differences by M = d(coords o point) (`chart_tangent`)."""
+
+    def __init__(self, rmap: ReturnMap, x_ref: np.ndarray, exact: bool = False) -> None:
+        self.exact = bool(exact)
         self.rmap = rmap
         p = rmap.plant
         n = p.n
@@ -170,6 +186,9 @@ class SectionChart:
         anchors = fp.copy()
         anchors[2] = 0.0  # stance feet exactly on the ground
         return p.project(self.rmap.domain, x, anchors)
+
+    def tangent(self, xi0: np.ndarray, h: float = 1e-6) -> np.ndarray:
+        return chart_tangent(self, xi0, h)
 
     def coords(self, x: np.ndarray) -> np.ndarray:
         d = self.rmap.reduce(x, self.x_ref) - self.x_ref
@@ -268,7 +287,7 @@ def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: fl
         if r < tol:
             break
     log(f"  map iteration: residual {best_r:.3e} after {k + 1} strides")
-    chart = rmap.chart(best_x) if hasattr(rmap, "chart") else SectionChart(rmap, best_x)
+    chart = rmap.chart(best_x) if hasattr(rmap, "chart") else SectionChart(rmap, best_x, rmap.chart_exact)
     xi = np.zeros(chart.dim)
     it = 0
     P0, D = jacobian(rmap, chart, xi, eps)
@@ -289,7 +308,8 @@ def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: fl
                 break
             step = 0.5 * step
         if accepted and recenter:  # the chart at the accepted point (xi = 0 there); D kept for the next step
-            chart = rmap.chart(chart.point(xi)) if hasattr(rmap, "chart") else SectionChart(rmap, chart.point(xi))
+            chart = rmap.chart(chart.point(xi)) if hasattr(rmap, "chart") else SectionChart(rmap, chart.point(xi),
+                                                                                            rmap.chart_exact)
             xi = np.zeros(chart.dim)
             P0 = chart.coords(rmap(chart.point(xi))[0])
             res = np.linalg.norm(P0 - xi, np.inf)
@@ -550,13 +570,7 @@ class ComplexChart:
         return self.rmap.join(xs)
 
     def tangent(self, xi0: np.ndarray, h: float = 1e-6) -> np.ndarray:
-        """M = d(coords o point) at xi0 by central differences (kinematics and projections only)."""
-        M = np.zeros((self.dim, self.dim))
-        for i in range(self.dim):
-            e = np.zeros(self.dim)
-            e[i] = h
-            M[:, i] = (self.coords(self.point(xi0 + e)) - self.coords(self.point(xi0 - e))) / (2 * h)
-        return M
+        return chart_tangent(self, xi0, h)
 
     def coords(self, x: np.ndarray) -> np.ndarray:
         xr = self.rmap.reduce(x, self.x_ref)
@@ -1014,9 +1028,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sync-gains", type=float, nargs=2, default=None, metavar=("G", "G_I"),
                     help="--complex: override [leash] sync_gain and sync_gain_i (the stride synchronisation's PI)")
     ap.add_argument("--chart", choices=["stance", "exact"], default="stance",
-                    help="--complex: 'stance' (as before: the finite-difference Jacobian mixes two coordinate systems, "
+                    help="'stance' (as before: the finite-difference Jacobian mixes two coordinate systems, "
                          "its eigenvalues are not the multipliers) or 'exact' (corrected by M = d(coords o point): "
-                         "ComplexChart docstring)")
+                         "chart_tangent, ComplexChart docstring); for one agent and for --complex")
     ap.add_argument("--recenter", action="store_true",
                     help="move the chart to the accepted point after every Newton step (see analyse)")
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout (progress on stderr)")
@@ -1036,6 +1050,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # missing gait / library: say what to do
         print(f"poincare: error: {exc}", file=sys.stderr)
         return 2
+    rm.chart_exact = args.chart == "exact"
     log(f"Poincare analysis of {gait.name} ({rm.plant.model.name}), section: after {rm.edge.name} "
         f"({rm.edge.kind} of {list(rm.edge.feet)}), outputs: {rm.controller.design}")
     with Progress(None, "poincare", unit="return maps") as bar:  # on stderr: stdout keeps the JSON clean
