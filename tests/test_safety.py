@@ -194,6 +194,7 @@ def test_infeasible_qp_falls_back_and_is_counted():
     ("formulation = \"magic\"", "formulation"),
     ("colour = 1", "unknown key(s) ['colour']"),
     ("obstacles = [[0.45, 0.0]]", "starts"),
+    ("[safety.heading]\nplan = true\nroute = [[0.0, 0.0], [40.0, 0.0]]", "planner does not take"),
 ])
 def test_bad_safety_tables(tmp_path, table, message):
     p = tmp_path / "bad.toml"
