@@ -526,7 +526,8 @@ def _safety(where: str, table) -> SafetyParams:
             strict = k in ("h_min", "lambda", "omega", "human_lambda", "human_omega", "epsilon", "eps_abs", "eps_rel")
             v = _number(w, k, v, 0.0, strict)
         setattr(p, attr, v)
-    if p.heading.plan and (p.heading.route or p.moving):
+    moving = p.moving or any(len(o) == 5 and (o[3] or o[4]) for o in p.obstacles)
+    if p.heading.plan and (p.heading.route or moving):
         raise ScenarioError(f"{where} [safety.heading] plan = true: the planned path is made through fixed obstacles "
                             f"along the line y_ref; this scenario has {'a route' if p.heading.route else 'moving obstacles'} "
                             "(runtime/heading.py: TrackHeadingCBF), which the planner does not take: set plan = false")

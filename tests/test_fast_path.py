@@ -318,6 +318,12 @@ def _near_obstacles_follow(sc):
     sc.leash.follow_gain = 0.002
 
 
+def _near_obstacles_plan(sc):
+    """The heading layer along a path planned through fixed near obstacles ([safety.heading] plan)."""
+    sc.safety.obstacles = [[1.6, 0.38], [2.6, -0.38], [3.4, 0.45, 0.05]]
+    sc.safety.heading.plan = True
+
+
 def _dog_with_qp(sc):
     sc.safety = SafetyParams(obstacles=[[1.5, 0.36], [2.6, -0.3, 0.05]])
 
@@ -333,6 +339,7 @@ def _dog_with_qp(sc):
     ("obstacles", 3.0, _crossing_soon),
     ("obstacles", 2.0, _route_turn),
     ("obstacles", 2.0, _near_obstacles_follow),
+    ("obstacles", 2.0, _near_obstacles_plan),
 ])
 def test_fast_path_equals_reference_path(name, duration, mutate):
     ref = _run(name, duration, False, mutate)
