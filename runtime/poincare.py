@@ -40,6 +40,8 @@ class PoincareResult:
     state_residual: float | None = None  # max |reduce(P(x)) - x| over the state entries at the returned point
     grid_offset: float | None = None  # the sample grid's offset used [s] (Simulator.run)
     event_margin: float | None = None  # smallest distance of an event of P(x) to a sample instant [s]
+    # the multipliers of M^-1 D in one coordinate system (chart_tangent; = multipliers with `--chart exact`)
+    multipliers_exact: np.ndarray | None = None
 
     def as_json(self) -> dict:
         all_mult = [[float(z.real), float(z.imag)] for z in self.multipliers] + [[1.0, 0.0]] * len(
@@ -57,6 +59,10 @@ class PoincareResult:
             "state_residual": self.state_residual,
             "grid_offset": self.grid_offset,
             "event_margin": self.event_margin,
+            "multipliers_exact": None if self.multipliers_exact is None else
+            [[float(z.real), float(z.imag)] for z in self.multipliers_exact],
+            "spectral_radius_exact": None if self.multipliers_exact is None else
+            float(np.max(np.abs(self.multipliers_exact))),
             "fixed_point": self.fixed_point.tolist(),
         }
 
@@ -327,8 +333,11 @@ def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: fl
     margin = event_margin(getattr(rmap, "event_times", []), rmap.sim.opt.control_period, rmap.grid_offset)
     mult = np.linalg.eigvals(D)
     mult = mult[np.argsort(-np.abs(mult))]
+    # in one coordinate system (chart_tangent): the same as mult with chart.exact, else M^-1 D's
+    ex = mult if getattr(chart, "exact", False) else np.linalg.eigvals(np.linalg.solve(chart.tangent(xi), D))
+    ex = ex[np.argsort(-np.abs(ex))]
     return PoincareResult(x_fp, float(res), T, D, mult, chart.invariant, float(np.max(np.abs(mult))), it, chart.dim,
-                          state_res, float(rmap.grid_offset), margin)
+                          state_res, float(rmap.grid_offset), margin, ex)
 
 
 class _FollowState:
@@ -1072,7 +1081,9 @@ def main(argv: list[str] | None = None) -> int:
               f"period {res.period:.4f} s, "
               f"{rm.evaluations} return maps")
         print(f"  invariant directions (multiplier 1): {', '.join(res.invariant_directions)}")
-        print(f"  spectral radius of the restricted map: {res.spectral_radius:.4f}")
+        print(f"  spectral radius of the restricted map: {res.spectral_radius:.4f}"
+              + ("" if rm.chart_exact else f" (the chart's D; in one coordinate system, --chart exact: "
+                                           f"{float(np.max(np.abs(res.multipliers_exact))):.4f})"))
         print("  largest multipliers: " + ", ".join(f"{abs(z):.4f}" for z in res.multipliers[:6]))
         print("  smallest singular value of A_v along the orbit: "
               + ", ".join(f"{k} {v:.3g}" for k, v in sig.items()))

@@ -57,3 +57,12 @@ def test_the_person_contracts_at_the_exact_spectral_radius():
     assert norms[16] > 30 * res.state_residual  # above the floor the fixed point's residual leaves
     assert abs(rate - rho_exact) < 0.03 < abs(rate - rho_stance), (rate, rho_exact, rho_stance)
     assert rho_exact == pytest.approx(0.505, abs=0.01) and rho_stance == pytest.approx(0.443, abs=0.01)
+
+
+def test_the_default_chart_reports_the_exact_multipliers_too():
+    """`spectral_radius_exact` of a default-chart analysis is M^-1 D's: the exact chart's number."""
+    rm, gait = pc.setup("human")
+    res = pc.analyse(rm, gait.state(0), newton_steps=4, log=lambda *a: None)
+    js = res.as_json()
+    assert js["spectral_radius"] == pytest.approx(0.443, abs=0.01)
+    assert js["spectral_radius_exact"] == pytest.approx(0.505, abs=0.01)
