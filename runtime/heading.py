@@ -171,10 +171,7 @@ class HeadingCBF:
                 off = float((p_person - p) @ ep)
                 self.delta = off if self.delta is None else self.delta + min(dt / 1.0, 1.0) * (off - self.delta)
                 lo, hi = _intersect(self._rows(p, aa, (lat - self.delta).tolist(), "person", v), lo, hi, worst)
-        if P.plan:  # along the planned path: its heading fed forward, its offset y_ref(x) steered back to
-            psi_goal = psi_ff - float(np.arctan(P.k_y * (p[1] - y_ref)))
-        else:
-            psi_goal = float(-np.arctan(P.k_y * (p[1] - P.y_ref)))
+        psi_goal = psi_ff - float(np.arctan(P.k_y * (p[1] - y_ref)))  # (with a plan: its heading fed forward)
         nom = _clip(P.k_psi * (_clip(psi_goal, -P.psi_max, P.psi_max) - self.psi), -P.omega_max, P.omega_max)
         if lo <= hi:
             w = _clip(nom, lo, hi)

@@ -46,6 +46,18 @@ class PairLimits:
     straight: float = 0.0  # m, the heading stays 0 over the first `straight` metres (the gait's start)
 
 
+def _moved(a: np.ndarray, s: int, fill) -> np.ndarray:
+    """a moved by s cells along its last axis (out[..., j + s] = a[..., j]), `fill` where nothing moved in."""
+    out = np.full_like(a, fill)
+    if s > 0:
+        out[..., s:] = a[..., :-s]
+    elif s < 0:
+        out[..., :s] = a[..., -s:]
+    else:
+        out[...] = a
+    return out
+
+
 def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: PairLimits | None = None,
           keep: list | None = None) -> dict:
     """Sweep the reachable set from (x0, y0, psi = 0) to x1 (module docstring).
@@ -92,19 +104,11 @@ def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pai
     reach[n_psi, int(round((y0 - lo) / dy))] = True
     steps = int(np.ceil((x1 - x0) / lim.dx))
     shift = np.arange(-n_psi, n_psi + 1)
-    moved = np.empty_like(reach)
     if keep is not None:
         keep += [{"x0": x0, "dx": lim.dx, "yc": yc, "shift": shift}, reach.copy()]
     for k in range(1, steps + 1):
         x = x0 + k * lim.dx
-        moved[...] = False
-        for i, s in enumerate(shift):  # y += dx psi: row i moves by s cells
-            if s > 0:
-                moved[i, s:] = reach[i, :-s]
-            elif s < 0:
-                moved[i, :s] = reach[i, -s:]
-            else:
-                moved[i] = reach[i]
+        moved = np.array([_moved(reach[i], s, False) for i, s in enumerate(shift)])  # y += dx psi: row i by s cells
         reach[...] = moved
         reach[1:] |= moved[:-1]  # psi changes by at most one cell per step
         reach[:-1] |= moved[1:]
@@ -171,13 +175,7 @@ def plan(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pair
                 lo_, hi_ = max(0, -d), len(shift) - max(0, d)
                 Jd[lo_:hi_] = J[lo_ + d:hi_ + d]
                 for i, sft in enumerate(shift):  # J at (i + d, j + shift[i]) for every j
-                    row = np.full(J.shape[1], np.inf)
-                    if sft > 0:
-                        row[:-sft] = Jd[i, sft:]
-                    elif sft < 0:
-                        row[-sft:] = Jd[i, :sft]
-                    else:
-                        row[:] = Jd[i]
+                    row = _moved(Jd[i], -int(sft), np.inf)
                     better = row < best[i]
                     best[i, better] = row[better]
                     arg[i, better] = d
@@ -214,10 +212,8 @@ def field_margin(built, obstacles, x1: float) -> float | None:
     h_min, its critical points' offsets, the dog's designed speed, from the dog's start."""
     qp = built.safety
     hp = qp.p.heading
-    offsets = [qp._rho(a) for a in (qp.dog, qp.human) if a is not None and a.points]
+    off_d, off_h, speed = qp.pair_points()
     x = built.initial[qp.dog.name].x
-    gait = getattr(qp.dog.hzd, "gait", None)
-    lim = PairLimits(speed=float(getattr(gait, "speed", 1.2) or 1.2), psi_max=hp.psi_max, omega_max=hp.omega_max,
-                     h_min=qp.p.h_min, dx=0.2, half_width=hp.plan_half_width)
-    return margin(obstacles, np.vstack(offsets) if offsets else np.zeros((1, 2)), float(x[0]), float(x1), float(x[1]),
-                  lim)
+    lim = PairLimits(speed=speed, psi_max=hp.psi_max, omega_max=hp.omega_max, h_min=qp.p.h_min, dx=0.2,
+                     half_width=hp.plan_half_width)
+    return margin(obstacles, np.vstack([off_d, off_h]), float(x[0]), float(x1), float(x[1]), lim)

@@ -188,18 +188,16 @@ class SafetyQP:
         self.heading = None
         self._track_heading = bool(self.track.moves or params.heading.route)  # moving obstacles, a route
         if params.heading.enabled and ((params.qp and len(self.track)) or params.heading.route):
-            off_d = self._rho(self.dog)
-            off_h = self._rho(self.human) if self.human is not None else np.zeros((1, 2))
+            hp = params.heading
+            off_d, off_h, speed = self.pair_points()
+            rows_h = off_h if len(off_h) else np.zeros((1, 2))  # (the layers' person rows: one offset at least)
             if self._track_heading:
-                self.heading = TrackHeadingCBF(params.heading, self.obstacles, params.h_min, off_d, off_h,
-                                               rows=params.qp)
+                self.heading = TrackHeadingCBF(hp, self.obstacles, params.h_min, off_d, rows_h, rows=params.qp)
             else:  # fixed obstacles along y = y_ref: the layer the fast path reproduces (largest lateral offsets)
-                self.heading = HeadingCBF(params.heading, self.obstacles, params.h_min,
-                                          float(np.max(np.abs(off_d[:, 1]))), float(np.max(np.abs(off_h[:, 1]))),
-                                          offsets=np.vstack([np.column_stack([off_d, np.full(len(off_d), params.heading.margin)])]
-                                                            + ([np.column_stack([off_h, np.full(len(off_h), params.heading.person_margin)])]
-                                                               if self.human is not None else [])),
-                                          speed=float(getattr(getattr(self.dog.hzd, "gait", None), "speed", 1.2) or 1.2))
+                margins = np.r_[np.full(len(off_d), hp.margin), np.full(len(off_h), hp.person_margin)]
+                self.heading = HeadingCBF(hp, self.obstacles, params.h_min, float(np.max(np.abs(off_d[:, 1]))),
+                                          float(np.max(np.abs(rows_h[:, 1]))),
+                                          offsets=np.column_stack([np.vstack([off_d, off_h]), margins]), speed=speed)
             self.channels["safety/psi_ref"] = 1
             self._psi = np.zeros(1)
             self.values["safety/psi_ref"] = self._psi
@@ -210,6 +208,14 @@ class SafetyQP:
             chan, vals = leash.channels()
             self.channels.update(chan)
             self.values.update(vals)
+
+    def pair_points(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """The pair as the planar heading model sees it (runtime/heading.py, runtime/passable.py): the
+        dog's and the person's critical-point offsets from their bases (`_rho`; (0, 2) for no person)
+        and the dog's designed speed (m/s)."""
+        off_h = self._rho(self.human) if self.human is not None else np.zeros((0, 2))
+        gait = getattr(self.dog.hzd, "gait", None)
+        return self._rho(self.dog), off_h, float(getattr(gait, "speed", None) or 1.2)
 
     @staticmethod
     def _rho(agent: "_Agent") -> np.ndarray:
