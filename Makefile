@@ -27,8 +27,11 @@ run: codegen
 figures: codegen
 	$(BIN)/python -m runtime.figures $(FIGURES_ARGS)
 
+# the suite on two processes (pytest-xdist; one test file per process at a time, so a module's
+# fixtures are built once), each with one BLAS thread so that the two do not compete for the cores
+TEST_JOBS ?= 2
 test: codegen
-	$(BIN)/python -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist loadfile
 
 test-slow: codegen
 	$(BIN)/python -m pytest -q -m slow

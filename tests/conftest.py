@@ -29,6 +29,8 @@ def run_scenario(tmp_path: Path, scenario: str, extra: str = "") -> tuple[dict, 
 
 
 def pytest_sessionstart(session):
+    if hasattr(session.config, "workerinput"):  # a pytest-xdist worker: the controller has built it
+        return
     from codegen.__main__ import main
 
     if main([]) != 0:
