@@ -85,3 +85,31 @@ def test_corner_turns_90_deg_without_a_violation(corner):
     until = np.array([events[events > log.t[k]].min() - log.t[k] if np.any(events > log.t[k]) else 1.0 for k in pulls])
     assert np.all((since < 0.02) | (until < 0.1)), np.column_stack([since, until])[(since >= 0.02) & (until >= 0.1)]
     assert len(pulls) < 0.01 * len(log.t)
+
+
+def test_corner_every_row_on_the_fast_path_equals_the_reach_prefilter_on_the_reference_path():
+    """`corner` builds every post's rows (reach = 0) and so runs on the fast path; `reach = 3`
+    (rows only for the posts within 3 m, the reference path only) gives the same bits: the far
+    posts' rows are never active, and the exact QP's optimum is its active set's KKT point."""
+    from runtime.safety import SafetyQP
+
+    runs = []
+    for reach, fast in ((3.0, False), (0.0, True)):
+        sc = load_scenario("corner")
+        assert sc.safety.reach == 0.0  # the shipped scenario: every row
+        sc.safety.reach = reach
+        sc.options = {**sc.options, "fast": fast}
+        b = build(sc)
+        b.simulator.opt.progress = False
+        runs.append((b, b.simulator.run(b.initial, 2.0)))
+    (br, lr), (bf, lf) = runs
+    assert isinstance(br.safety, SafetyQP) and not br.safety.fast and bf.safety.fast
+    assert lr.status == lf.status == "ok"
+    for n in ("dog", "human"):
+        assert np.array_equal(lr.agents[n].x, lf.agents[n].x) and np.array_equal(lr.agents[n].u, lf.agents[n].u), n
+    assert np.array_equal(lr.F, lf.F)
+    assert [(e["time"], e["edge"]) for e in lr.events] == [(e["time"], e["edge"]) for e in lf.events]
+    sr, sf = br.safety.summary(), bf.safety.summary()
+    assert sr["ticks_with_active_row"] == sf["ticks_with_active_row"] > 0  # the QP acted in the window
+    assert sr["rows_max"] + 100 * 4 < sf["rows_max"]  # reach left out the rows of ~100 far posts
+    assert br.safety.closest == bf.safety.closest
