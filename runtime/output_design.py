@@ -18,8 +18,11 @@ eigenvalues cross; 150 evaluations by default, deterministic), DP by central dif
 each candidate's own fixed point, located by `poincare.analyse` (map iteration, then damped
 Newton) from the previous candidate's fixed point; a candidate whose fixed point is not
 located to 1e-6 counts as unstable.  Writes generated/controllers/<gait>.json with H0 per
-domain, the gains, the history and the final spectral radius.  Stored: human_walk (rho 3.00
-with the default outputs -> 0.43); the dog's default outputs already give rho 0.13.
+domain, the gains, the history, the final spectral radius and the chart it was measured in.
+`--chart exact` (the default, as `python -m runtime.poincare`) minimises the multipliers of M^-1 D;
+`--chart stance` the earlier releases' M DP (README "Controllers and stability").  Stored:
+human_walk, designed with the stance chart (rho 3.00 with the default outputs -> 0.43 as that chart
+measures it; 0.505 in the exact chart); the dog's default outputs already give rho 0.13 (either).
 """
 from __future__ import annotations
 
@@ -108,8 +111,10 @@ DEFAULT_FAMILY = {
 
 
 class Design:
-    def __init__(self, agent: str, gait_name: str | None = None, liftoff: str = "phase", log=print) -> None:
+    def __init__(self, agent: str, gait_name: str | None = None, liftoff: str = "phase", log=print,
+                 chart: str = "exact") -> None:
         self.agent = agent
+        self.chart = chart  # the Poincare chart whose rho is minimised (runtime/poincare.py: --chart)
         self.gait = load_gait(gait_name or DEFAULT_GAITS[agent])
         self.model = load_model(self.gait.model)
         _, self.base = gait_controller(self.model, self.gait)
@@ -141,6 +146,7 @@ class Design:
         """
         ctl, _ = self.controller(xi)
         rm = ReturnMap(self.plant, lambda d, x: ctl(d, x), self.edge, self.yaw_invariant, period=self.gait.period)
+        rm.chart_exact = self.chart == "exact"
         guesses = [self.x_last] if self.x_last is not None else []
         guesses.append(self.x_fp)
         best = None
@@ -217,6 +223,7 @@ class Design:
             "gait": self.gait.name,
             "model": self.model.name,
             "method": "Nelder-Mead on the spectral radius of the finite-difference Poincare Jacobian (runtime/output_design.py)",
+            "chart": self.chart,
             "family": [list(p) for p in self.family.pairs],
             "xi": xi.tolist(),
             "gains": {"kp": DEFAULT_GAINS[0], "kd": DEFAULT_GAINS[1], "kv": DEFAULT_GAINS[2]},
@@ -326,11 +333,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--robust", type=Path, default=None, metavar="FILE",
                     help="no optimisation: from the history of this stored design, the candidate of smallest rho "
                          "that survives the push test (select_robust); written to --out")
+    ap.add_argument("--chart", choices=["exact", "stance"], default="exact",
+                    help="the Poincare chart whose spectral radius is minimised (as python -m runtime.poincare); "
+                         "the stored designs without a 'chart' entry were made with 'stance'")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
-    d = Design(args.agent, args.gait, args.liftoff)
-    if args.robust is not None:
-        stored = json.loads(args.robust.read_text())
+    stored = json.loads(args.robust.read_text()) if args.robust is not None else None
+    # --robust re-ranks a stored design's history: in the chart that design was made with
+    d = Design(args.agent, args.gait, args.liftoff, chart=stored.get("chart", "stance") if stored else args.chart)
+    if stored is not None:
         if stored.get("gait") != d.gait.name or [list(p) for p in d.family.pairs] != stored.get("family"):
             ap.error(f"--robust {args.robust}: a design of another gait or coupling family")
         print(f"output design for {args.agent} on gait {d.gait.name}: --robust selection from {args.robust}")

@@ -79,7 +79,7 @@ class ReturnMap:
         after a sample (`Simulator.run(grid_offset=...)`)."""
         self.plant = plant
         self.law = law  # (domain, x) -> u
-        self.chart_exact = False  # SectionChart(exact=...): `--chart exact` (chart_tangent)
+        self.chart_exact = True  # SectionChart(exact=...): the multipliers of M^-1 D (chart_tangent); False: `--chart stance`
         self.edge = section_edge
         self.yaw_invariant = yaw_invariant
         self.max_time = max_time
@@ -156,7 +156,7 @@ class SectionChart:
     """Coordinates xi on the section around x*: x = project(x* + B xi), xi = B^T (reduce(x) - x*).
     `exact`: `jacobian` corrects the finite differences by M = d(coords o point) (`chart_tangent`)."""
 
-    def __init__(self, rmap: ReturnMap, x_ref: np.ndarray, exact: bool = False) -> None:
+    def __init__(self, rmap: ReturnMap, x_ref: np.ndarray, exact: bool = True) -> None:
         self.exact = bool(exact)
         self.rmap = rmap
         p = rmap.plant
@@ -499,7 +499,7 @@ class ComplexReturnMap:
             k += self.sizes[n]
         return x
 
-    chart_exact = False  # ComplexChart(exact=...): `--chart exact` (the Jacobian in one coordinate system; see there)
+    chart_exact = True  # ComplexChart(exact=...): the Jacobian in one coordinate system (see there); False: `--chart stance`
 
     def chart(self, x_ref: np.ndarray) -> "ComplexChart":
         return ComplexChart(self, x_ref, exact=self.chart_exact)
@@ -519,7 +519,7 @@ class ComplexChart:
     (`tangent`), so the multipliers and the Newton / LM steps are in one coordinate system.
     `exact` False: as before (the default, so that earlier numbers reproduce)."""
 
-    def __init__(self, rmap: ComplexReturnMap, x_ref: np.ndarray, exact: bool = False) -> None:
+    def __init__(self, rmap: ComplexReturnMap, x_ref: np.ndarray, exact: bool = True) -> None:
         self.rmap = rmap
         self.exact = bool(exact)
         self.x_ref = x_ref.copy()
@@ -719,7 +719,7 @@ def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup:
                     fd_steps: list[float] | None = None, recenter: bool = False, grid: str = "designed",
                     solver: str = "newton", start_gap: float | None = None,
                     follow_gain: float | None = None, sync_gains: tuple[float, float] | None = None,
-                    chart: str = "stance") -> dict:
+                    chart: str = "exact") -> dict:
     """Theorem 1 for the leashed pair at one kappa scale: the quasi-periodicity report and, when the
     relative phase does not drift, the fixed point of P^c with its multipliers.  `fd_steps`: also
     compare finite-difference Jacobians with these steps at the point found (`fd_agreement`).
@@ -1036,10 +1036,11 @@ def main(argv: list[str] | None = None) -> int:
                          "runtime/follow.py; its state rides in the map)")
     ap.add_argument("--sync-gains", type=float, nargs=2, default=None, metavar=("G", "G_I"),
                     help="--complex: override [leash] sync_gain and sync_gain_i (the stride synchronisation's PI)")
-    ap.add_argument("--chart", choices=["stance", "exact"], default="stance",
-                    help="'stance' (as before: the finite-difference Jacobian mixes two coordinate systems, "
-                         "its eigenvalues are not the multipliers) or 'exact' (corrected by M = d(coords o point): "
-                         "chart_tangent, ComplexChart docstring); for one agent and for --complex")
+    ap.add_argument("--chart", choices=["exact", "stance"], default="exact",
+                    help="'exact' (default: the finite differences corrected by M = d(coords o point), "
+                         "chart_tangent, ComplexChart docstring; their eigenvalues are the multipliers) or 'stance' "
+                         "(the uncorrected Jacobian M DP of the earlier releases, which mixes two coordinate systems: "
+                         "kept to compare with their numbers); for one agent and for --complex")
     ap.add_argument("--recenter", action="store_true",
                     help="move the chart to the accepted point after every Newton step (see analyse)")
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout (progress on stderr)")
@@ -1070,7 +1071,8 @@ def main(argv: list[str] | None = None) -> int:
                       grid=args.grid)
     out = res.as_json()
     sig = sigma_min_along_orbit(rm.controller, gait)
-    out.update({"agent": args.agent, "gait": gait.name, "section": rm.edge.name, "design": rm.controller.design,
+    out.update({"agent": args.agent, "gait": gait.name, "chart": args.chart, "section": rm.edge.name,
+                "design": rm.controller.design,
                 "liftoff": args.liftoff, "return_map_evaluations": rm.evaluations,
                 "sigma_min_A": sig, "sigma_min_A_overall": min(sig.values())})
     if args.json:

@@ -1,7 +1,8 @@
 """The complex return map's section chart (runtime/poincare.py: ComplexChart): coords() does not
 invert point() to first order (point projects dq onto the stance constraints at the perturbed q),
-so the default finite-difference Jacobian is M DP with M = d(coords o point); with `exact` the
-Jacobian is corrected to DP in one coordinate system (README "Theorem 1", issue 9)."""
+so the uncorrected finite-difference Jacobian (`--chart stance`) is M DP with M = d(coords o point);
+with `exact` (the default) the Jacobian is corrected to DP in one coordinate system (README "Theorem 1",
+issue 9)."""
 from __future__ import annotations
 
 import numpy as np
@@ -27,7 +28,7 @@ def test_coords_do_not_invert_point_in_the_velocities(map_and_state):
 
 
 def test_the_exact_jacobian_of_the_identity_map_is_the_identity(map_and_state):
-    """A map that returns its input: the default Jacobian is M (not I), the exact one I."""
+    """A map that returns its input: the stance chart's Jacobian is M (not I), the exact one I."""
     rm, x0 = map_and_state
 
     class Same:
@@ -41,7 +42,7 @@ def test_the_exact_jacobian_of_the_identity_map_is_the_identity(map_and_state):
             ch = rm.chart(x0)
             P0, D = pc.jacobian(same, ch, np.zeros(ch.dim), 1e-5)
         finally:
-            rm.chart_exact = False
+            rm.chart_exact = True  # the default
         err = np.abs(D - np.eye(ch.dim)).max()
         assert (err < 1e-4) if exact else (err > 0.5)
         assert np.abs(P0).max() < 1e-6  # point(0) is x_ref projected onto its constraints

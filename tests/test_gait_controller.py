@@ -163,11 +163,13 @@ def test_output_design_reproduces_the_stored_controller(tmp_path):
     from conftest import REPO
 
     out = tmp_path / "human_walk.json"
-    r = subprocess.run([sys.executable, "-m", "runtime.output_design", "--agent", "human", "--out", str(out)],
-                       cwd=REPO, capture_output=True, text=True, timeout=3600)
+    old = json.loads((REPO / "generated" / "controllers" / "human_walk.json").read_text())
+    chart = old.get("chart", "stance")  # the stored design was made in that chart (runtime/output_design.py)
+    r = subprocess.run([sys.executable, "-m", "runtime.output_design", "--agent", "human", "--chart", chart,
+                        "--out", str(out)], cwd=REPO, capture_output=True, text=True, timeout=3600)
     assert r.returncode == 0, r.stdout + r.stderr
     new = json.loads(out.read_text())
-    old = json.loads((REPO / "generated" / "controllers" / "human_walk.json").read_text())
+    assert new["chart"] == chart
     assert np.allclose(new["xi"], old["xi"], atol=1e-6)
     assert new["rho"] == pytest.approx(old["rho"], abs=1e-4)
     assert new["rho"] < RHO_HUMAN

@@ -13,7 +13,8 @@ independently by tests/test_gaits.py (parametrised over every stored gait file);
       even from an unperturbed start at t = 4.2 s; README.)
 
 Tolerances: TOL_DESIGN = 1e-9 (design numbers), TOL_FIXED = 1e-8 (|P(x) - x| in the state),
-RHO_MAX = 0.8 (measured 0.526), FD_REL = 1e-2 (column agreement of the finite-difference
+RHO_MAX = 0.8 (measured in the exact chart, the default: 0.638 without the post-impact correction;
+0.526 in the stance chart; with the correction 1.090, README "Controllers and stability"), FD_REL = 1e-2 (column agreement of the finite-difference
 Jacobians, relative to max(1, |column|)).
 """
 from __future__ import annotations

@@ -21,6 +21,7 @@ class QuadraticDesign(Design):
 
     def __init__(self) -> None:  # none of the gait / model / simulator machinery
         self.agent = "human"
+        self.chart = "exact"
         self.gait = SimpleNamespace(name="quadratic")
         self.model = SimpleNamespace(name="none")
         self.family = SimpleNamespace(pairs=[(0, "a", "b"), (0, "c", "d")])

@@ -1,7 +1,7 @@
 """The single agent's section chart (runtime/poincare.py: SectionChart), as tests/test_complex_chart.py
 for the pair: coords() does not invert point() to first order (point projects the velocities onto
 the stance constraints at the perturbed positions), so the default finite-difference Jacobian is
-M DP with M = d(coords o point); `--chart exact` returns M^-1 D.  Which one holds the multipliers is
+M DP with M = d(coords o point); `--chart exact` (the default) returns M^-1 D.  Which one holds the multipliers is
 decided here by the map itself: the person's return map iterated from a perturbed fixed point
 contracts at the spectral radius of M^-1 D (0.505), not at that of D (0.443).  The dog's multipliers
 are the same either way (README "Controllers and stability")."""
@@ -59,10 +59,14 @@ def test_the_person_contracts_at_the_exact_spectral_radius():
     assert rho_exact == pytest.approx(0.505, abs=0.01) and rho_stance == pytest.approx(0.443, abs=0.01)
 
 
-def test_the_default_chart_reports_the_exact_multipliers_too():
-    """`spectral_radius_exact` of a default-chart analysis is M^-1 D's: the exact chart's number."""
+def test_the_default_is_the_exact_chart_and_the_stance_chart_reports_the_exact_multipliers_too():
+    """The default analysis (`--chart exact`) reports M^-1 D's multipliers; `--chart stance` (the
+    earlier releases' M DP, kept to compare with their numbers) reports them as `spectral_radius_exact`."""
     rm, gait = pc.setup("human")
-    res = pc.analyse(rm, gait.state(0), newton_steps=4, log=lambda *a: None)
-    js = res.as_json()
+    assert rm.chart_exact
+    js = pc.analyse(rm, gait.state(0), newton_steps=4, log=lambda *a: None).as_json()
+    assert js["spectral_radius"] == pytest.approx(0.505, abs=0.01) == js["spectral_radius_exact"]
+    rm.chart_exact = False
+    js = pc.analyse(rm, gait.state(0), newton_steps=4, log=lambda *a: None).as_json()
     assert js["spectral_radius"] == pytest.approx(0.443, abs=0.01)
     assert js["spectral_radius_exact"] == pytest.approx(0.505, abs=0.01)
