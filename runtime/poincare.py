@@ -342,18 +342,19 @@ def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: fl
 
 class _FollowState:
     """The person's harness-following reflex (runtime/follow.py: HarnessFollow) as part of the map's
-    state: its filtered hip-roll shift delta and the leash force it felt last.  At the start of a
-    map its clock is reset (its first call does not advance delta: one control period of filter
-    update fewer than in a continuous run)."""
+    state: its filtered hip-roll shift delta.  At the start of a map its clock is reset (its first
+    call does not advance delta: one control period of filter update fewer than in a continuous
+    run), so the leash force it felt last is overwritten by the first control call before it is
+    used: not a state of the map (carried, it was a coordinate whose input nothing reads)."""
 
     def __init__(self, follow) -> None:
         self.f = follow
 
     def state(self) -> np.ndarray:
-        return np.array([self.f.delta, self.f.F[0], self.f.F[1]])
+        return np.array([self.f.delta])
 
     def set_state(self, s: np.ndarray, current_domain: str | None = None) -> None:
-        self.f.delta, self.f.F[0], self.f.F[1] = float(s[0]), float(s[1]), float(s[2])
+        self.f.delta = float(s[0])
         self.f.t = None
 
 
@@ -372,7 +373,7 @@ def discrete_parts(controller) -> list[tuple[str, object, list[str]]]:
             parts.append(("sync", sync, [f"scale[{d}]" for d in sync.domains] + ["s_i"]))
         follow = getattr(c, "follow", None)
         if follow is not None and not any(n == "follow" for n, _, _ in parts):
-            parts.append(("follow", _FollowState(follow), ["delta", "F_x", "F_y"]))
+            parts.append(("follow", _FollowState(follow), ["delta"]))
         lateral = getattr(c, "lateral", None)  # runtime/lateral.py: theta's last two touchdown samples, the slow rate
         if lateral is not None and not any(n == "lateral" for n, _, _ in parts):
             parts.append(("lateral", lateral, ["theta_prev", "theta_last", "w"]))

@@ -93,3 +93,24 @@ def test_theta_is_sampled_at_every_touchdown_of_the_person(tmp_path):
 def test_lateral_damping_needs_a_theta_damper(tmp_path):
     with pytest.raises(ScenarioError, match="c_theta"):
         build(_scenario(tmp_path, "lateral_damping = 20.0\nc_theta = 0.0\n"))
+
+
+def test_the_follow_reflex_carries_only_delta_the_force_it_felt_is_overwritten_before_use(tmp_path):
+    """The harness-following reflex in the return map's state is delta alone: at a map's start its
+    clock is reset, so its first call does not advance delta, and the control call after it
+    overwrites the leash force it remembers; a carried force would be a coordinate nothing reads."""
+    b = build(_scenario(tmp_path))
+    ctrl = b.simulator.controller
+    parts = {n: (obj, names) for n, obj, names in discrete_parts(ctrl)}
+    obj, names = parts["follow"]
+    assert names == ["delta"]
+    obj.set_state(np.array([0.003]), current_domain="x")
+    f = obj.f
+    f.F[...] = [123.0, -456.0, 0.0]  # whatever it remembered
+    x = {n: s.x for n, s in b.initial.items()}
+    domains = {n: s.domain for n, s in b.initial.items()}
+    while not hasattr(ctrl, "follow"):
+        ctrl = ctrl.inner
+    us, F = ctrl(0.0, domains, x)
+    assert f.delta == 0.003 and np.array_equal(obj.state(), [0.003])  # not advanced by the remembered force
+    assert np.array_equal(f.F, F) and abs(F[1]) < 100.0  # overwritten by this tick's force
