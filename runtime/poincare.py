@@ -1085,8 +1085,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{rm.evaluations} return maps")
         print(f"  invariant directions (multiplier 1): {', '.join(res.invariant_directions)}")
         print(f"  spectral radius of the restricted map: {res.spectral_radius:.4f}"
-              + ("" if rm.chart_exact else f" (the chart's D; in one coordinate system, --chart exact: "
-                                           f"{float(np.max(np.abs(res.multipliers_exact))):.4f})"))
+              + ("" if rm.chart_exact else f" (the stance chart's M DP, not the multipliers; theirs, as with "
+                                           f"--chart exact: {float(np.max(np.abs(res.multipliers_exact))):.4f})"))
         print("  largest multipliers: " + ", ".join(f"{abs(z):.4f}" for z in res.multipliers[:6]))
         print("  smallest singular value of A_v along the orbit: "
               + ", ".join(f"{k} {v:.3g}" for k, v in sig.items()))
