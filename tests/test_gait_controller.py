@@ -171,7 +171,7 @@ def test_the_stored_output_design_has_its_stored_spectral_radius():
 
 
 @pytest.mark.slow
-def test_output_design_is_deterministic_and_improves_on_its_start(tmp_path):
+def test_output_design_is_deterministic(tmp_path):
     """`python -m runtime.output_design --agent human` (deterministic Nelder-Mead on deterministic
     simulations) writes the same design twice, in the chart it says (a short search: 8 candidates
     after the initial one)."""
