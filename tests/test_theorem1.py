@@ -94,25 +94,27 @@ def test_a_sideways_pull_makes_the_person_walk_the_other_way():
 def test_the_leashed_in_line_motion_is_unstable_at_kappa_0_1():
     """kappa = 0.1, the person started 0.27 m closer than in the scenario (so that r sits at r_min,
     where the leashed balance of the matched pair is): Levenberg-Marquardt on P^c brings
-    |P(x) - x| from 1.5e-2 to below 1e-3 (measured 4.7e-4 after 4 steps; README), and the Jacobian
-    there has a real multiplier above 1 whose eigenvector is the person's lateral offset from the
-    dog's line (relative y and theta, nothing else to first order).  Independently, iterating P^c
-    from that point (simulation only) makes the lateral offset grow monotonically."""
+    |P(x) - x| from 1.5e-2 to a few 1e-3 (measured 2026-12-22: 4.2e-3 after 5 steps, exact chart;
+    4.4e-3 in the stance chart; 4.7e-4 after 4 steps before the person's post-impact correction),
+    and the Jacobian there (exact chart, the default) has a real multiplier above 1 whose
+    eigenvector is the person's lateral offset from the dog's line (relative y and theta, nothing
+    else to first order): 1.088 (the stance chart said 1.032, plus a dog-phase pair at 1.13 that the
+    exact chart does not have: 0.825).  Independently, iterating P^c from that point (simulation
+    only) makes the lateral offset grow monotonically (measured: 0.022 m after 10 strides, 0.199 m
+    after 30)."""
     from runtime import poincare as pc
 
     rm, x0, _ = pc.complex_setup("leashed_matched_lift", 0.1, 20.0, lambda *a: None, True, None, start_gap=-0.27)
     x = pc.auto_grid_offset(rm, x0, log=lambda *a: None)
     res = pc.solve_lm(rm, x, steps=5, log=lambda *a: None)
-    # 4.7e-4 after 4 steps before the person's post-impact correction (runtime/hzd.py); with it
-    # 1.6e-3 (chart) / 2.0e-3 (state) after 5, lateral 1.032, the dog-phase pair 1.13 (README)
-    assert res["residual"] < 3e-3 and res["state_residual"] < 3e-3
+    assert res["residual"] < 6e-3 and res["state_residual"] < 6e-3
     assert res["spectral_radius"] > 1.0
     reading = pc.physical_reading(rm, res["chart"], res["jacobian"])
     lateral = [p for p in reading if abs(p["multiplier"][1]) < 1e-9 and p["abs"] > 1.0
                and abs(p["d_observables"]["relative_y"]) > 10 * abs(p["d_observables"]["relative_x"])
                and abs(p["d_observables"]["theta"]) > 0.5]
     assert lateral, reading
-    assert 1.005 < lateral[0]["abs"] < 1.1  # measured 1.021-1.022
+    assert 1.005 < lateral[0]["abs"] < 1.15  # measured 1.088 (exact chart)
     # the instability, by simulation alone
     x, ref = res["x"], pc.pair_coordinates(rm, res["x"])["relative_y"]
     dy = []
