@@ -41,7 +41,7 @@ from common.progress import Progress
 from .gait import DEFAULT_GAITS, Gait, load_gait
 from .outputs import CONTROLLER_DIR, DEFAULT_GAINS, gait_controller
 from .plant import load_model
-from .poincare import ReturnMap, analyse, gait_section
+from .poincare import CHARTS, DEFAULT_CHART, ReturnMap, analyse, gait_section
 
 
 def mirror_of(model, gait: Gait) -> tuple[np.ndarray, np.ndarray]:
@@ -112,7 +112,7 @@ DEFAULT_FAMILY = {
 
 class Design:
     def __init__(self, agent: str, gait_name: str | None = None, liftoff: str = "phase", log=print,
-                 chart: str = "exact") -> None:
+                 chart: str = DEFAULT_CHART) -> None:
         self.agent = agent
         self.chart = chart  # the Poincare chart whose rho is minimised (runtime/poincare.py: --chart)
         self.gait = load_gait(gait_name or DEFAULT_GAITS[agent])
@@ -333,7 +333,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--robust", type=Path, default=None, metavar="FILE",
                     help="no optimisation: from the history of this stored design, the candidate of smallest rho "
                          "that survives the push test (select_robust); written to --out")
-    ap.add_argument("--chart", choices=["exact", "stance"], default="exact",
+    ap.add_argument("--chart", choices=CHARTS, default=DEFAULT_CHART,
                     help="the Poincare chart whose spectral radius is minimised (as python -m runtime.poincare); "
                          "the stored designs without a 'chart' entry were made with 'stance'")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -26,6 +26,12 @@ from .plant import Plant
 from .simulator import SimOptions, Simulator
 
 
+# the section charts (--chart): "exact" corrects the finite-difference Jacobian by M = d(coords o point)
+# (chart_tangent; its eigenvalues are the multipliers), "stance" is the earlier releases' uncorrected M DP
+CHARTS = ("exact", "stance")
+DEFAULT_CHART = "exact"
+
+
 @dataclass
 class PoincareResult:
     fixed_point: np.ndarray
@@ -79,7 +85,7 @@ class ReturnMap:
         after a sample (`Simulator.run(grid_offset=...)`)."""
         self.plant = plant
         self.law = law  # (domain, x) -> u
-        self.chart_exact = True  # SectionChart(exact=...): the multipliers of M^-1 D (chart_tangent); False: `--chart stance`
+        self.chart_exact = DEFAULT_CHART == "exact"  # SectionChart(exact=...): M^-1 D (chart_tangent); False: `--chart stance`
         self.edge = section_edge
         self.yaw_invariant = yaw_invariant
         self.max_time = max_time
@@ -500,7 +506,7 @@ class ComplexReturnMap:
             k += self.sizes[n]
         return x
 
-    chart_exact = True  # ComplexChart(exact=...): the Jacobian in one coordinate system (see there); False: `--chart stance`
+    chart_exact = DEFAULT_CHART == "exact"  # ComplexChart(exact=...): the Jacobian in one coordinate system; False: `--chart stance`
 
     def chart(self, x_ref: np.ndarray) -> "ComplexChart":
         return ComplexChart(self, x_ref, exact=self.chart_exact)
@@ -518,7 +524,7 @@ class ComplexChart:
     multipliers (README "Theorem 1", issue 9: a spurious real 1.15 where iterating P^c contracts at
     0.92).  `exact` True: `jacobian` returns M^-1 D and the residual M^-1 (P - coords(point(xi)))
     (`tangent`), so the multipliers and the Newton / LM steps are in one coordinate system.
-    `exact` False: as before (the default, so that earlier numbers reproduce)."""
+    `exact` False (`--chart stance`): the uncorrected D of the earlier releases, to compare with their numbers."""
 
     def __init__(self, rmap: ComplexReturnMap, x_ref: np.ndarray, exact: bool = True) -> None:
         self.rmap = rmap
@@ -720,7 +726,7 @@ def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup:
                     fd_steps: list[float] | None = None, recenter: bool = False, grid: str = "designed",
                     solver: str = "newton", start_gap: float | None = None,
                     follow_gain: float | None = None, sync_gains: tuple[float, float] | None = None,
-                    chart: str = "exact") -> dict:
+                    chart: str = DEFAULT_CHART) -> dict:
     """Theorem 1 for the leashed pair at one kappa scale: the quasi-periodicity report and, when the
     relative phase does not drift, the fixed point of P^c with its multipliers.  `fd_steps`: also
     compare finite-difference Jacobians with these steps at the point found (`fd_agreement`).
@@ -1037,7 +1043,7 @@ def main(argv: list[str] | None = None) -> int:
                          "runtime/follow.py; its state rides in the map)")
     ap.add_argument("--sync-gains", type=float, nargs=2, default=None, metavar=("G", "G_I"),
                     help="--complex: override [leash] sync_gain and sync_gain_i (the stride synchronisation's PI)")
-    ap.add_argument("--chart", choices=["exact", "stance"], default="exact",
+    ap.add_argument("--chart", choices=CHARTS, default=DEFAULT_CHART,
                     help="'exact' (default: the finite differences corrected by M = d(coords o point), "
                          "chart_tangent, ComplexChart docstring; their eigenvalues are the multipliers) or 'stance' "
                          "(the uncorrected Jacobian M DP of the earlier releases, which mixes two coordinate systems: "

@@ -91,18 +91,17 @@ def test_corner_every_row_on_the_fast_path_equals_the_reach_prefilter_on_the_ref
     """`corner` builds every post's rows (reach = 0) and so runs on the fast path; `reach = 3`
     (rows only for the posts within 3 m, the reference path only) gives the same bits: the far
     posts' rows are never active, and the exact QP's optimum is its active set's KKT point."""
+    from test_fast_path import _run
+
     from runtime.safety import SafetyQP
 
-    runs = []
-    for reach, fast in ((3.0, False), (0.0, True)):
-        sc = load_scenario("corner")
-        assert sc.safety.reach == 0.0  # the shipped scenario: every row
-        sc.safety.reach = reach
-        sc.options = {**sc.options, "fast": fast}
-        b = build(sc)
-        b.simulator.opt.progress = False
-        runs.append((b, b.simulator.run(b.initial, 2.0)))
-    (br, lr), (bf, lf) = runs
+    assert load_scenario("corner").safety.reach == 0.0  # the shipped scenario: every row
+
+    def reach_3(sc):
+        sc.safety.reach = 3.0
+
+    br, lr = _run("corner", 2.0, False, reach_3)
+    bf, lf = _run("corner", 2.0, True)
     assert isinstance(br.safety, SafetyQP) and not br.safety.fast and bf.safety.fast
     assert lr.status == lf.status == "ok"
     for n in ("dog", "human"):
