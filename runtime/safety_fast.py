@@ -37,10 +37,12 @@ TOL = 1e-12  # relative rounding margin of the exact shortcut test (codegen/libr
 class _Terms:
     """One agent's fused generated calls, per domain: terms_<set> with its parameters bound to
     the agent's HZD buffers; the ecbf_block and contact_check calls reading the terms' outputs
-    and the tick's z_b = (v, F_polar) in place (`v`, `Fp`, `E` are shared arrays)."""
+    and the tick's z_b = (v, F_polar) in place (`v`, `Fp`, `E` are shared arrays).  An agent
+    whose ECBF rows are not in the QP (`rows` false: `dog_rows` / `human_rows = false`) gets
+    ecbf_distance_block instead, the same operations for its distances only."""
 
     def __init__(self, agent, closed: bool, obstacles: np.ndarray, v: np.ndarray, E: np.ndarray, Fp: np.ndarray,
-                 cR2: np.ndarray, contact: tuple[float, float]) -> None:
+                 cR2: np.ndarray, contact: tuple[float, float], rows: bool = True) -> None:
         self.agent = agent
         model, hzd = agent.model, agent.hzd
         self.n = model.n
@@ -63,7 +65,7 @@ class _Terms:
             blocks = []
             if K and agent.ecbf is not None:
                 for j0 in range(0, K, block):
-                    e = model.function("ecbf_block", private=True)
+                    e = model.function("ecbf_block" if rows else "ecbf_distance_block", private=True)
                     ix = {nm: i for i, nm in enumerate(e.input_names)}
                     for nm in ("r", "dr", "ddr0", "Ddr"):
                         e.bind_input(ix[nm], out[nm])
@@ -247,8 +249,8 @@ class FastTick:
         self._chk_c_keep = self._chk_c
         self._chk_c = self._chk_c.ctypes.data
         cR2 = np.array([(p.h_min + o[2]) ** 2 for o in ob])  # the reference's (h_min + R) ** 2, per obstacle
-        self.dog = _Terms(d, False, ob, self.v, self.E, self.Fp, cR2, (qp.mu_p, p.f_min))
-        self.hum = _Terms(hu, True, ob, np.zeros(hu.m), self.E, self.Fp, cR2, (qp.mu_p, p.f_min)) \
+        self.dog = _Terms(d, False, ob, self.v, self.E, self.Fp, cR2, (qp.mu_p, p.f_min), rows=p.dog_rows)
+        self.hum = _Terms(hu, True, ob, np.zeros(hu.m), self.E, self.Fp, cR2, (qp.mu_p, p.f_min), rows=p.human_rows) \
             if hu is not None else None
         self.layouts = {}
         self.c8 = float(-qp._F_lo[0]) if qp.nF else 0.0

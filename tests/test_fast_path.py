@@ -100,6 +100,13 @@ def test_fused_functions_equal_their_parts(which, dog, human, rng):
             assert np.array_equal(e.outputs[3], eb.outputs[3][j * P:(j + 1) * P])
             cR2 = eb.inputs[ix["cR2"]][j]
             assert np.array_equal(np.sqrt(np.maximum(e.outputs[0] + cR2, 0.0)) - ob[2], eb.outputs[4][:, j])
+        # ecbf_distance_block (an agent without QP rows): the same h and dist from the same inputs
+        ed = model.function("ecbf_distance_block", private=True)
+        assert ed.input_names == eb.input_names and ed.output_names == ["h", "dist"]
+        for k in range(len(ed.inputs)):
+            ed.inputs[k][...] = eb.inputs[k]
+        ed.eval()
+        assert np.array_equal(ed.outputs[0], eb.outputs[0]) and np.array_equal(ed.outputs[1], eb.outputs[4])
     # dynamics_terms and the API call on it
     dt = model.function("dynamics_terms")
     for _ in range(10):

@@ -348,4 +348,7 @@ def fused_functions(parts: list[Generated]) -> list[Generated]:
         out.append(Generated("ecbf_block", "safety", ecbf_block_function(by["ecbf_rows"]),
                              f"ecbf_rows of {ECBF_BLOCK} obstacles (columns of `obstacles`) in one call",
                              ("r", "dr", "h", "dh", "A", "obstacles", "E", "dist")))
+        out.append(Generated("ecbf_distance_block", "safety", ecbf_block_function(by["ecbf_rows"], distances_only=True),
+                             f"h and the distances of ecbf_block only ({ECBF_BLOCK} obstacles; an agent without QP rows)",
+                             ("r", "dr", "h", "obstacles", "E", "dist")))
     return out

@@ -12,6 +12,8 @@ control tick needs, with the work the parts share done once (codegen/model/cse.p
   ecbf_block(r, dr, ddr0, Ddr, obstacles, params, v, E, Fp, cR2, tol) -> (h, dh, A, b, dist, worst)
       ecbf_rows for ECBF_BLOCK obstacles at once (columns of `obstacles`; rows obstacle-major),
       the distances to them, and the rows' smallest value at z (less a rounding margin).
+  ecbf_distance_block(the same inputs) -> (h, dist)
+      only the distances, for an agent whose ECBF rows are not in the QP.
   contact_check_<set>(lambda0, Lambda, v, E, Fp, params) -> worst
       the same for the QP's contact rows: the fast path's exact shortcut test (worst > 0 proves
       z_b satisfies every row whatever the rounding of the reference's G z_b - h).
@@ -61,13 +63,17 @@ def _z_of(v: ca.SX, E: ca.SX, Fp: ca.SX) -> tuple[ca.SX, ca.SX]:
     return ca.vertcat(v, E @ Fp), ca.vertcat(ca.fabs(v), ca.fabs(E) @ ca.fabs(Fp))
 
 
-def ecbf_block_function(ecbf: ca.Function, block: int = ECBF_BLOCK) -> ca.Function:
+def ecbf_block_function(ecbf: ca.Function, block: int = ECBF_BLOCK, distances_only: bool = False) -> ca.Function:
     """ecbf_rows for `block` obstacles in one call, plus what the fast path's exact shortcut test
     needs: the distances of the critical points to the obstacles' edges (`dist`, the same
     operations as runtime/safety.py: sqrt(max(h + (h_min + R)^2, 0)) - R with cR2 = (h_min +
     R)^2 an input) and `worst`, the smallest value of a row A z + b at z = (v, E Fp) less a
     rounding margin tol (|A| |z| + |b| + 1): worst > 0 proves that every row holds however it is
-    rounded."""
+    rounded.
+
+    `distances_only`: `ecbf_distance_block`, the same inputs and the same operations for h and
+    dist only (an agent whose rows are not in the QP, e.g. `human_rows = false`: its distances are
+    still reported, and the rows' A, b and margin are not computed)."""
     args = [_sym_like(ecbf, i) for i in range(ecbf.n_in())]
     obstacles = ca.SX.sym("obstacles", ecbf.sparsity_in(4).size1(), block)
     nz = ecbf.sparsity_in(3).size2()
@@ -89,6 +95,8 @@ def ecbf_block_function(ecbf: ca.Function, block: int = ECBF_BLOCK) -> ca.Functi
         worst = ca.mmin(val - tol * (mag + 1))
     ins = [(ecbf.name_in(i), args[i]) for i in range(4)] + [("obstacles", obstacles), (ecbf.name_in(5), args[5]),
                                                             ("v", v), ("E", E), ("Fp", Fp), ("cR2", cR2), ("tol", tol)]
+    if distances_only:
+        return compose("ecbf_distance_block", ins, [("h", h), ("dist", dist)])
     return compose("ecbf_block", ins, [("h", h), ("dh", dh), ("A", A), ("b", b), ("dist", dist), ("worst", worst)])
 
 
