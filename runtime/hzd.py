@@ -129,6 +129,18 @@ class HZDController:
             self._fn[dom] = fn
             self._ig0, self._ig1 = fn.output_names.index("Gamma0"), fn.output_names.index("Gamma1")
             self._iA = fn.output_names.index("A")
+        # outputs_<set> per domain (tau, dtau, y, dy alone), reading the control function's parameter
+        # buffers in place (bound): what a domain entry needs (`outputs`)
+        self._out = {}
+        for dom, fn in self._fn.items():
+            name = "outputs_" + params[dom].contact_set
+            if name in model.functions:
+                of = model.function(name, private=True)
+                if of.input_names != fn.input_names:
+                    raise RuntimeError(f"{name}: inputs differ from {fn.name}: run `make codegen`")
+                for k in range(2, len(fn.input_names)):
+                    of.bind_input(k, fn.inputs[k])
+                self._out[dom] = of
         self._u = np.zeros(self.m)
         # the plant's estimated inertia scale s_hat (Gamma0 is s_hat times the model's; runtime/mass_estimate.py)
         self.mass_scale = 1.0
@@ -231,7 +243,7 @@ class HZDController:
         _, a0, _, corr = self._alpha[domain]
         v = self._alpha_v.get(domain)
         self._clear(domain)
-        out = self.evaluate(domain, x)
+        out = self.outputs(domain, x)
         tau, dtau = float(out["tau"][0]), float(out["dtau"][0])
         st = self.stats
         c = self.correction * dtau  # the blend's share of the domain's phase at the entry's phase rate
@@ -266,7 +278,7 @@ class HZDController:
         own[...] = src
         th = []
         for dom in (domain, self.params[domain].phase_of):
-            out = self.evaluate(dom, x)
+            out = self.outputs(dom, x)
             th.append(src[0] + float(out["tau"][0]) * (src[1] - src[0]))
         own += th[0] - th[1]
 
@@ -311,6 +323,18 @@ class HZDController:
             else:
                 names.append("combination")
         return names
+
+    def outputs(self, domain: str, x: np.ndarray) -> dict[str, np.ndarray]:
+        """evaluate's tau, dtau, y and dy at x (views, valid until the next call for this domain), from
+        outputs_<set>: the same operations without the dynamics and the feedback law."""
+        of = self._out.get(domain)
+        if of is None:
+            return self.evaluate(domain, x)
+        self.apply_heading(domain)
+        of.inputs[0][...] = x[:self.n]
+        of.inputs[1][...] = x[self.n:]
+        of.eval()
+        return dict(zip(of.output_names, of.outputs))
 
     def evaluate(self, domain: str, x: np.ndarray) -> dict[str, np.ndarray]:
         """All outputs of the generated function (copies), e.g. for analysis and tests."""

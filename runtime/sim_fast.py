@@ -99,7 +99,7 @@ class FastLoop:
         self.gp = np.array([0.0, opt.negative_force_tol, opt.friction_mu, opt.penetration_tol, opt.drift_tol,
                             1.0 if opt.project else 0.0, opt.max_speed, opt.arm_height, opt.slip_tol,
                             opt.ground_stop])
-        self.theta = np.zeros(na)
+        self.theta = np.zeros(na + 1)  # per agent theta; [na]: the agents stepped when a guard may fire
         self._a = (self.rec.ctypes.data, self.dv.ctypes.data, self.gp.ctypes.data, self.theta.ctypes.data)
         self._arrays = [None] * na  # per agent: the (x, anchors, armed, lam log, drift log) arrays in rec
         self._dom = [None] * na  # per agent: the domain whose descriptor is in rec
@@ -218,7 +218,9 @@ class FastLoop:
             dm = self.table[names[-1 - rc]][states[names[-1 - rc]].domain]
             raise RuntimeError(f"generated function {dm.fn.name} returned an error")
         if rc == 1:
-            sim._tick(t, dt, states, us, F, log, k)  # a guard may fire: the reference locates the event
+            # a guard may fire: the reference locates the event, its first steps (the same inputs) taken
+            # from the agents this call stepped
+            sim._tick(t, dt, states, us, F, log, k, stepped=int(self.theta[-1]))
             return True
         tau_end = t + dt
         for n in names:  # a report, an overdue touchdown, a projection, a stop: the reference's acceptance

@@ -325,8 +325,11 @@ class Simulator:
             if u is None or getattr(u, "shape", None) != (p.m,) or (full and not np.all(np.isfinite(u))):
                 raise Stop(f"t = {t:.4f} s: the controller's input for {n} must be {p.m} finite numbers, got {u}")
 
-    def _tick(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log: SimulationLog, k: int) -> None:
-        """Advance every agent over one control period, locating and applying events."""
+    def _tick(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log: SimulationLog, k: int,
+              stepped: int = 0) -> None:
+        """Advance every agent over one control period, locating and applying events.  `stepped`: the
+        first agents whose step over the whole period, with these inputs, is already in their plant's
+        step outputs (the fast path's compiled tick, runtime/sim_fast.py): taken from there."""
         opt = self.opt
         plants = self.plants
         remaining, tau = dt, t
@@ -335,9 +338,12 @@ class Simulator:
         while True:
             results = {}
             hits = []
-            for n in self.names:
+            for i, n in enumerate(self.names):
                 p, st = plants[n], states[n]
-                res = results[n] = p.step(st.domain, st.x, us[n], F, remaining, st.anchors)
+                if first and i < stepped:
+                    res = results[n] = p.last_step(st.domain)
+                else:
+                    res = results[n] = p.step(st.domain, st.x, us[n], F, remaining, st.anchors)
                 if first:
                     lam0 = res.lam_start
                     log.agents[n].lam[k, :lam0.size] = lam0

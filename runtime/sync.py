@@ -97,7 +97,7 @@ class StrideSync:
         if dd not in self._buf:
             return
         dh = domains[self.human]
-        tau = float(self.hh.evaluate(dh, x[self.human])["tau"][0])
+        tau = float(self.hh.outputs(dh, x[self.human])["tau"][0])
         phi_h = (self.human_index[dh] + min(max(tau, 0.0), 1.0)) / self.n_h
         e = (self.p.ratio * phi_h - self.phase_d[dd] - self.p.offset + 0.5) % 1.0 - 0.5
         self.errors.append(float(e))

@@ -78,6 +78,27 @@ def test_fused_functions_equal_their_parts(which, dog, human, rng):
                 [("leash_p", lp.outputs[0]), ("leash_v", lp.outputs[1])]
             for nm, v in parts:
                 assert np.array_equal(v, t.outputs[t.output_names.index(nm)]), (cs, nm)
+            # outputs_<set>: control_<set>'s tau, dtau, y, dy, the same bits
+            o = model.function("outputs_" + cs, private=True)
+            assert o.input_names == c.input_names and o.output_names == ["tau", "dtau", "y", "dy"]
+            for k in range(len(o.inputs)):
+                o.inputs[k][...] = c.inputs[k]
+            o.eval()
+            for nm, v in zip(o.output_names, o.outputs):
+                assert np.array_equal(v, c.outputs[c.output_names.index(nm)]), (cs, nm)
+    # theta_<set>: the step's stats[6] (its end state's phase), here at h = 0, and along a real step
+    for cs in model.contact_sets:
+        if "theta_" + cs not in model.functions:
+            assert not model.info["contact_sets"][cs]  # flight: theta = 0, no function
+            continue
+        th, st = model.function("theta_" + cs, private=True), model.function("step_" + cs, private=True)
+        for h in (0.0, 1e-3):
+            _fill(st, rng)
+            st.inputs[st.input_names.index("h")][...] = h
+            st.eval()
+            th.inputs[0][...] = st.outputs[0][:model.n]
+            th.eval()
+            assert th.outputs[0][0] == st.outputs[st.output_names.index("stats")][6], (cs, h)
     # ecbf_block: one obstacle per column, rows obstacle-major; dist as runtime/safety.py computes it
     e, eb = model.function("ecbf_rows", private=True), model.function("ecbf_block", private=True)
     B = eb.input_shapes[eb.input_names.index("obstacles")][1]

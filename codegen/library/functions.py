@@ -39,7 +39,8 @@ from ..model.dynamics import PointFrame, SymbolicModel
 from ..model.errors import ModelError
 from ..model.spec import RobotSpec, contact_set_name
 from ..model.tree import KinematicTree
-from .fused import ECBF_BLOCK, contact_check_function, dynamics_terms_function, ecbf_block_function, terms_function
+from .fused import ECBF_BLOCK, contact_check_function, dynamics_terms_function, ecbf_block_function, outputs_function, \
+    terms_function
 
 
 @dataclass
@@ -256,13 +257,18 @@ def build_functions(tree: KinematicTree, spec: RobotSpec) -> tuple[list[Generate
             f"dynamics_{cname}", group, dyn,
             f"constrained forward dynamics with feet {list(cset)} on the ground (eq. EL_equations, coupled_dyn)",
         ))
+        theta_q = phase(m, [frames[fidx[spec.feet[f]]] for f in cset]) if cset else None
+        theta_fn = ca.Function("theta", [q], [theta_q]) if cset else None
         out.append(Generated(
             f"step_{cname}", group, rk4_step(dyn, feet_kin, n, len(act), f"step_{cname}", [feet.index(f) for f in cset],
-                                             ca.Function("theta", [q], [phase(m, [frames[fidx[spec.feet[f]]] for f in cset])])
-                                             if cset else None),
+                                             theta_fn),
             f"one RK4 step of length h in contact set {list(cset)} with inputs held (zero-order hold)",
             ("anchors", "feet_p", "feet_v"),
         ))
+        if theta_fn is not None:
+            out.append(Generated(
+                f"theta_{cname}", group, ca.Function(f"theta_{cname}", [q], [theta_q], ["q"], ["theta"]),
+                f"the phase theta(q) of contact set {list(cset)} (the step's stats[6] at h = 0)"))
         if rows and tuple(cset) in [tuple(sorted(c, key=feet.index)) for c in spec.cycle]:
             ddq_free, _ = solver.forward_dynamics(-H, ac)
             n_h, vel = output_counts(spec, cname, n, len(act), len(cset))
@@ -340,6 +346,10 @@ def fused_functions(parts: list[Generated]) -> list[Generated]:
             "(the safety QP's terms of one agent)",
             ("H0", "H1", "alpha", "alpha_v", "alpha_u", "A", "b1", "Gamma1", "U1", "Lambda", "Ddr", "r", "dr"),
         ))
+        out.append(Generated(
+            f"outputs_{cname}", f"control_{cname}", outputs_function(f"outputs_{cname}", f),
+            f"tau, dtau, y, dy of control_{cname} only (a domain entry's correction, the stride synchronisation)",
+            ("H0", "H1", "alpha", "alpha_v", "alpha_u")))
         out.append(Generated(
             f"contact_check_{cname}", f"terms_{cname}", contact_check_function(f"contact_check_{cname}",
                                                                               by[f"affine_{cname}"]),

@@ -18,6 +18,8 @@ control tick needs, with the work the parts share done once (codegen/model/cse.p
       the same for the QP's contact rows: the fast path's exact shortcut test (worst > 0 proves
       z_b satisfies every row whatever the rounding of the reference's G z_b - h).
   dynamics_terms(q, dq) -> (D, H)      mass matrix and bias forces in one call (eq. EL_equations).
+  outputs_<set>(q, dq, <control_<set> parameters>) -> (tau, dtau, y, dy)
+      the phase and the outputs of control_<set> only (a domain entry reads these).
 
 Every output equals its part's output bitwise (the parts are called with on-the-fly
 simplification off and merged exactly; tests/test_fast_path.py checks it).
@@ -55,6 +57,22 @@ def terms_function(name: str, control: ca.Function, affine: ca.Function, leash_p
     if leash_point is not None:
         outs += [("leash_p", lo[0]), ("leash_v", lo[1])]
     return compose(name, ins, outs)
+
+
+OUTPUTS = ("tau", "dtau", "y", "dy")  # outputs_<set>: what a domain entry reads (runtime/hzd.py: HZDController.outputs)
+
+
+def outputs_function(name: str, control: ca.Function) -> ca.Function:
+    """outputs_<set>(q, dq, <control_<set> parameters>) -> (tau, dtau, y, dy): the phase and the
+    virtual-constraint outputs of control_<set> alone (the same operations, without the dynamics
+    and the feedback law: a domain entry's post-impact correction and the stride synchronisation
+    read only these)."""
+    q, dq = _sym_like(control, 0), _sym_like(control, 1)
+    params = [_sym_like(control, i) for i in range(2, control.n_in())]
+    with exact_symbolics():
+        co = control.call([q, dq] + params)
+    ins = [("q", q), ("dq", dq)] + [(control.name_in(i), s) for i, s in enumerate(params, start=2)]
+    return compose(name, ins, [(nm, co[control.index_out(nm)]) for nm in OUTPUTS])
 
 
 def _z_of(v: ca.SX, E: ca.SX, Fp: ca.SX) -> tuple[ca.SX, ca.SX]:

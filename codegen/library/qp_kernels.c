@@ -572,7 +572,8 @@ int gd_step_guards(const long long *d, const double *gv, const double *x, const 
 
 /* The whole simulator tick without an event, every agent (runtime/sim_fast.py: FastLoop._tick):
  *   1. per agent, gd_step_guards (its step, the start-of-step forces into the log row k, its guard
- *      tests); a guard that may have fired ends the call (return 1: the reference tick redoes it);
+ *      tests); a guard that may have fired ends the call (return 1, and out[na] = the number of agents
+ *      stepped: their steps' outputs are the reference tick's first steps, which it takes from there);
  *   2. per agent, the tests by which the reference's Simulator._accept does nothing but take the step:
  *      no report (the lowest swing foot above -penetration_tol and -ground_stop, and the smallest stance
  *      normal force and the largest friction ratio within their tolerances, or else no stance foot that
@@ -589,7 +590,7 @@ int gd_step_guards(const long long *d, const double *gv, const double *x, const 
  * dv (na x 2): t - t_enter, fall height (-inf: none).
  * gp: h, negative_force_tol, friction_mu, penetration_tol, drift_tol, project, max_speed, arm_height,
  *   slip_tol, ground_stop.
- * Returns 0, 1, 2, or -1 - the index of the agent whose generated step failed. */
+ * out: na + 1 doubles.  Returns 0, 1, 2, or -1 - the index of the agent whose generated step failed. */
 /* Whether Simulator._report notes a stance foot (its loop over the contacts, the same tests):
  * a foot that is not leaving pulling harder than negative_force_tol, or slipping (f_z > 0 and
  * hypot(f_x, f_y) > mu f_z + slip_tol).  rep: n contacts, then 1.0 per leaving foot (a force guard). */
@@ -619,8 +620,10 @@ int gd_tick_agents(int na, const long long *rec, const double *dv, const double 
                                 (double *)((char *)(size_t)r[5] + (ptrdiff_t)k * r[6]));
         if (rc < 0)
             return -1 - a;
-        if (rc)
+        if (rc) {
+            out[na] = a + 1;
             return 1;
+        }
     }
     for (int a = 0; a < na; ++a) {
         const long long *r = rec + 10 * a;
