@@ -34,6 +34,9 @@ from .ordered_sums import matvec, row_abs_sum
 PRIMAL_TOL = 1e-9  # relative: a row holds when A_i z - b_i >= -PRIMAL_TOL (1 + |b_i| + |A_i| |z|_inf)
 DUAL_TOL = 1e-9  # relative to max(1, |y|_inf): a multiplier may be this negative (degenerate rows)
 ACTIVE_TOL = 1e-7  # relative slack below which a row of PIQP's point is taken as active
+WARM_ITER = 24  # changes of the working set tried from the previous tick's active set before PIQP (measured on the
+#                 `obstacles` run, 25 s: of the 257 guesses that 8 changes did not verify, 155 verify within 9-20,
+#                 each on the set PIQP's point polishes to; the other 99 cycle, adding and dropping one row)
 CONDITION_LIMIT = 1e6  # a multiplier times its row's size beyond this times the cost gradient's size: the active
 #                        rows are (nearly) dependent -- a nearly infeasible QP, not an optimum (measured on 2166 QPs
 #                        of the obstacle field: at most 5.9; a primal-infeasible one: 7.9e9)
@@ -276,7 +279,7 @@ def solve(P: np.ndarray, c: np.ndarray, rows: Rows, guess: list[int] | None, z_g
     rows active at PIQP's point z_guess, else by the dual active-set method (started from the
     guess, then from the unconstrained minimum); None if none verifies (an infeasible QP)."""
     if guess is not None:
-        res = from_working_set(P, c, rows, guess, max_iter=8)
+        res = from_working_set(P, c, rows, guess, max_iter=WARM_ITER)
         if res is not None:
             return res
     return polish(P, c, rows, z_guess, guess)

@@ -483,9 +483,9 @@ class SafetyQP:
         if guess is None:
             res = None
         elif fast:
-            res = self._exact_c(P, c, rows_x, guess, max_iter=8)
+            res = self._exact_c(P, c, rows_x, guess, max_iter=qp_exact.WARM_ITER)
         else:
-            res = qp_exact.from_working_set(P, c, rows_x, guess, max_iter=8)
+            res = qp_exact.from_working_set(P, c, rows_x, guess, max_iter=qp_exact.WARM_ITER)
         if res is not None and fast:
             st["warm"] += 1
             return self._exact_found(res, keys)

@@ -662,7 +662,7 @@ class FastTick:
              self.G1E.ctypes.data, 2, 1, g0.ctypes.data, qp.leash.F_polar.ctypes.data, cost.work.ctypes.data,
              cost.P.ctypes.data, cost.c.ctypes.data,
              nr, rows.A.ctypes.data, rows.b.ctypes.data, rows.scale.ctypes.data, rows.rowabs.ctypes.data,
-             Wb.ctypes.data, k.ctypes.data, 8, work.ctypes.data, z.ctypes.data]
+             Wb.ctypes.data, k.ctypes.data, qp_exact.WARM_ITER, work.ctypes.data, z.ctypes.data]
         desc = np.array(d, dtype=np.int64)
         lay.active = act = (desc, desc.ctypes.data, nviol, k, Wb, rows, z, (W, A, g0, work), cost)
         return act
