@@ -21,17 +21,27 @@ from .plant import Plant
 
 class _Domain:
     __slots__ = ("fn", "x", "u", "F", "h", "anchors", "res", "guards", "plant", "domain", "desc", "a_desc", "gv",
-                 "a_gv", "timed", "report", "index")
+                 "a_gv", "timed", "report", "index", "sp")
 
     def __init__(self, plant, domain: str) -> None:
         self.plant, self.domain = plant, domain
         self.index = plant.domain_index[domain]  # the domain's number in the log
-        if type(plant).step is Plant.step:  # its buffers are written directly
-            cs = plant.graph.domains[domain].contact_set
-            fn = plant._step[cs]
+        # a plant wrapper whose step is its base's compiled step on scaled inputs (runtime/variations.py:
+        # ScaledPlant): the compiled tick does that scaling (gd_step_guards), the same operations
+        scaled = getattr(plant, "compiled_scaling", None)
+        scaling = scaled() if scaled is not None else None
+        base = scaling[0] if scaling is not None else plant
+        self.sp = None
+        if type(base).step is Plant.step and (scaling is not None or type(plant).step is Plant.step):
+            # its buffers are written directly
+            cs = base.graph.domains[domain].contact_set
+            fn = base._step[cs]
             self.fn = fn
             self.x, self.u, self.F, self.h = fn.inputs[0], fn.inputs[1], fn.inputs[2], fn.inputs[3]
-            self.anchors, self.res = plant._views[fn.name]
+            self.anchors, self.res = base._views[fn.name]
+            if scaling is not None:
+                _, scale, sign, push = scaling
+                self.sp = (np.array([float(scale), float(sign)]), push)
         else:  # a plant that overrides step (runtime/variations.py: scaled, pushed): its own step
             self.fn = None
         contacts = plant.graph.domains[domain].contacts
@@ -72,9 +82,16 @@ class _Domain:
             leaving = {f for e in plant.graph.out_edges(domain) if e.guard == "force" for f in e.feet}
             self.report = np.array([len(contacts)] + [1.0 if f in leaving else 0.0 for f in contacts])
             d += [fn.outputs[0].ctypes.data, self.a_gv, self.timed.ctypes.data, self.report.ctypes.data]
-            # (gd_tick_agents: x_end, gv, timed, report)
+            # (gd_tick_agents: x_end, gv, timed, report), then gd_step_guards' scaled plant (sp, push, u_in, F_in, m)
+            if self.sp is not None:
+                d += [self.sp[0].ctypes.data, self.sp[1].ctypes.data, self.u.ctypes.data, self.F.ctypes.data,
+                      self.u.size]
+            else:
+                d += [0, 0, 0, 0, 0]
             self.desc = np.array(d, dtype=np.int64)
             self.a_desc = self.desc.ctypes.data
+        if self.desc is None and self.sp is not None:  # only the compiled tick scales: the wrapper's own step
+            self.fn = None
 
 
 class FastLoop:

@@ -222,6 +222,14 @@ class ScaledPlant:
     def __getattr__(self, name):
         return getattr(self.base, name)
 
+    def compiled_scaling(self):
+        """(base plant, s, sign, push): `step` is the base's compiled step with F + sign push and, for
+        s != 1, the inputs / s and the forces times s (the fast path does this in its compiled tick,
+        runtime/sim_fast.py), or None when the base is not a plain Plant."""
+        from .plant import Plant
+
+        return (self.base, self.scale, self._sign, self.push) if type(self.base).step is Plant.step else None
+
     def step(self, domain, x, u, F, h, anchors):
         s = self.scale
         Fe = self._F

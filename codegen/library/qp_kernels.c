@@ -526,7 +526,11 @@ static double py_min(const double *v, long stride, const long long *idx, int n)
  * (runtime/sim_fast.py: FastLoop._tick, the same comparisons).  The step's inputs x, anchors and h
  * are written here (u and F by the caller), its start-of-step forces copied into the log row.
  * d: fn, arg, res, iw, w, x_in, nx, anchors_in, nfeet, h_in, lam_start, nlam, feet_p, stats, lam_end,
- *    n_guards, (kind, n_idx, i0, i1, i2, i3) x n_guards;   gv: the guards' values (phase end, duration).
+ *    n_guards, (kind, n_idx, i0, i1, i2, i3) x n_guards, then the tail: x_end, gv, timed, rep (gd_tick_agents),
+ *    sp, push, u_in, F_in, m: a plant scaled by s and pushed (runtime/variations.py: ScaledPlant.step, the
+ *    same operations; sp = 0: a plain plant): sp = (s, sign), F_in <- F_in + sign push, then for s != 1
+ *    u_in <- u_in / s, F_in <- F_in / s before the step, and the step's lam_start, lam_end, stats[1] times s
+ *    after it;   gv: the guards' values (phase end, duration).
  * kinds: 0 height (the landing feet's lowest point above the ground), 1 phase (theta below its end),
  * 2 force (the leaving feet push at the start and the end of the step), 3 time (the designed end after
  * this tick).  Returns 0 when no guard can have been crossed, 1 when one may have, -1 when the
@@ -545,11 +549,37 @@ int gd_step_guards(const long long *d, const double *gv, const double *x, const 
         for (int r = 0; r < 3; ++r)
             a_in[r + 3 * f] = AT(anchors, r, f, a_rs, a_cs);
     h_in[0] = h;
+    int ng = (int)d[15];
+    const long long *tail = d + 16 + 6 * ng;
+    const double *sp = (const double *)(size_t)tail[4];
+    double s = 1.0;
+    if (sp) {
+        const double *push = (const double *)(size_t)tail[5];
+        double *u_in = (double *)(size_t)tail[6], *F_in = (double *)(size_t)tail[7];
+        int m = (int)tail[8];
+        double sign = sp[1];
+        s = sp[0];
+        for (int i = 0; i < 3; ++i)
+            F_in[i] = F_in[i] + sign * push[i];
+        if (s != 1.0) {
+            for (int j = 0; j < m; ++j)
+                u_in[j] = u_in[j] / s;
+            for (int i = 0; i < 3; ++i)
+                F_in[i] = F_in[i] / s;
+        }
+    }
     if (fn((const double **)(size_t)d[1], (double **)(size_t)d[2], (long long *)(size_t)d[3], (double *)(size_t)d[4], 0))
         return -1;
+    if (s != 1.0) {
+        double *ls = (double *)lam_start, *le = (double *)lam_end;
+        for (int i = 0; i < nlam; ++i) {
+            ls[i] *= s;
+            le[i] *= s;
+        }
+        ((double *)stats)[1] *= s;
+    }
     for (int i = 0; i < nlam; ++i)
         lam_log[i] = lam_start[i];
-    int ng = (int)d[15];
     const long long *g = d + 16;
     for (int k = 0; k < ng; ++k, g += 6) {
         int kind = (int)g[0], n = (int)g[1];
