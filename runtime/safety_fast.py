@@ -257,10 +257,22 @@ class FastTick:
         self.cheap = 0  # ticks decided by the exact shortcut test without building the rows
         self._cc = None
         self._lt = None
+        self._noisy = None  # the campaign's measurement noise on the leash (variations.NoisyBaseline), if installed
         if L is not None:
             if L.params.head != d.name:
                 raise RuntimeError("fast path: the leash head must be the QP's controlled agent")
-            lt = __import__("generated").load_library("leash").function("leash_terms", private=True)
+            from .variations import NoisyBaseline
+
+            lib = __import__("generated").load_library("leash")
+            nb = L.__dict__.get("baseline")
+            if isinstance(nb, NoisyBaseline) and nb.c is L.c and "leash_terms_noisy" in lib.functions:
+                # F_b at the noisy measurement in the compiled leash call: each tick's draws as an input
+                self._noisy = nb
+                lt = lib.function("leash_terms_noisy", private=True)
+                self._noise = np.zeros(4)
+                lt.bind_input(lt.input_names.index("noise"), self._noise)
+            else:
+                lt = lib.function("leash_terms", private=True)
             lt.bind_input(4, L._geo_in[4])
             for k in range(3):
                 lt.bind_input(5 + k, L._base.inputs[2 + k])
@@ -466,7 +478,7 @@ class FastTick:
             t1 = time.perf_counter()
         T = self.dog
         K = len(qp.obstacles)
-        fused = self._fused is not None and "measure" not in L.__dict__ and "baseline" not in L.__dict__ \
+        fused = self._fused is not None and "measure" not in L.__dict__ and L.__dict__.get("baseline") is self._noisy \
             and L._head.library is self._head_lib and L._hand.library is self._hand_lib
         if fused:
             # both agents' terms, the leash, G1E, z_b and the checks (and on a shortcut tick F and the
@@ -475,6 +487,8 @@ class FastTick:
                 T.move(dd, obs)
                 self.hum.move(dh, obs)
             lay = self._layout(dd, dh)
+            if self._noisy is not None:  # this tick's draws, as the reference's L.baseline() takes them
+                self._noise[:] = self._noisy.draw()
             rc = self._fused(lay.a_terms, self._addr(xd), self._addr(xh))
             self._lt_src = None  # the leash's inputs were pointed at this domain pair's terms
             if rc < 0:

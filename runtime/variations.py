@@ -265,24 +265,40 @@ class Disturbed(Wrapper):
         return self.inner(t, domains, x)
 
 
-def noisy_baseline(leash, noise: dict):
-    """Make `leash.baseline()` evaluate F_b at the noisy (r, theta) (module docstring)."""
-    rng = np.random.default_rng(noise["seed"])
-    true = leash.baseline
-    c = leash.c
-    br, bt, sr, st = noise["bias_r"], noise["bias_theta"], noise["sigma_r"], noise["sigma_theta"]
+class NoisyBaseline:
+    """`leash.baseline()` evaluated at the noisy (r, theta) (module docstring): r + b_r + n_r and
+    theta + b_theta + n_theta with n ~ N(0, sigma^2) drawn per call (r's, then theta's), c restored
+    after.  `draw()` gives one call's (b_r, n_r, b_theta, n_theta), the same draws: the fast path's
+    compiled leash call (leash_terms_noisy, runtime/safety_fast.py) takes them instead of this call."""
 
-    def baseline():
+    def __init__(self, leash, noise: dict) -> None:
+        self.rng = np.random.default_rng(noise["seed"])
+        self.true = leash.baseline
+        self.c = leash.c
+        self.br, self.bt, self.sr, self.st = noise["bias_r"], noise["bias_theta"], noise["sigma_r"], noise["sigma_theta"]
+
+    def draw(self) -> tuple[float, float, float, float]:
+        nr = self.sr * self.rng.standard_normal() if self.sr else 0.0
+        nt = self.st * self.rng.standard_normal() if self.st else 0.0
+        return self.br, nr, self.bt, nt
+
+    def __call__(self) -> np.ndarray:
+        c = self.c
         r, th = c[0], c[1]
-        c[0] = r + br + (sr * rng.standard_normal() if sr else 0.0)
-        c[1] = th + bt + (st * rng.standard_normal() if st else 0.0)
+        br, nr, bt, nt = self.draw()
+        c[0] = r + br + nr
+        c[1] = th + bt + nt
         try:
-            return true()
+            return self.true()
         finally:
             c[0], c[1] = r, th
 
-    leash.baseline = baseline
-    return true
+
+def noisy_baseline(leash, noise: dict):
+    """Make `leash.baseline()` evaluate F_b at the noisy (r, theta) (NoisyBaseline); returns the true one."""
+    nb = NoisyBaseline(leash, noise)
+    leash.baseline = nb
+    return nb.true
 
 
 class Installed:

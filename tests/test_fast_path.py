@@ -458,6 +458,7 @@ def test_fast_path_equals_reference_path_with_campaign_variations():
     _assert_equivalent((b0, l0), (b1, l1))
     assert q1._fast_tick is not None and q0._fast_tick is None  # both paths ran
     assert b1.simulator.fast_loop.fused  # the scaled, pushed plants in the compiled tick (gd_step_guards)
+    assert q1._fast_tick._noisy is not None  # the noisy leash measurement in the compiled leash call (leash_terms_noisy)
     assert q0.summary() | {"solves": 0, "iterations_median": 0, "iterations_max": 0, "solve_time_median_us": 0,
                            "solve_time_p99_us": 0, "warm_started": 0} == \
         q1.summary() | {"solves": 0, "iterations_median": 0, "iterations_max": 0, "solve_time_median_us": 0,

@@ -131,8 +131,21 @@ def leash_functions() -> list[tuple[str, ca.Function, str]]:
     both = compose("leash_terms", [("p_head", ph), ("v_head", vh), ("p_hand", pa), ("v_hand", va), ("psi_ref", psi),
                                    ("kappa", kappa), ("band", band), ("F_max", F_max)],
                    [("c", cc), ("E", EE), ("F_b", Fo[0]), ("F_polar", Fo[1]), ("F_polar_raw", Fo[2])])
+    # the same with F_b at a noisy measurement (runtime/variations.py: NoisyBaseline): r and theta read as
+    # (r + b_r) + n_r and (theta + b_theta) + n_theta, noise = (b_r, n_r, b_theta, n_theta); c stays the true one
+    noise = ca.SX.sym("noise", 4)
+    with exact_symbolics():
+        cc, EE = geometry.call([ph, vh, pa, va, psi])
+        cn = ca.vertcat((cc[0] + noise[0]) + noise[1], (cc[1] + noise[2]) + noise[3], cc[2:])
+        Fn = force.call([cn, EE, kappa, band, F_max])
+    noisy = compose("leash_terms_noisy", [("p_head", ph), ("v_head", vh), ("p_hand", pa), ("v_hand", va),
+                                          ("psi_ref", psi), ("kappa", kappa), ("band", band), ("F_max", F_max),
+                                          ("noise", noise)],
+                    [("c", cc), ("E", EE), ("F_b", Fn[0]), ("F_polar", Fn[1]), ("F_polar_raw", Fn[2])])
     return [
         ("leash_terms", both, "leash_coordinates and leash_baseline in one call (the runtime's fast path)"),
+        ("leash_terms_noisy", noisy, "leash_terms with F_b at (r + b_r) + n_r, (theta + b_theta) + n_theta "
+                                     "(the campaign's measurement noise; the runtime's fast path)"),
         ("leash_cable_baseline", cable,
          "cable leash baseline F_b = T e_r, T >= 0 (zero when slack), F_polar = (T, 0) and (T_raw, 0)"),
         ("leash_coordinates", geometry,
