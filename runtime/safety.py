@@ -183,7 +183,7 @@ class SafetyQP:
         self.channels = {"qp/status": 1, "qp/active_rows": 1, "qp/torque_change": 1, "safety/min_distance": 1}
         self.values = {"qp/status": self._status, "qp/active_rows": self._active, "qp/torque_change": self._u_change,
                        "safety/min_distance": self._min_dist}
-        self.closest = {"distance": np.inf}
+        self.closest = {"distance": np.inf}  # (the property below)
         self.profile = None  # set to {} to accumulate the time per part of the tick (make bench)
         self.heading = None
         self._track_heading = bool(self.track.moves or params.heading.route)  # moving obstacles, a route
@@ -409,6 +409,24 @@ class SafetyQP:
         lo.append(np.concatenate([self.p.f_min - l0z, -(mu * l0z - l0x), -(mu * l0z + l0x), -(mu * l0z - l0y),
                                   -(mu * l0z + l0y)]))
         kinds.append(kind)
+
+    @property
+    def closest(self) -> dict:
+        """The smallest distance so far (m, critical point to an obstacle's edge) and where: distance,
+        agent, point, obstacle, obstacle_xy, time.  The fast tick notes a new one as a tuple
+        (`_closest_at`), made this dict when it is read."""
+        at = self._closest_at
+        if at is not None:
+            self._closest_at = None
+            t, x, y, ag, v, k, i = at
+            self._closest = {"distance": v, "agent": ag.name, "point": ag.points[i], "obstacle": k,
+                             "obstacle_xy": [float(x), float(y)], "time": float(t)}
+        return self._closest
+
+    @closest.setter
+    def closest(self, value: dict) -> None:
+        self._closest, self._closest_at = value, None
+        self._closest_d = value["distance"]  # the fast tick compares with it
 
     def _note_distance(self, t: float, agent: str, h: np.ndarray, ob: np.ndarray, k: int) -> float:
         """Smallest distance (critical point to the obstacle's edge) from the ECBF's h."""

@@ -540,13 +540,15 @@ class FastTick:
         worst, inside = o[0], o[1] > 0.0
         if K:  # SafetyQP._note_distance per agent (the dog's smallest distance, then the person's), and their minimum
             v = o[2]
-            if v < qp.closest["distance"]:
-                self._closest(t, obs, d, v, o[3], o[4])
+            if v < qp._closest_d:  # SafetyQP.closest, noted as a tuple (its property makes the dict)
+                k = int(o[3])
+                qp._closest_d, qp._closest_at = v, (t, obs[k, 0], obs[k, 1], d, v, k, int(o[4]))
             mind = v if v < np.inf else np.inf  # min(inf, v)
             if hu is not None:
                 v = o[5]
-                if v < qp.closest["distance"]:
-                    self._closest(t, obs, hu, v, o[6], o[7])
+                if v < qp._closest_d:
+                    k = int(o[6])
+                    qp._closest_d, qp._closest_at = v, (t, obs[k, 0], obs[k, 1], hu, v, k, int(o[7]))
                 if v < mind:  # min(mind, v)
                     mind = v
             qp._min_dist[0] = mind
@@ -631,13 +633,6 @@ class FastTick:
             prof["calls"] = prof.get("calls", 0) + 1
             prof["_controller"] = prof.get("_controller", 0.0) + t5 - t0
         return us, F
-
-    def _closest(self, t: float, obs, ag, v: float, k: float, i: float) -> None:
-        """SafetyQP._note_distance's record of a new smallest distance (agent ag, obstacle k, point i)."""
-        k, i = int(k), int(i)
-        ob = obs[k]
-        self.qp.closest = {"distance": v, "agent": ag.name, "point": ag.points[i], "obstacle": k,
-                           "obstacle_xy": [float(ob[0]), float(ob[1])], "time": float(t)}
 
     def _cost(self, dd: str, A, g0, G1E, Fb) -> tuple[np.ndarray, np.ndarray]:
         """SafetyQP._cost (runtime/qp_cost.py) by its compiled twin (runtime/qp_kernels.py: the same bits)."""
