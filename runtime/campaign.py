@@ -432,7 +432,12 @@ def run_campaign(args) -> int:
               f"{s['qp_infeasible']} with an infeasible QP ({s['qp_infeasible_ticks']} ticks)")
         if s["min_distance"]:
             print(f"campaign: min distance {s['min_distance']['min']:.3f} m (median {s['min_distance']['median']:.3f} m; "
-                  f"h_min {h_min:g} m)")
+                  f"h_min {h_min:g} m; {s['inside_an_obstacle']} runs inside an obstacle); collisions by agent "
+                  f"{json.dumps(s['collisions_by_agent'])}")
+        sf = s["stops_and_fallbacks"]
+        if sf["stopped"] and sf["with_fallback"]:
+            print(f"campaign: {sf['with_fallback']} of {sf['stopped']} stopped runs had a QP fallback before the stop "
+                  f"(first fallback to stop: median {sf['first_fallback_to_stop']['median']:.2f} s)")
         if s["by_field_margin"]:  # runtime/passable.py: the clearance the field leaves within the heading limits
             print("campaign: by the field's margin (m beyond h_min that a path within the heading limits keeps): "
                   + ", ".join(f"{b['field_margin']}: {b['runs']} runs, {b['collisions']} collisions, {b['falls']} falls"

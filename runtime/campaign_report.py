@@ -63,6 +63,22 @@ def margin_bins(rows: list[dict]) -> list[dict]:
     return out
 
 
+def fallback_before_stop(rows: list[dict]) -> dict:
+    """How the stopped runs (a fall, trip, overdue touchdown or runaway) relate to the safety QP's
+    fallbacks (runtime/safety.py: an infeasible QP solved again with slack, else the clipped
+    baseline): how many had one before the stop, and the times from the first and from the last
+    one to the stop (s)."""
+    stopped = [r for r in rows if r["category"] in (*FALLS, "diverged")]
+    fb = [r for r in stopped if r["first_fallback"] is not None and r["first_fallback"] <= r["sim_time"]]
+    with_fb = {r["run"] for r in fb}
+    return {"stopped": len(stopped), "with_fallback": len(fb),
+            "without_fallback": {c: sum(r["category"] == c and r["run"] not in with_fb for r in stopped)
+                                 for c in (*FALLS, "diverged")},
+            "first_fallback_to_stop": _stats(r["sim_time"] - r["first_fallback"] for r in fb),
+            "last_fallback_to_stop": _stats(r["sim_time"] - r["last_fallback"] for r in fb
+                                            if r["last_fallback"] is not None)}
+
+
 def summarize(rows: list[dict], config: dict, requested: int) -> dict:
     n = len(rows)
     cat = {c: sum(r["category"] == c for r in rows) for c in CATEGORIES}
@@ -81,6 +97,10 @@ def summarize(rows: list[dict], config: dict, requested: int) -> dict:
         "falls_by_agent": {a: sum(r["fall"] and r["fall_agent"] == a for r in rows) for a in agents},
         "falls_by_category_and_agent": {f"{c}:{a}": k for c in FALLS for a in agents
                                         if (k := sum(r["category"] == c and r["fall_agent"] == a for r in rows))},
+        "collisions_by_agent": {a: sum(r["collision"] and r["closest_agent"] == a for r in rows)
+                                for a in sorted({r["closest_agent"] for r in rows if r["collision"] and r["closest_agent"]})},
+        "inside_an_obstacle": sum(r["min_distance"] is not None and r["min_distance"] < 0 for r in rows),
+        "stops_and_fallbacks": fallback_before_stop(rows),
         "collisions_with_push": sum(r["collision"] and r["push_agent"] is not None for r in rows),
         "rates": {"collision": coll / n if n else None, "collision_ci95": wilson(coll, n),
                   "fall": falls / n if n else None, "fall_ci95": wilson(falls, n)},

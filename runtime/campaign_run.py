@@ -116,7 +116,9 @@ def _execute(task: dict) -> tuple[dict, dict]:
                first_violation=S.get("first_violation"), collision=bool(S.get("violations")))
     if Q:
         row.update(qp_infeasible=Q["infeasible"], fallback_slack=Q["fallback"]["slack"],
-                   fallback_baseline=Q["fallback"]["baseline"], qp_active_ticks=Q["ticks_with_active_row"],
+                   fallback_baseline=Q["fallback"]["baseline"],
+                   first_fallback=(Q["first_fallbacks"][0]["time"] if Q["first_fallbacks"] else None),
+                   last_fallback=Q.get("last_fallback"), qp_active_ticks=Q["ticks_with_active_row"],
                    heading_conflicts=(Q.get("heading") or {}).get("conflicts", 0))
     if L:
         row.update(leash_r_max=L["whole_run"]["r_max"], leash_F_max=L["whole_run"]["F_max"])

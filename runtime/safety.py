@@ -165,7 +165,7 @@ class SafetyQP:
         self.E = np.zeros((3, 2))
         self.stats = {"ticks": 0, "solves": 0, "shortcut": 0, "active_ticks": 0, "infeasible": 0, "slack": 0,
                       "baseline": 0, "iterations": [], "solve_time": [], "first_fallbacks": [], "rows_max": 0,
-                      "slack_used": {}, "warm": 0, "inexact": 0}
+                      "slack_used": {}, "warm": 0, "inexact": 0, "last_fallback": None}
         self._rows_cache = {}  # qp_exact.Rows buffers per number of rows
         self._exact_c = None  # runtime/qp_kernels.py: ExactSolve (the fast path)
         self._warm = None  # (row keys, active set) of the last exact solution: the next one starts there
@@ -536,6 +536,7 @@ class SafetyQP:
         zs, ok = self._piqp(Ps, cs, Gs, h_l, xl, xu)
         if len(st["first_fallbacks"]) < 20:
             st["first_fallbacks"].append({"time": float(t), "kind": "slack" if ok else "baseline"})
+        st["last_fallback"] = float(t)
         if ok:
             st["slack"] += 1
             off = 0
@@ -600,7 +601,7 @@ class SafetyQP:
         return {"formulation": self.p.formulation, "ticks": st["ticks"], "solves": st["solves"],
                 "ticks_with_active_row": st["active_ticks"], "infeasible": st["infeasible"],
                 "fallback": {"slack": st["slack"], "baseline": st["baseline"]}, "slack_used": st["slack_used"],
-                "first_fallbacks": st["first_fallbacks"],
+                "first_fallbacks": st["first_fallbacks"], "last_fallback": st["last_fallback"],
                 "iterations_median": float(np.median(it)), "iterations_max": int(it.max()),
                 "solve_time_median_us": float(1e6 * np.median(tt)), "solve_time_p99_us": float(1e6 * np.percentile(tt, 99)),
                 "shortcut_share": st["shortcut"] / n, "rows_max": st["rows_max"], "exact": self.p.exact,

@@ -310,6 +310,13 @@ def test_summary_matches_the_rows(campaign):
     assert s["crashes"] == sum(r["category"] == "crash" for r in rows) == 0
     assert s["qp_infeasible"] == sum((r["qp_infeasible"] or 0) > 0 for r in rows)
     assert sum(s["categories"].values()) == 20
+    assert sum(s["collisions_by_agent"].values()) == s["collisions"]
+    assert s["inside_an_obstacle"] == sum((r["min_distance"] or 0) < 0 for r in rows)
+    sf = s["stops_and_fallbacks"]
+    assert sf["stopped"] == sum(r["status"] != "ok" for r in rows)
+    assert sf["with_fallback"] + sum(sf["without_fallback"].values()) == sf["stopped"]
+    assert sf["with_fallback"] == sum(r["status"] != "ok" and (r["fallback_slack"] + r["fallback_baseline"]) > 0
+                                      for r in rows)
     for r in rows:
         assert r["category"] in C.CATEGORIES
         assert (r["status"] == "ok") == (r["category"] == "ok")
@@ -318,6 +325,9 @@ def test_summary_matches_the_rows(campaign):
         assert 1 <= r["n_obstacles"] <= 3 and r["n_obstacles"] == len(r["obstacles"])
         assert r["push_agent"] in ("dog", "human") and 0.9 <= r["mass_scale_dog"] <= 1.1
         assert r["qp_infeasible"] is not None and r["wall_time"] > 0
+        nfb = r["fallback_slack"] + r["fallback_baseline"]
+        assert (r["first_fallback"] is None) == (r["last_fallback"] is None) == (nfb == 0)
+        assert nfb == 0 or 0.0 <= r["first_fallback"] <= r["last_fallback"] <= r["sim_time"]
         if r["category"] == "ok":
             assert r["speed_dog"] is not None and r["speed_human"] is not None
     assert (out / "distributions.png").stat().st_size > 1000 and (out / "rates.png").stat().st_size > 1000
