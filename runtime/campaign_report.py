@@ -122,7 +122,7 @@ def plot(rows: list[dict], out: Path, title: str, h_min: float | None) -> list[P
     import matplotlib.pyplot as plt
 
     written = []
-    fig, ax = plt.subplots(2, 4, figsize=(18, 7.5))
+    fig, ax = plt.subplots(2, 5, figsize=(22, 7.5))
     md = [r["min_distance"] for r in rows if r["min_distance"] is not None]
     ax[0, 0].hist(md, bins=30, color="tab:blue")
     if h_min is not None:
@@ -172,6 +172,24 @@ def plot(rows: list[dict], out: Path, title: str, h_min: float | None) -> list[P
     ax[1, 3].set(xlabel="nearest obstacle edge to the path line y = 0 (m)", ylabel="min distance (m)")
     if sel:
         ax[1, 3].legend(fontsize=7)
+    # the stopped runs against the safety QP's fallbacks (fallback_before_stop)
+    sf = fallback_before_stop(rows)
+    stopped = [r for r in rows if r["category"] in (*FALLS, "diverged")]
+    fb = [r for r in stopped if r["first_fallback"] is not None and r["first_fallback"] <= r["sim_time"]]
+    if fb:
+        lead = np.array([r["sim_time"] - r["first_fallback"] for r in fb])
+        ax[0, 4].hist(np.clip(lead, 0.0, 3.0), bins=30, color="tab:red",
+                      label=f"{len(fb)} of {sf['stopped']} stopped runs had a fallback")
+        ax[0, 4].legend(fontsize=7)
+    ax[0, 4].set(xlabel="first QP fallback to the stop (s, clipped at 3)", ylabel="runs")
+    for c, col in (("fall", "tab:blue"), ("trip", "tab:orange"), ("overdue", "tab:purple"), ("diverged", "tab:gray")):
+        sel = [r for r in stopped if r["category"] == c]
+        if sel:
+            ax[1, 4].scatter([r["sim_time"] for r in sel], [(r["fallback_slack"] or 0) + (r["fallback_baseline"] or 0)
+                                                             for r in sel], c=col, s=12, label=c)
+    ax[1, 4].set(xlabel="stop time (s)", ylabel="QP fallback ticks in the run", yscale="symlog")
+    if stopped:
+        ax[1, 4].legend(fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
     p = out / "distributions.png"
