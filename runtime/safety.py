@@ -55,6 +55,17 @@ DEFAULT_WEIGHTS = {"velocity": 1.0, "z": 100.0, "pitch": 100.0, "roll": 10.0, "y
                    "swing": 1e4, "stance": 1.0}
 
 
+# The slack fallback's penalty per kind of row, times w_s (slack_weight): the rows with the smallest
+# weight are given up first.  "safety_first": the ECBF rows are kept before the dog's contact
+# feasibility (its stance feet may then be asked to pull or slip) and the person's; "dog_contact_first":
+# the dog's stance feet are kept feasible before the ECBF rows (a violation of h_min, counted, rather
+# than a force the ground cannot give).  The bounds (torque limits, F_max) come first in both.
+SLACK_ORDERS = {
+    "safety_first": {"ecbf": 1.0, "dog_contact": 1e-2, "human_contact": 1e-3, "bound": 1e2},
+    "dog_contact_first": {"ecbf": 1e-2, "dog_contact": 1.0, "human_contact": 1e-3, "bound": 1e2},
+}
+
+
 @dataclass
 class SafetyParams:
     """Scenario table [safety] (defaults: README "Safety QP")."""
@@ -83,6 +94,7 @@ class SafetyParams:
     epsilon: float = 1e-3  # regulariser eps of M ("output"): resolves the null space of A_v
     leash_weight: float = 1.0  # w_F
     slack_weight: float = 1e6  # w_s of the slack fallback
+    slack_order: str = "safety_first"  # which rows the slack fallback gives up first (SLACK_ORDERS)
     eps_abs: float = 1e-8  # PIQP tolerances
     eps_rel: float = 1e-9
     exact: bool = True  # the QP's exact optimum (runtime/qp_exact.py: PIQP's point polished); false: PIQP's point
@@ -522,8 +534,7 @@ class SafetyQP:
         st["infeasible"] += 1
         # every row gets a slack s >= 0 with the penalty of its kind (safety first, then the dog's
         # contacts, then the person's, which the leash force alone often cannot fix)
-        wk = {"ecbf": self.p.slack_weight, "dog_contact": 1e-2 * self.p.slack_weight,
-              "human_contact": 1e-3 * self.p.slack_weight, "bound": 1e2 * self.p.slack_weight}
+        wk = {k: f * self.p.slack_weight for k, f in SLACK_ORDERS[self.p.slack_order].items()}
         ws = np.concatenate([np.full(nr, wk[kd]) for nr, kd in blocks])
         k = ws.size
         Ps = np.zeros((nz + k, nz + k))

@@ -90,6 +90,9 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     f_min = 1.0                    # N, smallest stance normal force
     weights = { swing = 1e4, ... } # output weights W of the "output" formulation (runtime/safety.py)
     epsilon = 1e-3                 # null-space regulariser; leash_weight = 1.0; slack_weight = 1e6
+    slack_order = "safety_first"   # the slack fallback of an infeasible QP gives up the person's contact rows, then
+                                   #   the dog's, then the ECBF rows; "dog_contact_first": the person's, the ECBF rows,
+                                   #   then the dog's contacts (runtime/safety.py: SLACK_ORDERS)
     reach = 0.0                    # m (> 0): no ECBF rows for obstacles farther from an agent's critical points
                                    #   (0: all, the default; > 0 runs on the reference path)
     exact = true                   # the QP's exact optimum (PIQP's point polished, runtime/qp_exact.py); false: PIQP's point
@@ -131,7 +134,7 @@ from .hybrid import graph_from_sequence
 from .leash import Leash, LeashParams
 from .sync import StrideSync, SyncParams
 from .heading import HeadingParams
-from .safety import DEFAULT_WEIGHTS, SafetyParams, SafetyQP
+from .safety import DEFAULT_WEIGHTS, SLACK_ORDERS, SafetyParams, SafetyQP
 from .plant import Plant, load_model
 from .poses import standing_pose
 from .schema import Flag, ListOf, MapOf, Number, SchemaError, Table, Text, validate
@@ -279,7 +282,7 @@ SAFETY_SCHEMA = Table({  # SafetyParams (lam as "lambda"); obstacle shapes [x, y
     "h_min": POSITIVE, "lambda": POSITIVE, "omega": POSITIVE, "dog_rows": Flag(), "human_rows": Flag(),
     "dog_contact": Flag(), "human_contact": Flag(), "mu": NONNEGATIVE, "f_min": NONNEGATIVE,
     "weights": Table({k: NONNEGATIVE for k in DEFAULT_WEIGHTS}), "epsilon": POSITIVE, "leash_weight": NONNEGATIVE,
-    "slack_weight": NONNEGATIVE, "eps_abs": POSITIVE, "eps_rel": POSITIVE, "exact": Flag(),
+    "slack_weight": NONNEGATIVE, "slack_order": Text(choices=tuple(SLACK_ORDERS)), "eps_abs": POSITIVE, "eps_rel": POSITIVE, "exact": Flag(),
     "human_lambda": NONNEGATIVE, "human_omega": NONNEGATIVE, "heading": HEADING_SCHEMA,
     "moving": ListOf(MOVING_SCHEMA, doc="[[safety.moving]] tables: obstacles on waypoint paths"),
     "reach": NONNEGATIVE,
@@ -468,6 +471,9 @@ def _safety(where: str, table) -> SafetyParams:
         elif k == "formulation":
             if v not in ("output", "paper"):
                 raise ScenarioError(f"{w} formulation: must be 'output' or 'paper', got {v!r}")
+        elif k == "slack_order":
+            if v not in SLACK_ORDERS:
+                raise ScenarioError(f"{w} slack_order: must be one of {sorted(SLACK_ORDERS)}, got {v!r}")
         elif k == "obstacles":
             if not isinstance(v, list):
                 raise ScenarioError(f"{w} obstacles: must be a list of [x, y] or [x, y, radius] (or [x, y, radius, vx, "

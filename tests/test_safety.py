@@ -184,7 +184,31 @@ def test_infeasible_qp_falls_back_and_is_counted():
     assert not ok
 
 
+@pytest.mark.parametrize("order, kept", [("safety_first", "ecbf"), ("dog_contact_first", "dog_contact")])
+def test_the_slack_order_decides_which_row_gives_way(order, kept):
+    """Two rows that cannot both hold (z0 >= 1 and z0 <= -1): the fallback keeps the one of the larger
+    penalty (runtime/safety.py: SLACK_ORDERS) and puts the slack on the other."""
+    from runtime.safety import SLACK_ORDERS
+
+    qp = _bare_qp()
+    qp.p.slack_order = order
+    nz, m = qp.nz, qp.m
+    A = np.zeros((qp.dog.hzd.params["0:FL_FR_HL_HR"].H0.shape[0] + 1, m))
+    e = np.zeros(nz)
+    e[0] = 1.0
+    kinds = ["ecbf", "dog_contact"]
+    z, status = qp._solve(0.5, "0:FL_FR_HL_HR", A, np.zeros(m), np.zeros((m, 2)), np.zeros(2), np.zeros(nz),
+                          [e[None, :], -e[None, :]], [np.array([1.0]), np.array([1.0])], kinds)
+    assert status == 2
+    w = SLACK_ORDERS[order]
+    assert w[kept] == 100.0 * w[kinds[1 - kinds.index(kept)]]
+    # the kept row holds within the slack the 100x penalty leaves it (about 1 % of the 2-unit conflict)
+    assert (z[0] >= 0.97) if kept == "ecbf" else (z[0] <= -0.97)
+    assert qp.stats["slack_used"] == {kinds[1 - kinds.index(kept)]: 1, kept: 1}
+
+
 @pytest.mark.parametrize("table, message", [
+    ("slack_order = \"never\"", "slack_order"),
     ("obstacles = [[1.0]]", "obstacles[0]: must be [x, y]"),
     ("obstacles = [[1.0, \"a\"]]", "obstacles[0]"),
     ("obstacles = [[1.0, 2.0, -0.1]]", "radius must be >= 0"),
