@@ -177,10 +177,12 @@ class SafetyQP:
         self.E = np.zeros((3, 2))
         self.stats = {"ticks": 0, "solves": 0, "shortcut": 0, "active_ticks": 0, "infeasible": 0, "slack": 0,
                       "baseline": 0, "iterations": [], "solve_time": [], "first_fallbacks": [], "rows_max": 0,
-                      "slack_used": {}, "warm": 0, "inexact": 0, "last_fallback": None}
+                      "slack_used": {}, "warm": 0, "entry": 0, "inexact": 0, "last_fallback": None}
         self._rows_cache = {}  # qp_exact.Rows buffers per number of rows
         self._exact_c = None  # runtime/qp_kernels.py: ExactSolve (the fast path)
         self._warm = None  # (row keys, active set) of the last exact solution: the next one starts there
+        self._entry = {}  # dog domain -> (row keys, the active set of the first exact solution after its last entry)
+        self._keys_domain = {}  # id(row keys) -> (keys, the dog's domain they are the rows of)
         self._keys, self._key_index = {}, {}
         self._dh = None  # the leashed agent's domain this tick (row names)
         self.active_set = []  # canonical rows active at the last exact solution (qp_exact)
@@ -516,6 +518,13 @@ class SafetyQP:
             res = self._exact_c(P, c, rows_x, guess, max_iter=qp_exact.WARM_ITER)
         else:
             res = qp_exact.from_working_set(P, c, rows_x, guess, max_iter=qp_exact.WARM_ITER)
+        if res is None and rows_x is not None:  # the set found when these rows were last entered (a domain change)
+            second = self._entry_guess(keys, guess)
+            if second is not None:
+                res = (self._exact_c(P, c, rows_x, second, max_iter=qp_exact.WARM_ITER) if fast
+                       else qp_exact.from_working_set(P, c, rows_x, second, max_iter=qp_exact.WARM_ITER))
+                if res is not None:
+                    st["entry"] += 1
         if res is not None and fast:
             st["warm"] += 1
             return self._exact_found(res, keys)
@@ -560,6 +569,10 @@ class SafetyQP:
         return np.clip(self._zb_last, self.x_l, self.x_u), 3
 
     def _exact_found(self, res, keys) -> tuple[np.ndarray, int]:
+        if keys is not None and (self._warm is None or self._warm[0] is not keys):  # the first after an entry
+            kd = self._keys_domain.get(id(keys))
+            if kd is not None and kd[0] is keys:
+                self._entry[kd[1]] = (keys, list(res[1]))
         self.active_set = res[1]
         self._warm = (keys, list(res[1]))
         return res[0], 1
@@ -568,13 +581,30 @@ class SafetyQP:
         """The last exact solution's active set in the rows named by `keys` (None: no guess)."""
         if self._warm is None or keys is None:
             return None
-        k0, W = self._warm
+        return self._map(*self._warm, keys)
+
+    def _map(self, k0: list, W: list[int], keys: list) -> list[int]:
+        """The rows W of the rows named k0, in the rows named keys (by name: a set carries over a domain change)."""
         if k0 is keys:
             return list(W)
         index = self._key_index.get(id(keys))
         if index is None or index[0] is not keys:
             index = self._key_index[id(keys)] = (keys, {k: i for i, k in enumerate(keys)})
         return sorted(index[1][k0[i]] for i in W if k0[i] in index[1])
+
+    def _entry_guess(self, keys: list | None, tried: list[int] | None) -> list[int] | None:
+        """The second guess after a domain change: the active set found the last time these rows were
+        entered (at each touchdown the new stance feet's friction rows become active together, the
+        same ones stride after stride, a set the previous domain's does not lead to); None when there is
+        none or it is the guess already tried."""
+        if keys is None or (self._warm is not None and self._warm[0] is keys):
+            return None
+        kd = self._keys_domain.get(id(keys))
+        e = self._entry.get(kd[1]) if kd is not None and kd[0] is keys else None
+        if e is None:
+            return None
+        W = self._map(*e, keys)
+        return None if W == tried else W
 
     def row_keys(self, dd: str, dh: str | None) -> list:
         """Names of the canonical rows (G, then the finite bounds) for a pair of domains."""
@@ -584,6 +614,7 @@ class SafetyQP:
             from .safety_fast import row_keys
 
             keys = self._keys[key] = row_keys(self, dd, dh)
+            self._keys_domain[id(keys)] = (keys, dd)
         return keys
 
     def _piqp(self, P, c, G, h_l, x_l=None, x_u=None) -> tuple[np.ndarray, bool]:
@@ -616,6 +647,6 @@ class SafetyQP:
                 "iterations_median": float(np.median(it)), "iterations_max": int(it.max()),
                 "solve_time_median_us": float(1e6 * np.median(tt)), "solve_time_p99_us": float(1e6 * np.percentile(tt, 99)),
                 "shortcut_share": st["shortcut"] / n, "rows_max": st["rows_max"], "exact": self.p.exact,
-                "warm_started": st["warm"], "inexact": st["inexact"],
+                "warm_started": st["warm"], "entry_started": st["entry"], "inexact": st["inexact"],
                 "heading": None if self.heading is None else {
                     k: getattr(self.heading, k) for k in ("conflicts", "shrunk", "infeasible", "margin_min")}}

@@ -343,6 +343,7 @@ class FastTick:
         lay = self.layouts.get(key)
         if lay is None:
             lay = self.layouts[key] = _Layout(self.qp, dd, dh)
+            self.qp._keys_domain[id(lay.keys)] = (lay.keys, dd)  # SafetyQP._entry_guess
             self._describe(lay, dd, dh)
         return lay
 

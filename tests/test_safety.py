@@ -247,3 +247,28 @@ def test_dog_alone_with_the_qp_is_valid():
     b.simulator.opt.progress = False
     log = b.simulator.run(b.initial, 0.2)
     assert log.status == "ok"
+
+
+def test_the_entry_guess_changes_no_solution_and_spares_piqp(monkeypatch):
+    """After a touchdown the new stance feet's friction rows become active together, a set the previous
+    domain's does not lead to; SafetyQP tries the set found at that domain's last entry before PIQP.
+    Each QP has one optimum: the run with the guess is bitwise the run without it, with fewer solves."""
+    from runtime.safety import SafetyQP
+
+    runs = []
+    for entry in (False, True):
+        if not entry:
+            monkeypatch.setattr(SafetyQP, "_entry_guess", lambda self, keys, tried: None)
+        else:
+            monkeypatch.undo()
+        b = build(load_scenario("obstacles"))
+        b.simulator.opt.progress = False
+        log = b.simulator.run(b.initial, 3.0)
+        runs.append((log, b.safety.stats))
+    (l0, s0), (l1, s1) = runs
+    assert l0.status == l1.status == "ok" and len(l0.events) == len(l1.events) > 0
+    for n in l0.agents:
+        assert np.array_equal(l0.agents[n].x, l1.agents[n].x) and np.array_equal(l0.agents[n].u, l1.agents[n].u)
+    assert np.array_equal(l0.F, l1.F)
+    assert s0["entry"] == 0 < s1["entry"]
+    assert s1["solves"] == s0["solves"] - s1["entry"]  # each entry guess that verified is one PIQP solve fewer
