@@ -183,6 +183,7 @@ class SafetyQP:
         self._warm = None  # (row keys, active set) of the last exact solution: the next one starts there
         self._entry = {}  # dog domain -> (row keys, the active set of the first exact solution after its last entry)
         self._keys_domain = {}  # id(row keys) -> (keys, the dog's domain they are the rows of)
+        self._entry_offered = None  # the entry set _guesses last offered (stats["entry"]: QPs solved from it)
         self._keys, self._key_index = {}, {}
         self._dh = None  # the leashed agent's domain this tick (row names)
         self.active_set = []  # canonical rows active at the last exact solution (qp_exact)
@@ -494,13 +495,16 @@ class SafetyQP:
         W = self.W[dd] if not paper else None
         return qp_cost.cost(A, W, self.p.epsilon, paper, G1E, g0, Fb, 2.0 * self.p.leash_weight)
 
-    def _solve_active(self, t, P, c, G, h_l, blocks, keys: list | None = None, fast: bool = False):
+    def _solve_active(self, t, P, c, G, h_l, blocks, keys: list | None = None, fast: bool = False,
+                      tried: bool = False):
         """The QP with a row active at z_b: (z, status).  The exact optimum (`exact`) is searched in
         one order on both paths: from the previous exact solution's active set (`keys` name the rows
-        of G, so that the set carries over a domain change), else from PIQP's point, else by the
+        of G, so that the set carries over a domain change; after a domain change first from the set
+        found at that domain's last entry: `_guesses`), else from PIQP's point, else by the
         dual active-set method; the reference path runs PIQP on every such tick, the fast path only
         when the previous set does not verify.  Then the slack fallback and the clipped baseline.
-        blocks: (number of rows, kind) of G's blocks."""
+        blocks: (number of rows, kind) of G's blocks; tried: the first guess was tried already and did not
+        verify (the fast path's compiled active tick, runtime/safety_fast.py)."""
         st = self.stats
         nz = self.nz
         if not self.p.exact:
@@ -511,27 +515,24 @@ class SafetyQP:
             rows_x = qp_kernels.load_rows(self._rows_cache, G, h_l, self.x_l, self.x_u)
         else:
             rows_x = qp_exact.rows_for(self._rows_cache, G, h_l, self.x_l, self.x_u)
-        guess = self._guess(keys) if rows_x is not None else None
-        if guess is None:
-            res = None
-        elif fast:
-            res = self._exact_c(P, c, rows_x, guess, max_iter=qp_exact.WARM_ITER)
-        else:
-            res = qp_exact.from_working_set(P, c, rows_x, guess, max_iter=qp_exact.WARM_ITER)
-        if res is None and rows_x is not None:  # the set found when these rows were last entered (a domain change)
-            second = self._entry_guess(keys, guess)
-            if second is not None:
-                res = (self._exact_c(P, c, rows_x, second, max_iter=qp_exact.WARM_ITER) if fast
-                       else qp_exact.from_working_set(P, c, rows_x, second, max_iter=qp_exact.WARM_ITER))
-                if res is not None:
+        guess, second = self._guesses(keys) if rows_x is not None else (None, None)
+        res = None
+        for g in ((guess, second) if not tried else (second,)):
+            if g is None:
+                continue
+            res = (self._exact_c(P, c, rows_x, g, max_iter=qp_exact.WARM_ITER) if fast
+                   else qp_exact.from_working_set(P, c, rows_x, g, max_iter=qp_exact.WARM_ITER))
+            if res is not None:
+                if g is self._entry_offered:
                     st["entry"] += 1
+                break
         if res is not None and fast:
             st["warm"] += 1
             return self._exact_found(res, keys)
         z, ok = self._piqp(P, c, G, h_l)
         if rows_x is not None:
             if res is None:
-                res = qp_exact.polish(P, c, rows_x, z if ok else None, guess, *((self._exact_c, qp_kernels.kkt_point)
+                res = qp_exact.polish(P, c, rows_x, z if ok else None, self._guess(keys), *((self._exact_c, qp_kernels.kkt_point)
                                                                                  if fast else ()))
             if res is not None:
                 return self._exact_found(res, keys)
@@ -592,19 +593,22 @@ class SafetyQP:
             index = self._key_index[id(keys)] = (keys, {k: i for i, k in enumerate(keys)})
         return sorted(index[1][k0[i]] for i in W if k0[i] in index[1])
 
-    def _entry_guess(self, keys: list | None, tried: list[int] | None) -> list[int] | None:
-        """The second guess after a domain change: the active set found the last time these rows were
-        entered (at each touchdown the new stance feet's friction rows become active together, the
-        same ones stride after stride, a set the previous domain's does not lead to); None when there is
-        none or it is the guess already tried."""
+    def _guesses(self, keys: list | None) -> tuple[list[int] | None, list[int] | None]:
+        """The active sets to start the exact search from, in turn.  After a domain change, first the set
+        found the last time the dog's domain was entered (at each touchdown the new stance feet's
+        friction rows become active together, the same ones stride after stride, a set the previous
+        domain's seldom leads to), then the previous set; otherwise the previous set alone."""
+        mapped = self._guess(keys)
+        self._entry_offered = None
         if keys is None or (self._warm is not None and self._warm[0] is keys):
-            return None
+            return mapped, None
         kd = self._keys_domain.get(id(keys))
         e = self._entry.get(kd[1]) if kd is not None and kd[0] is keys else None
         if e is None:
-            return None
+            return mapped, None
         W = self._map(*e, keys)
-        return None if W == tried else W
+        self._entry_offered = W
+        return W, (mapped if mapped != W else None)
 
     def row_keys(self, dd: str, dh: str | None) -> list:
         """Names of the canonical rows (G, then the finite bounds) for a pair of domains."""

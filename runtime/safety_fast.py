@@ -682,24 +682,29 @@ class FastTick:
         optimum is not found from the last active set, SafetyQP._solve_active goes on (PIQP, polish)."""
         qp = self.qp
         desc, a_desc, nviol, k, Wb, rows, z, _, cost = lay.active
+        entry = False
         if not (self._warm_mine is not None and qp._warm is self._warm_mine and self._warm_lay is lay):
-            g = qp._guess(lay.keys) if qp.p.exact else None  # SafetyQP._guess (its buffer holds it otherwise)
+            g = qp._guesses(lay.keys)[0] if qp.p.exact else None  # SafetyQP._guesses (its buffer holds it otherwise)
+            entry = g is not None and g is qp._entry_offered
             if g is None or len(g) > rows.b.size or (g and (min(g) < 0 or max(g) >= rows.b.size)):
                 k[0] = -1  # no guess (or one the Python path rejects): PIQP, as there
             else:
                 g = sorted(g)
                 Wb[:len(g)] = g
                 k[0] = len(g)
+        tried = k[0] >= 0  # a set to start from (the C's working set or the guess just written)
         rc = self._active_fn(a_desc, self._a_dv)
         if qp._note_shortcut(lay.R, rc == 1, int(nviol[0])):
             return zb, 0
         if rc == 2:
             qp.stats["warm"] += 1
+            if entry:
+                qp.stats["entry"] += 1
             out = qp._exact_found((z.copy(), Wb[:k[0]].tolist()), lay.keys)
             self._warm_mine, self._warm_lay = qp._warm, lay
             return out
         self._warm_mine = None  # the C may have moved W: the next guess is written again
-        return qp._solve_active(t, cost.P, cost.c, lay.G, lay.h, lay.blocks, lay.keys, fast=True)
+        return qp._solve_active(t, cost.P, cost.c, lay.G, lay.h, lay.blocks, lay.keys, fast=True, tried=tried)
 
     def _solve(self, t: float, dd: str, lay: _Layout, A, g0, G1E, Fb, zb):
         """SafetyQP._solve on the preallocated rows, the exact QP warm-started."""
