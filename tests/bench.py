@@ -359,6 +359,8 @@ def bench_safety(quick: bool) -> None:
         100 * bf.safety._fast_tick.cheap / max(s["ticks"], 1), "%")
     row("safety", "active ticks solved from the previous active set (no PIQP)",
         100 * s["warm_started"] / max(s["ticks_with_active_row"], 1), "%")
+    row("safety", "  of which from the set of the dog domain's last entry (after a domain change)",
+        100 * s["entry_started"] / max(s["ticks_with_active_row"], 1), "%")
     row("safety", "PIQP solves, fast path", s["solves"], "", note=f"reference path: {sr['solves']}")
     hk = bf.safety._fast_tick._hk
     if hk is not None:
