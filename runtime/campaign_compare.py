@@ -27,7 +27,7 @@ def load(folder: Path) -> tuple[dict, list[dict]]:
         raise CampaignError(f"{folder}: no runs.csv (not a campaign folder)")
     cfg_path = folder / "campaign.json"
     cfg = json.loads(cfg_path.read_text()) if cfg_path.exists() else {}
-    return cfg, read_rows(csv)
+    return cfg, read_rows(csv, older=True)
 
 
 def _label(folder: Path, cfg: dict) -> str:

@@ -105,6 +105,7 @@ def summarize(rows: list[dict], config: dict, requested: int) -> dict:
         "rates": {"collision": coll / n if n else None, "collision_ci95": wilson(coll, n),
                   "fall": falls / n if n else None, "fall_ci95": wilson(falls, n)},
         "min_distance": _stats(r["min_distance"] for r in rows),
+        "leash_r_min": _stats(r["leash_r_min"] for r in rows),  # the person at the dog: a short leash
         "speed_dog": _stats(r["speed_dog"] for r in rows if r["category"] == "ok"),
         "speed_human": _stats(r["speed_human"] for r in rows if r["category"] == "ok"),
         "wall_time": {**(_stats(r["wall_time"] for r in rows) or {}), "total": sum(r["wall_time"] or 0 for r in rows)},

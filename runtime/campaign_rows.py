@@ -23,7 +23,7 @@ COLUMNS: list[tuple[str, str]] = [
     ("min_distance", "float"), ("closest_agent", "str"), ("violations", "int"), ("first_violation", "float"),
     ("qp_infeasible", "int"), ("fallback_slack", "int"), ("fallback_baseline", "int"), ("first_fallback", "float"),
     ("last_fallback", "float"), ("qp_active_ticks", "int"),
-    ("heading_conflicts", "int"), ("speed_dog", "float"), ("speed_human", "float"), ("leash_r_max", "float"),
+    ("heading_conflicts", "int"), ("speed_dog", "float"), ("speed_human", "float"), ("leash_r_min", "float"), ("leash_r_max", "float"),
     ("leash_F_max", "float"), ("leash_kind", "str"), ("n_obstacles", "int"), ("obstacle_density", "float"),
     ("field_margin", "float"), ("field_passable", "bool"),
     ("push_agent", "str"), ("push_time", "float"), ("push_angle_deg", "float"), ("push_force", "float"),
@@ -34,6 +34,8 @@ COLUMNS: list[tuple[str, str]] = [
 ]
 NAMES = [c for c, _ in COLUMNS]
 VOLATILE = ("wall_time",)  # the only columns that differ between two runs of the same seed
+ADDED = ("leash_r_min",)  # columns added since the first 1000-run campaign (2026-12-22): read_rows(older=True)
+#                          reads a folder written before them (the column left empty); --resume refuses it
 
 
 # ---------------------------------------------------------------------- outcome categories
@@ -97,8 +99,9 @@ def _parse(v: str, kind: str):
     return v
 
 
-def read_rows(path: Path) -> list[dict]:
-    """The complete rows of a runs.csv (a partial last line from an interrupted write is dropped)."""
+def read_rows(path: Path, older: bool = False) -> list[dict]:
+    """The complete rows of a runs.csv (a partial last line from an interrupted write is dropped).
+    older: also a runs.csv written before the columns ADDED (those left None), for reading only."""
     if not path.exists():
         return []
     text = path.read_text()
@@ -106,10 +109,16 @@ def read_rows(path: Path) -> list[dict]:
         text = text[:text.rfind("\n") + 1]
     rows, seen = [], set()
     reader = csv.DictReader(io.StringIO(text))
+    missing = ()
     if reader.fieldnames is not None and reader.fieldnames != NAMES:
-        raise CampaignError(f"{path}: its columns are not this version's ({len(reader.fieldnames)} vs "
-                            f"{len(NAMES)}); use another --out")
+        before = [c for c in NAMES if c not in ADDED]
+        if not (older and reader.fieldnames == before):
+            raise CampaignError(f"{path}: its columns are not this version's ({len(reader.fieldnames)} vs "
+                                f"{len(NAMES)}); use another --out")
+        missing = ADDED
     for r in reader:
+        for c in missing:
+            r[c] = ""
         if None in r or any(r[c] is None for c in NAMES):
             continue
         try:

@@ -121,7 +121,8 @@ def _execute(task: dict) -> tuple[dict, dict]:
                    last_fallback=Q.get("last_fallback"), qp_active_ticks=Q["ticks_with_active_row"],
                    heading_conflicts=(Q.get("heading") or {}).get("conflicts", 0))
     if L:
-        row.update(leash_r_max=L["whole_run"]["r_max"], leash_F_max=L["whole_run"]["F_max"])
+        row.update(leash_r_min=L["whole_run"]["r_min"], leash_r_max=L["whole_run"]["r_max"],
+                   leash_F_max=L["whole_run"]["F_max"])
     for n, c in built.controllers.items():
         if f"speed_{n}" in row:
             a = log.agents[n]

@@ -312,6 +312,7 @@ def test_summary_matches_the_rows(campaign):
     assert sum(s["categories"].values()) == 20
     assert sum(s["collisions_by_agent"].values()) == s["collisions"]
     assert s["inside_an_obstacle"] == sum((r["min_distance"] or 0) < 0 for r in rows)
+    assert s["leash_r_min"]["min"] == min(r["leash_r_min"] for r in rows)
     sf = s["stops_and_fallbacks"]
     assert sf["stopped"] == sum(r["status"] != "ok" for r in rows)
     assert sf["with_fallback"] + sum(sf["without_fallback"].values()) == sf["stopped"]
@@ -325,6 +326,7 @@ def test_summary_matches_the_rows(campaign):
         assert 1 <= r["n_obstacles"] <= 3 and r["n_obstacles"] == len(r["obstacles"])
         assert r["push_agent"] in ("dog", "human") and 0.9 <= r["mass_scale_dog"] <= 1.1
         assert r["qp_infeasible"] is not None and r["wall_time"] > 0
+        assert 0.0 < r["leash_r_min"] <= r["leash_r_max"]
         nfb = r["fallback_slack"] + r["fallback_baseline"]
         assert (r["first_fallback"] is None) == (r["last_fallback"] is None) == (nfb == 0)
         assert nfb == 0 or 0.0 <= r["first_fallback"] <= r["last_fallback"] <= r["sim_time"]
@@ -360,6 +362,8 @@ def test_failing_runs_keep_their_run_folder(campaign):
         assert log.status == r["status"] and log.reason == (r["reason"] or "")
         assert log.meta["campaign"]["seed"] == r["seed"]
         assert log.results["safety"]["violations"] == r["violations"]
+        # the leash's shortest length (the person at the dog) is the log's, not the band's
+        assert r["leash_r_min"] == pytest.approx(float(log.channels["leash/r"].min()), abs=1e-12)
     assert all(r["kept"] is None for r in rows if r not in failing)
 
 

@@ -46,3 +46,30 @@ def test_rows_and_pairs_count_the_runs(tmp_path, capsys):
 def test_a_folder_without_runs_is_exit_2(tmp_path, capsys):
     assert CC.main([str(tmp_path)]) == 2
     assert "no runs.csv" in capsys.readouterr().err
+
+
+def test_a_folder_from_before_an_added_column_is_read_for_comparison_only(tmp_path, capsys):
+    """A runs.csv written before the columns campaign_rows.ADDED (the 1000-run campaign of 2026-12-22):
+    campaign_compare reads it with those columns empty; a campaign resuming in it is refused."""
+    a = _campaign(tmp_path / "new", [_row(0, "ok", True), _row(1, "trip", False, fb=9.8)])
+    old = tmp_path / "old"
+    old.mkdir()
+    lines = (a / "runs.csv").read_text().splitlines()
+    keep = [i for i, c in enumerate(lines[0].split(",")) if c not in C.ADDED]
+    assert len(keep) == len(C.NAMES) - len(C.ADDED)
+    import csv
+    import io
+
+    rows = list(csv.reader(io.StringIO("\n".join(lines))))
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows([[r[i] for i in keep] for r in rows])
+    (old / "runs.csv").write_text(buf.getvalue())
+    (old / "campaign.json").write_text((a / "campaign.json").read_text())
+    got = C.read_rows(old / "runs.csv", older=True)
+    assert [r["run"] for r in got] == [0, 1] and all(r[c] is None for r in got for c in C.ADDED)
+    assert [{k: v for k, v in r.items() if k not in C.ADDED} for r in got] == \
+        [{k: v for k, v in r.items() if k not in C.ADDED} for r in C.read_rows(a / "runs.csv")]
+    with pytest.raises(C.CampaignError, match="columns are not this version"):
+        C.read_rows(old / "runs.csv")
+    assert CC.main([str(a), str(old), "--common"]) == 0
+    assert any(line.startswith("| old |") for line in capsys.readouterr().out.splitlines())
