@@ -63,13 +63,19 @@ def margin_bins(rows: list[dict]) -> list[dict]:
     return out
 
 
+def _stopped_with_fallback(rows: list[dict]) -> tuple[list[dict], list[dict]]:
+    """The stopped runs (a fall, trip, overdue touchdown or runaway), and those of them with a QP
+    fallback before the stop."""
+    stopped = [r for r in rows if r["category"] in (*FALLS, "diverged")]
+    return stopped, [r for r in stopped if r["first_fallback"] is not None and r["first_fallback"] <= r["sim_time"]]
+
+
 def fallback_before_stop(rows: list[dict]) -> dict:
     """How the stopped runs (a fall, trip, overdue touchdown or runaway) relate to the safety QP's
     fallbacks (runtime/safety.py: an infeasible QP solved again with slack, else the clipped
     baseline): how many had one before the stop, and the times from the first and from the last
     one to the stop (s)."""
-    stopped = [r for r in rows if r["category"] in (*FALLS, "diverged")]
-    fb = [r for r in stopped if r["first_fallback"] is not None and r["first_fallback"] <= r["sim_time"]]
+    stopped, fb = _stopped_with_fallback(rows)
     with_fb = {r["run"] for r in fb}
     return {"stopped": len(stopped), "with_fallback": len(fb),
             "without_fallback": {c: sum(r["category"] == c and r["run"] not in with_fb for r in stopped)
@@ -174,13 +180,11 @@ def plot(rows: list[dict], out: Path, title: str, h_min: float | None) -> list[P
     if sel:
         ax[1, 3].legend(fontsize=7)
     # the stopped runs against the safety QP's fallbacks (fallback_before_stop)
-    sf = fallback_before_stop(rows)
-    stopped = [r for r in rows if r["category"] in (*FALLS, "diverged")]
-    fb = [r for r in stopped if r["first_fallback"] is not None and r["first_fallback"] <= r["sim_time"]]
+    stopped, fb = _stopped_with_fallback(rows)
     if fb:
         lead = np.array([r["sim_time"] - r["first_fallback"] for r in fb])
         ax[0, 4].hist(np.clip(lead, 0.0, 3.0), bins=30, color="tab:red",
-                      label=f"{len(fb)} of {sf['stopped']} stopped runs had a fallback")
+                      label=f"{len(fb)} of {len(stopped)} stopped runs had a fallback")
         ax[0, 4].legend(fontsize=7)
     ax[0, 4].set(xlabel="first QP fallback to the stop (s, clipped at 3)", ylabel="runs")
     for c, col in (("fall", "tab:blue"), ("trip", "tab:orange"), ("overdue", "tab:purple"), ("diverged", "tab:gray")):

@@ -183,7 +183,6 @@ class SafetyQP:
         self._warm = None  # (row keys, active set) of the last exact solution: the next one starts there
         self._entry = {}  # dog domain -> (row keys, the active set of the first exact solution after its last entry)
         self._keys_domain = {}  # id(row keys) -> (keys, the dog's domain they are the rows of)
-        self._entry_offered = None  # the entry set _guesses last offered (stats["entry"]: QPs solved from it)
         self._keys, self._key_index = {}, {}
         self._dh = None  # the leashed agent's domain this tick (row names)
         self.active_set = []  # canonical rows active at the last exact solution (qp_exact)
@@ -515,16 +514,15 @@ class SafetyQP:
             rows_x = qp_kernels.load_rows(self._rows_cache, G, h_l, self.x_l, self.x_u)
         else:
             rows_x = qp_exact.rows_for(self._rows_cache, G, h_l, self.x_l, self.x_u)
-        guess, second = self._guesses(keys) if rows_x is not None else (None, None)
+        guess, second, entry = self._guesses(keys) if rows_x is not None else (None, None, False)
         res = None
-        for g in ((guess, second) if not tried else (second,)):
+        for g, from_entry in ((guess, entry), (second, False))[1 if tried else 0:]:
             if g is None:
                 continue
             res = (self._exact_c(P, c, rows_x, g, max_iter=qp_exact.WARM_ITER) if fast
                    else qp_exact.from_working_set(P, c, rows_x, g, max_iter=qp_exact.WARM_ITER))
             if res is not None:
-                if g is self._entry_offered:
-                    st["entry"] += 1
+                st["entry"] += from_entry
                 break
         if res is not None and fast:
             st["warm"] += 1
@@ -593,22 +591,21 @@ class SafetyQP:
             index = self._key_index[id(keys)] = (keys, {k: i for i, k in enumerate(keys)})
         return sorted(index[1][k0[i]] for i in W if k0[i] in index[1])
 
-    def _guesses(self, keys: list | None) -> tuple[list[int] | None, list[int] | None]:
-        """The active sets to start the exact search from, in turn.  After a domain change, first the set
-        found the last time the dog's domain was entered (at each touchdown the new stance feet's
-        friction rows become active together, the same ones stride after stride, a set the previous
-        domain's seldom leads to), then the previous set; otherwise the previous set alone."""
+    def _guesses(self, keys: list | None) -> tuple[list[int] | None, list[int] | None, bool]:
+        """The active sets to start the exact search from, in turn, and whether the first is an entry's.
+        After a domain change, first the set found the last time the dog's domain was entered (at each
+        touchdown the new stance feet's friction rows become active together, the same ones stride
+        after stride, a set the previous domain's seldom leads to), then the previous set; otherwise
+        the previous set alone."""
         mapped = self._guess(keys)
-        self._entry_offered = None
         if keys is None or (self._warm is not None and self._warm[0] is keys):
-            return mapped, None
+            return mapped, None, False
         kd = self._keys_domain.get(id(keys))
         e = self._entry.get(kd[1]) if kd is not None and kd[0] is keys else None
         if e is None:
-            return mapped, None
+            return mapped, None, False
         W = self._map(*e, keys)
-        self._entry_offered = W
-        return W, (mapped if mapped != W else None)
+        return W, (mapped if mapped != W else None), True
 
     def row_keys(self, dd: str, dh: str | None) -> list:
         """Names of the canonical rows (G, then the finite bounds) for a pair of domains."""

@@ -343,7 +343,7 @@ class FastTick:
         lay = self.layouts.get(key)
         if lay is None:
             lay = self.layouts[key] = _Layout(self.qp, dd, dh)
-            self.qp._keys_domain[id(lay.keys)] = (lay.keys, dd)  # SafetyQP._entry_guess
+            self.qp._keys_domain[id(lay.keys)] = (lay.keys, dd)  # SafetyQP._guesses
             self._describe(lay, dd, dh)
         return lay
 
@@ -684,8 +684,7 @@ class FastTick:
         desc, a_desc, nviol, k, Wb, rows, z, _, cost = lay.active
         entry = False
         if not (self._warm_mine is not None and qp._warm is self._warm_mine and self._warm_lay is lay):
-            g = qp._guesses(lay.keys)[0] if qp.p.exact else None  # SafetyQP._guesses (its buffer holds it otherwise)
-            entry = g is not None and g is qp._entry_offered
+            g, _, entry = qp._guesses(lay.keys) if qp.p.exact else (None, None, False)  # (its buffer holds it otherwise)
             if g is None or len(g) > rows.b.size or (g and (min(g) < 0 or max(g) >= rows.b.size)):
                 k[0] = -1  # no guess (or one the Python path rejects): PIQP, as there
             else:

@@ -471,9 +471,6 @@ def _safety(where: str, table) -> SafetyParams:
         elif k == "formulation":
             if v not in ("output", "paper"):
                 raise ScenarioError(f"{w} formulation: must be 'output' or 'paper', got {v!r}")
-        elif k == "slack_order":
-            if v not in SLACK_ORDERS:
-                raise ScenarioError(f"{w} slack_order: must be one of {sorted(SLACK_ORDERS)}, got {v!r}")
         elif k == "obstacles":
             if not isinstance(v, list):
                 raise ScenarioError(f"{w} obstacles: must be a list of [x, y] or [x, y, radius] (or [x, y, radius, vx, "

@@ -258,7 +258,7 @@ def test_the_entry_guess_changes_no_solution_and_spares_piqp(monkeypatch):
     runs = []
     for entry in (False, True):
         if not entry:
-            monkeypatch.setattr(SafetyQP, "_guesses", lambda self, keys: (self._guess(keys), None))
+            monkeypatch.setattr(SafetyQP, "_guesses", lambda self, keys: (self._guess(keys), None, False))
         else:
             monkeypatch.undo()
         b = build(load_scenario("obstacles"))
