@@ -348,20 +348,33 @@ def analyse(rmap: ReturnMap, x_guess: np.ndarray, newton_steps: int = 6, tol: fl
 
 class _FollowState:
     """The person's harness-following reflex (runtime/follow.py: HarnessFollow) as part of the map's
-    state: its filtered hip-roll shift delta.  At the start of a map its clock is reset (its first
-    call does not advance delta: one control period of filter update fewer than in a continuous
-    run), so the leash force it felt last is overwritten by the first control call before it is
-    used: not a state of the map (carried, it was a coordinate whose input nothing reads)."""
+    state: its filtered hip-roll shift delta and the horizontal leash force it holds (the force of
+    the control period that the section interrupts, which its next call integrates; F_z enters
+    nothing).  `set_state` writes the shifted hip-roll rows, as the reflex's own call does (the
+    section agent's domain entry, its post-impact correction, reads them before the first control
+    call), and puts the reflex's clock at the last sample instant before the section, `age`
+    seconds earlier (the map's grid, ComplexReturnMap.sample_age): the map's first call then advances
+    delta as the continuous run's event sample does.  (Until 2026-12-22 the rows were not written
+    and the clock was reset: P(x) then depended on the previous evaluation's last delta, up to
+    2e-2 in the state; README "Theorem 1".)"""
+
+    names = ["delta", "F_x", "F_y"]
 
     def __init__(self, follow) -> None:
         self.f = follow
+        self.age: float | None = None  # s from the last sample before the section to the section
 
     def state(self) -> np.ndarray:
-        return np.array([self.f.delta])
+        f = self.f
+        return np.array([f.delta, f.F[0], f.F[1]])
 
     def set_state(self, s: np.ndarray, current_domain: str | None = None) -> None:
-        self.f.delta = float(s[0])
-        self.f.t = None
+        f = self.f
+        f.delta = float(s[0])
+        f.F[...] = (float(s[1]), float(s[2]), 0.0)
+        f.t = -self.age if self.age is not None else None
+        for dom, i in f.rows:
+            f.hzd.shift_rows(dom, i, f.delta)
 
 
 def discrete_parts(controller) -> list[tuple[str, object, list[str]]]:
@@ -379,7 +392,8 @@ def discrete_parts(controller) -> list[tuple[str, object, list[str]]]:
             parts.append(("sync", sync, [f"scale[{d}]" for d in sync.domains] + ["s_i"]))
         follow = getattr(c, "follow", None)
         if follow is not None and not any(n == "follow" for n, _, _ in parts):
-            parts.append(("follow", _FollowState(follow), ["delta"]))
+            fs = _FollowState(follow)
+            parts.append(("follow", fs, list(fs.names)))
         lateral = getattr(c, "lateral", None)  # runtime/lateral.py: theta's last two touchdown samples, the slow rate
         if lateral is not None and not any(n == "lateral" for n, _, _ in parts):
             parts.append(("lateral", lateral, ["theta_prev", "theta_last", "w"]))
@@ -453,10 +467,19 @@ class ComplexReturnMap:
     def discrete_state(self) -> np.ndarray:
         return np.concatenate([np.asarray(obj.state(), float) for _, obj, _ in self.discrete] + [np.zeros(0)])
 
+    def sample_age(self) -> float:
+        """Seconds from the last control sample before the section to the section on the map's grid
+        (samples at k dt - grid_offset, Simulator.run): what a clocked controller state (the follow
+        reflex's) has waited at the start of the map."""
+        dt = self.sim.opt.control_period
+        return self.grid_offset if self.grid_offset > 0.0 else dt
+
     def set_discrete_state(self, s: np.ndarray) -> None:
         k = 0
         for _, obj, _ in self.discrete:
             m = len(obj.state())
+            if hasattr(obj, "age"):
+                obj.age = self.sample_age()
             obj.set_state(np.asarray(s[k:k + m], float), current_domain=self.dog_domain)
             k += m
 
@@ -736,6 +759,10 @@ def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup:
     rm, x0, rep = complex_setup(scenario, kappa_scale, warmup, log, qp, sync, start_gap, follow_gain, sync_gains)
     rm.chart_exact = chart == "exact"  # ComplexChart's docstring
     rep["chart"] = chart
+    rep["grid"] = grid
+    if grid == "natural":  # the warm-up's own grid phase at the section (samples at k dt from its start)
+        rm.grid_offset = float(rep["t_section"] % rm.sim.opt.control_period)
+        log(f"  sample grid: offset {rm.grid_offset * 1e3:.3f} ms, the warm-up run's own at the section")
     rep["follow_gain"] = follow_gain
     rep["sync_gains"] = list(sync_gains) if sync_gains is not None else None
     if solver == "lm":
@@ -1028,10 +1055,11 @@ def main(argv: list[str] | None = None) -> int:
                          "or the normal force reaches 0")
     ap.add_argument("--newton", type=int, default=6, help="Newton steps for the fixed point")
     ap.add_argument("--eps", type=float, default=1e-6, help="finite-difference step on the section")
-    ap.add_argument("--grid", choices=["designed", "auto"], default="designed",
+    ap.add_argument("--grid", choices=["designed", "auto", "natural"], default="designed",
                     help="sample grid of the analysis: 'designed' (the section event mid-sample at the designed "
-                         "period, as before) or 'auto' (every event of the closed-loop stride far from a sample; "
-                         "see auto_grid_offset)")
+                         "period, as before), 'auto' (every event of the closed-loop stride far from a sample; "
+                         "see auto_grid_offset) or, for --complex, 'natural' (the warm-up run's own grid phase "
+                         "at the section: a fixed point there is the orbit that run converged to)")
     ap.add_argument("--solver", choices=["newton", "lm"], default="newton",
                     help="--complex: 'newton' (map iteration, then damped Newton) or 'lm' (Levenberg-Marquardt "
                          "from the warm-up state, --newton steps; near-neutral directions named)")

@@ -95,22 +95,30 @@ def test_lateral_damping_needs_a_theta_damper(tmp_path):
         build(_scenario(tmp_path, "lateral_damping = 20.0\nc_theta = 0.0\n"))
 
 
-def test_the_follow_reflex_carries_only_delta_the_force_it_felt_is_overwritten_before_use(tmp_path):
-    """The harness-following reflex in the return map's state is delta alone: at a map's start its
-    clock is reset, so its first call does not advance delta, and the control call after it
-    overwrites the leash force it remembers; a carried force would be a coordinate nothing reads."""
+def test_the_follow_reflex_rides_in_the_map_with_its_held_force_rows_and_clock(tmp_path):
+    """The harness-following reflex in the return map's state: delta and the horizontal force it
+    holds.  set_state writes the shifted hip-roll rows (the section's domain entry reads them before
+    the first control call) and puts the reflex's clock `age` s before the map's start, so that the
+    first call advances delta over that time with the held force, as the continuous run's event
+    sample at the section does (tests/test_complex_return_map.py: the map is then the run's stride)."""
     b = build(_scenario(tmp_path))
     ctrl = b.simulator.controller
     parts = {n: (obj, names) for n, obj, names in discrete_parts(ctrl)}
     obj, names = parts["follow"]
-    assert names == ["delta"]
-    obj.set_state(np.array([0.003]), current_domain="x")
+    assert names == ["delta", "F_x", "F_y"]
     f = obj.f
-    f.F[...] = [123.0, -456.0, 0.0]  # whatever it remembered
+    obj.age = 4e-4
+    obj.set_state(np.array([0.003, 1.5, -2.5]), current_domain="x")
+    assert f.t == -4e-4 and np.array_equal(f.F, [1.5, -2.5, 0.0]) and np.array_equal(obj.state(), [0.003, 1.5, -2.5])
+    for dom, i in f.rows:  # the rows carry the shift before any control call
+        buf, a0, shift, corr = f.hzd._alpha[dom]
+        assert shift[i] == 0.003
     x = {n: s.x for n, s in b.initial.items()}
     domains = {n: s.domain for n, s in b.initial.items()}
     while not hasattr(ctrl, "follow"):
         ctrl = ctrl.inner
+    yaw = x[f.agent][3]
+    F_lat = 1.5 * -np.sin(yaw) + -2.5 * np.cos(yaw)
     us, F = ctrl(0.0, domains, x)
-    assert f.delta == 0.003 and np.array_equal(obj.state(), [0.003])  # not advanced by the remembered force
-    assert np.array_equal(f.F, F) and abs(F[1]) < 100.0  # overwritten by this tick's force
+    assert f.delta == pytest.approx(0.003 + (4e-4 / f.tau) * (-f.gain * F_lat - 0.003), rel=1e-12)
+    assert np.array_equal(f.F, F)  # then the force of this tick is held
