@@ -1027,6 +1027,14 @@ def sigma_min_along_orbit(ctl, gait) -> dict[str, float]:
     return {name: sigma_min(ctl, name, gd) for name, gd in zip(gait.domain_names(), gait.domains)}
 
 
+# the CLI's defaults: one agent's map as before; for --complex the configuration whose fixed point
+# Theorem 1 claims (README "Theorem 1"): the leashed_follow pair after 300 s (the phase lock to the
+# 1 kHz grid settles: the dog's phase at the section moves < 1e-9 per stride), on that run's own
+# grid, Levenberg-Marquardt from there
+SINGLE_DEFAULTS = {"scenario": "leashed", "warmup": 20.0, "newton": 6, "grid": "designed", "solver": "newton"}
+COMPLEX_DEFAULTS = {"scenario": "leashed_follow", "warmup": 300.0, "newton": 3, "grid": "natural", "solver": "lm"}
+
+
 def main(argv: list[str] | None = None) -> int:
     import argparse
     import json
@@ -1039,8 +1047,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--kappa", type=float, default=1.0, help="--complex: leash gains scaled by this (default 1)")
     ap.add_argument("--sweep", type=float, nargs="*", default=None,
                     help="--complex: the kappa continuation of Theorem 1 over these scales (default 0 0.25 0.5 0.75 1)")
-    ap.add_argument("--scenario", default="leashed", help="--complex: the leashed scenario (default: leashed)")
-    ap.add_argument("--warmup", type=float, default=20.0, help="--complex: seconds simulated before the section")
+    ap.add_argument("--scenario", default=None,
+                    help=f"--complex: the leashed scenario (default: {COMPLEX_DEFAULTS['scenario']})")
+    ap.add_argument("--warmup", type=float, default=None,
+                    help=f"--complex: seconds simulated before the section (default {COMPLEX_DEFAULTS['warmup']:g})")
     ap.add_argument("--plot", type=str, default=None, help="--complex --sweep: write the sweep plot here (PNG)")
     ap.add_argument("--no-qp", action="store_true", help="--complex: without the scenario's contact-feasibility QP")
     ap.add_argument("--sync", choices=["on", "off"], default=None,
@@ -1053,16 +1063,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--liftoff", default="phase", choices=["force", "phase"],
                     help="liftoff guard: the phase reaches its designed end (default, as the dog scenario) "
                          "or the normal force reaches 0")
-    ap.add_argument("--newton", type=int, default=6, help="Newton steps for the fixed point")
+    ap.add_argument("--newton", type=int, default=None,
+                    help=f"Newton (or --solver lm) steps for the fixed point (default 6; --complex "
+                         f"{COMPLEX_DEFAULTS['newton']})")
     ap.add_argument("--eps", type=float, default=1e-6, help="finite-difference step on the section")
-    ap.add_argument("--grid", choices=["designed", "auto", "natural"], default="designed",
+    ap.add_argument("--grid", choices=["designed", "auto", "natural"], default=None,
                     help="sample grid of the analysis: 'designed' (the section event mid-sample at the designed "
-                         "period, as before), 'auto' (every event of the closed-loop stride far from a sample; "
-                         "see auto_grid_offset) or, for --complex, 'natural' (the warm-up run's own grid phase "
-                         "at the section: a fixed point there is the orbit that run converged to)")
-    ap.add_argument("--solver", choices=["newton", "lm"], default="newton",
+                         "period; the default for one agent), 'auto' (every event of the closed-loop stride far from a "
+                         "sample; see auto_grid_offset) or, for --complex, 'natural' (the warm-up run's own grid "
+                         "phase at the section: a fixed point there is the orbit that run converged to; the "
+                         "default for --complex)")
+    ap.add_argument("--solver", choices=["newton", "lm"], default=None,
                     help="--complex: 'newton' (map iteration, then damped Newton) or 'lm' (Levenberg-Marquardt "
-                         "from the warm-up state, --newton steps; near-neutral directions named)")
+                         "from the warm-up state, --newton steps; near-neutral directions named; the default)")
     ap.add_argument("--start-gap", type=float, default=None, metavar="M",
                     help="--complex: the person starts this much farther back than in the scenario (negative: "
                          "closer; the matched pair's leashed fixed point sits near r_min)")
@@ -1082,6 +1095,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--replot", type=str, default=None, metavar="JSON",
                     help="--complex: no computation; draw the sweep plot (--plot) from a saved --sweep --json output")
     args = ap.parse_args(argv)
+    for key, value in (COMPLEX_DEFAULTS if args.complex else SINGLE_DEFAULTS).items():
+        if getattr(args, key) is None:
+            setattr(args, key, value)
     log = (lambda *a: None) if args.json else print
     if args.complex and args.replot:
         _plot_sweep(json.load(open(args.replot))["kappa_sweep"], args.plot or "kappa_sweep.png")
