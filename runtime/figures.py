@@ -76,8 +76,10 @@ RUNS = {r.name: r for r in [
     RunSpec("obstacles_noqp", "runtime/scenarios/figures/obstacles_noqp.toml"),
     RunSpec("dense", "dense"),
 ]}
-POINCARE_CMD = ["-m", "runtime.poincare", "--complex", "--json", "--sweep", "0.1", "0.25", "0.5", "1", "--no-qp",
-                "--eps", "1e-5", "--newton", "2", "--warmup", "40"]
+# Theorem 1 (README "Theorem 1: the fixed point"): the complex map's defaults (scenario leashed_follow,
+# natural grid, LM), each kappa scale after its own 600 s warm-up
+POINCARE_CMD = ["-m", "runtime.poincare", "--complex", "--json", "--sweep", "0.25", "0.5", "0.75", "1",
+                "--warmup", "600", "--newton", "6"]
 
 
 def code_hash() -> str:
@@ -693,8 +695,17 @@ def plot_kappa_sweep(path: Path, out: Path, spec: FigureSpec) -> tuple[str, dict
         title(fig, spec.key, spec.what, spec.paper, measured)
         save(fig, out)
         return measured, {"kappa_scale": s.tolist(), "fixed_point_residual": res, "drift": drift}
+    near = np.array([r["unconverged_jacobian"]["spectral_radius"] if np.isnan(v) and r.get("unconverged_jacobian")
+                     else np.nan for r, v in zip(sweep, rho)], dtype=float)
+    res = np.array([r.get("fixed_point_residual") or np.nan for r in sweep], dtype=float)
     fig, ax = subplots(1, 2, figsize=(14, 6))
-    ax[0].plot(s, rho, "o-", color="tab:blue", label="spectral radius of the complex map")
+    ax[0].plot(s, rho, "o-", color="tab:blue", label="spectral radius of the complex map at its fixed point")
+    if not np.all(np.isnan(near)):  # the scales where no fixed point to 1e-6 was reached: the Jacobian there
+        ax[0].plot(s, near, "o", mfc="none", color="tab:blue",
+                   label="the Jacobian's at the best point found (no fixed point to 1e-6; |P(x) - x| beside it)")
+        for a, v, r in zip(s, near, res):
+            if not np.isnan(v):
+                ax[0].annotate(f"{r:.0e}", (a, v), textcoords="offset points", xytext=(5, -3), fontsize=7)
     ax[0].axhline(1.0, color="k", lw=0.8, ls="--", label="1 (stability limit)")
     ax[0].set(xlabel="kappa scale s (kappa = s kappa_0; s = 1: the scenario's leash gains)",
               ylabel="spectral radius", title="spectral radius against the leash gains")
@@ -709,11 +720,18 @@ def plot_kappa_sweep(path: Path, out: Path, spec: FigureSpec) -> tuple[str, dict
     ax[1].legend(fontsize=7, loc="lower left", ncol=2)
     ax[1].set_title("multipliers per kappa scale")
     stable = s[rho < 1]
-    measured = (f"rho from {np.nanmin(rho):.3f} to {np.nanmax(rho):.3f} over s in [{s.min():g}, {s.max():g}]; "
-                + (f"below 1 for s in {', '.join(f'{v:g}' for v in stable)}" if len(stable) else "never below 1"))
+    fixed = s[~np.isnan(rho)]
+    measured = (f"fixed point (|P(x) - x| <= 1e-6) at s = {', '.join(f'{v:g}' for v in fixed)}: rho "
+                + ", ".join(f"{v:.3f}" for v in rho[~np.isnan(rho)])
+                + (f" (below 1 at s = {', '.join(f'{v:g}' for v in stable)})" if len(stable) else " (never below 1)"))
+    if not np.all(np.isnan(near)):
+        measured += ("; elsewhere the Jacobian at the best point: "
+                     + ", ".join(f"s = {a:g}: {v:.3f} ({r:.0e} from a fixed point)"
+                                 for a, v, r in zip(s, near, res) if not np.isnan(v)))
     title(fig, spec.key, spec.what, spec.paper, measured)
     save(fig, out)
-    return measured, {"kappa_scale": s.tolist(), "spectral_radius": rho.tolist()}
+    return measured, {"kappa_scale": s.tolist(), "spectral_radius": rho.tolist(),
+                      "spectral_radius_near_fixed_point": near.tolist(), "fixed_point_residual": res.tolist()}
 
 
 def fig_poincare(plot: Callable) -> Callable:

@@ -98,8 +98,17 @@ def test_poincare_figures_from_the_json_interface(tmp_path):
     assert num["spectral_radius"] == 0.5 and num["inside"] == 4  # the two 1's are the invariant directions
     measured, num = draw("kappa", tmp_path, tmp_path, src)
     assert num["kappa_scale"] == [0.0, 0.5, 1.0] and num["spectral_radius"] == [0.5, 0.75, 1.5]
-    assert "below 1 for s in 0, 0.5" in measured
+    assert "(below 1 at s = 0, 0.5)" in measured
     assert (tmp_path / "poincare_multipliers.png").exists() and (tmp_path / "kappa_sweep.png").exists()
+    # a scale without a fixed point to 1e-6: its Jacobian at the best point is shown as such, with the residual
+    data = json.loads(src.read_text())
+    data["kappa_sweep"].insert(1, {"kappa_scale": 0.25, "spectral_radius": None, "multipliers": [],
+                                   "fixed_point_residual": 5e-4, "unconverged_jacobian": {"spectral_radius": 0.97}})
+    src.write_text(json.dumps(data))
+    measured, num = draw("kappa", tmp_path, tmp_path, src)
+    assert "fixed point (|P(x) - x| <= 1e-6) at s = 0, 0.5, 1" in measured
+    assert "s = 0.25: 0.970 (5e-04 from a fixed point)" in measured
+    assert num["spectral_radius_near_fixed_point"][1] == 0.97 and np.isnan(num["spectral_radius"][1])
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"multipliers": []}))
     with pytest.raises(FigureSkipped, match="no 'spectral_radius'"):
