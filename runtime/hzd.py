@@ -129,6 +129,12 @@ class HZDController:
             self._fn[dom] = fn
             self._ig0, self._ig1 = fn.output_names.index("Gamma0"), fn.output_names.index("Gamma1")
             self._iA = fn.output_names.index("A")
+        # one mass_scale buffer read by every domain's function (bound before anything binds to their
+        # inputs): set_mass_scale writes it once
+        self._scale = np.ones(1)
+        for fn in self._fn.values():
+            if "mass_scale" in fn.input_names:
+                fn.bind_input(fn.input_names.index("mass_scale"), self._scale)
         # outputs_<set> per domain (tau, dtau, y, dy alone), reading the control function's parameter
         # buffers in place (bound): what a domain entry needs (`outputs`)
         self._out = {}
@@ -144,8 +150,7 @@ class HZDController:
         self._u = np.zeros(self.m)
         # the plant's estimated inertia scale s_hat (Gamma0 is s_hat times the model's; runtime/mass_estimate.py)
         self.mass_scale = 1.0
-        self._scale_bufs = [fn.inputs[fn.input_names.index("mass_scale")] for fn in self._fn.values()
-                            if "mass_scale" in fn.input_names]
+        self._scale_bufs = [self._scale] if any("mass_scale" in fn.input_names for fn in self._fn.values()) else []
         # the composed coefficients (module docstring): alpha* + shift + alpha_c, per domain
         self._alpha = {}  # dom -> (buffer, alpha*, shift (rows), alpha_c)
         self._alpha_v = {}  # dom -> (buffer, alpha_v*, its correction) for domains with a velocity output

@@ -39,6 +39,8 @@ variants) s_hat is the best uniform fit.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .controllers import Wrapper
@@ -116,7 +118,7 @@ class ScaleEstimator:
             return
         aa = float(self._aa[0])
         if self.saa > 0.0 and aa > 0.0:
-            self.residual = float(np.sqrt(self._rr[0] / aa))
+            self.residual = math.sqrt(self._rr[0] / aa)  # (IEEE sqrt, as np.sqrt)
             if self.residual > GATE:  # an unmeasured force (a push), not the plant's inertia
                 self.rejected += 1
                 return
@@ -149,7 +151,7 @@ class MassAdaptive(Wrapper):
 
     def __call__(self, t, domains, x):
         for a, est, s_log in self._items:
-            if est.pending:  # a held period ends (one in EVERY; advance does nothing otherwise)
+            if est._prev is not None:  # est.pending: a held period ends (one in EVERY; advance does nothing otherwise)
                 est.advance(t, domains[a], x[a])
             s = est.s
             if s != est.law.mass_scale:  # (set_mass_scale does nothing otherwise)

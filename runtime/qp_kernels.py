@@ -52,7 +52,7 @@ def library() -> ctypes.CDLL:
         lib.gd_tick_checks.restype = _I
         lib.gd_step_guards.argtypes = [_P, _P, _P, _P, _L, _L, _D, _D, _P]
         lib.gd_step_guards.restype = _I
-        lib.gd_tick_agents.argtypes = [_I, _P, _P, _P, _P, _L]
+        lib.gd_tick_agents.argtypes = [_I, _P, _P, _P, _P, _L, _P, _D, _D]
         lib.gd_tick_agents.restype = _I
         lib.gd_log_row.argtypes = [_P, _L]
         lib.gd_log_row.restype = None

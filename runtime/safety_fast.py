@@ -291,6 +291,7 @@ class FastTick:
         self._F = np.zeros(3)
         self._uh = np.zeros(hu.m if hu is not None else 1)
         self._addr = qp_kernels._ADDR
+        self._xa = (None, None, 0, 0)  # (x_dog, x_person, their addresses) of the last fused call
         self._active_fn = qp_kernels.library().gd_active_tick
         self._out_fn = qp_kernels.library().gd_tick_output
         self._zout = np.zeros(qp.nz)
@@ -473,8 +474,8 @@ class FastTick:
             d.hzd.apply_heading(dd)
         else:
             d.hzd.apply_heading(dd)
-        if hu is not None:  # as the reference's hu.hzd.gamma(dh, xh) does (HZDController: its buffers' state)
-            hu.hzd.apply_heading(dh)
+        if hu is not None and getattr(hu.hzd, "_yaw_rows", True):  # as the reference's hu.hzd.gamma(dh, xh) does
+            hu.hzd.apply_heading(dh)  # (HZDController: a law without yaw rows has no heading to apply)
         if prof is not None:
             t1 = time.perf_counter()
         T = self.dog
@@ -490,7 +491,10 @@ class FastTick:
             lay = self._layout(dd, dh)
             if self._noisy is not None:  # this tick's draws, as the reference's L.baseline() takes them
                 self._noise[:] = self._noisy.draw()
-            rc = self._fused(lay.a_terms, self._addr(xd), self._addr(xh))
+            xa = self._xa
+            if xa[0] is not xd or xa[1] is not xh:  # the states' addresses (the same arrays every tick)
+                xa = self._xa = (xd, xh, self._addr(xd), self._addr(xh))
+            rc = self._fused(lay.a_terms, xa[2], xa[3])
             self._lt_src = None  # the leash's inputs were pointed at this domain pair's terms
             if rc < 0:
                 raise RuntimeError(f"fast path: generated call {-1 - rc} of the tick returned an error")
@@ -612,17 +616,20 @@ class FastTick:
                 Fb = L.F_polar.copy()
             qp._u_change[0] = float(np.linalg.norm(ud - zb[:m] - G1E @ (z[m:] - Fb))) if nF else \
                 float(np.linalg.norm(ud - zb[:m]))
-        us = {d.name: ud}
-        for n, law in qp.laws.items():
-            if n != d.name:
-                if (rc == 1 or out == 0) and n == hu.name:  # u = Gamma1 F + Gamma0 within the limits (compiled)
-                    us[n] = self._uh.copy()
-                elif hu is not None and n == hu.name and isinstance(law, HZDController) and law is hu.hzd:
-                    if oh is None:
-                        oh, ih = self.hum.fn[dh].outputs, self.hum.idx
-                    us[n] = law.law(oh[ih["Gamma0"]], oh[ih["Gamma1"]], F)
-                else:
-                    us[n] = law(domains[n], x[n], F)
+        if fused and (rc == 1 or out == 0):  # the pair's laws (set(qp.laws) == {dog, person}: _fused), in this order
+            us = {d.name: ud, hu.name: self._uh.copy()}  # the person's u = Gamma1 F + Gamma0 within the limits (compiled)
+        else:
+            us = {d.name: ud}
+            for n, law in qp.laws.items():
+                if n != d.name:
+                    if (rc == 1 or out == 0) and n == hu.name:  # u = Gamma1 F + Gamma0 within the limits (compiled)
+                        us[n] = self._uh.copy()
+                    elif hu is not None and n == hu.name and isinstance(law, HZDController) and law is hu.hzd:
+                        if oh is None:
+                            oh, ih = self.hum.fn[dh].outputs, self.hum.idx
+                        us[n] = law.law(oh[ih["Gamma0"]], oh[ih["Gamma1"]], F)
+                    else:
+                        us[n] = law(domains[n], x[n], F)
         if prof is not None:
             t5 = time.perf_counter()
             for k, v in (("controller: sync + heading layer", t1 - t0),

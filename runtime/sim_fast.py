@@ -121,8 +121,12 @@ class FastLoop:
         self._arrays = [None] * na  # per agent: the (x, anchors, armed, lam log, drift log) arrays in rec
         self._dom = [None] * na  # per agent: the domain whose descriptor is in rec
         self._agents = None  # (states, log, per-agent tuples) of the run (_tick_fused)
+        # (per agent: its domain's step inputs u and their source's name; the step input F written): the
+        # bindings _tick_fused checked, valid until a tick goes through the reference's tick or acceptance,
+        # the only code between two fused ticks that changes domains or may replace arrays
+        self._hot = None
         self._lg = None  # gd_log_row's descriptor (log_rows), or None: Simulator.run writes the rows
-        self._log_row = lib.gd_log_row
+        self._a_lg = None  # its address (gd_tick_agents writes the row first)
         self._write_rows = None
 
     def log_rows(self, log, rows: list, chan_values: list | None, chan_block: np.ndarray, write_rows) -> bool:
@@ -162,6 +166,11 @@ class FastLoop:
         self._dom = [None] * len(rows)  # every agent's entries are written at its first tick
         return True
 
+    def entry(self):
+        """The tick Simulator.run calls: `_tick_fused` itself when nothing is timed and every domain is
+        fused (one Python call less per tick), else `tick`."""
+        return self._tick_fused if self.fused and self.sim.profile is None else self.tick
+
     def tick(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log, k: int) -> None:
         prof = self.sim.profile
         if prof is None:
@@ -185,19 +194,30 @@ class FastLoop:
         whose guard may fire is redone by the reference tick, a step the reference's _accept would
         do more with than take is taken by _accept itself."""
         sim = self.sim
+        agents = self._agents
+        hot = self._hot
+        if hot is not None and agents[0] is states and agents[1] is log:
+            # the bindings of the last tick hold (self._hot): only this tick's inputs
+            for u, n in hot[0]:
+                u[...] = us[n]
+            for f in hot[1]:
+                f[...] = F
+            return self._call_fused(t, dt, states, us, F, log, k, prof)
         rec, dv = self.rec, self.dv
         names = sim.names
-        agents = self._agents
         if agents is None or agents[0] is not states or agents[1] is not log:
             # per agent: (index, name, state, domain table, log); the run's dicts hold the same objects every tick
             agents = self._agents = (states, log, [(i, n, states[n], self.table[n], log.agents[n])
                                                    for i, n in enumerate(names)])
         lg = self._lg
+        hot = ([], [])
         for i, n, st, tab, a in agents[2]:
             dm = tab[st.domain]
             dm.u[...] = us[n]
+            hot[0].append((dm.u, n))
             if i == 0 or lg is None:  # (the other agents' F: gd_log_row copies agent 0's)
                 dm.F[...] = F
+                hot[1].append(dm.F)
             arr = self._arrays[i]
             if arr is None or arr[0] is not st.x or arr[1] is not st.anchors or arr[2] is not st.armed \
                     or arr[3] is not a.lam or arr[4] is not a.drift:
@@ -213,24 +233,32 @@ class FastLoop:
                     lg[5 + 9 * i] = dm.u.ctypes.data
                     lg[1 + 9 * na + i] = dm.index
                     lg[1 + 10 * na + i] = dm.F.ctypes.data
-            dv[i, 0] = t - st.t_enter
-        if lg is not None:
-            self._log_row(self._a_lg, k)  # row k of the log (Simulator.run's writes before the tick), the agents' F
-        self.gp[0] = dt
+            dv[i, 0] = st.t_enter  # (gd_tick_agents: the time in the domain is t - t_enter, the same subtraction)
+        self._hot = hot
+        return self._call_fused(t, dt, states, us, F, log, k, prof)
+
+    def _call_fused(self, t: float, dt: float, states: dict, us: dict, F: np.ndarray, log, k: int, prof):
+        """The rest of _tick_fused once the inputs are written: the log's row, the compiled tick, its verdict."""
+        sim = self.sim
+        names = sim.names
+        agents = self._agents
         if prof is not None:
             t1 = time.perf_counter()
-        rc = self._all(len(names), self._a[0], self._a[1], self._a[2], self._a[3], k)
+        # (first row k of the log: Simulator.run's writes before the tick, the agents' F; gd_log_row)
+        a = self._a
+        rc = self._all(len(names), a[0], a[1], a[2], a[3], k, self._a_lg, dt, t)
         if prof is not None:
             t2 = time.perf_counter() - t1
             key = "simulator: RK4 steps + guard tests + acceptance (one compiled call)"
             prof[key] = prof.get(key, 0.0) + t2
             prof["_steps"] = prof.get("_steps", 0.0) + t2
-        sim._last_inputs = (us, F, t)
-        if rc == 0:
+        if rc == 0:  # every step taken
             th = self.theta.tolist()
             for i, n, st, _, _ in agents[2]:
                 st.theta = th[i]
             return False
+        sim._last_inputs = (us, F, t)  # (what _accept reports with a non-finite state)
+        self._hot = None  # the reference's code runs: domains may change, arrays may be replaced
         if rc < 0:
             dm = self.table[names[-1 - rc]][states[names[-1 - rc]].domain]
             raise RuntimeError(f"generated function {dm.fn.name} returned an error")

@@ -19,6 +19,7 @@ from __future__ import annotations
 import copy
 import time
 from dataclasses import dataclass, field
+from operator import attrgetter
 from typing import Callable, Protocol
 
 import numpy as np
@@ -30,6 +31,9 @@ from .controllers import notify_reset
 from .hybrid import Edge, ProductGraph, product_of
 from .log import SimulationLog
 from .plant import Plant
+
+
+_shape_of = attrgetter("shape")
 
 
 class Controller(Protocol):
@@ -75,7 +79,11 @@ class AgentState:
         armed = feet_z > arm_height
         if keep is not None:
             armed |= keep & self.armed
-        self.armed = armed
+        a = self.armed
+        if type(a) is np.ndarray and a.shape == armed.shape and a.dtype == armed.dtype:
+            a[...] = armed  # in place: the fast tick's binding of the array holds (runtime/sim_fast.py)
+        else:
+            self.armed = armed
         out = plant.graph.out_edges(self.domain)
         self.timed = [(e, e.phase_start + shift, e.phase_end + shift) for e in out
                       if e.guard == "height" and e.phase_end is not None and e.phase_start is not None]
@@ -115,7 +123,9 @@ class Simulator:
         self._stop_on = None
         self.profile = None  # set to {} to accumulate the fast path's time per part of a tick (make bench)
         self.fast_loop = None  # the last run's runtime/sim_fast.py loop
+        self._entry = {}  # id(edge) -> (edge, the target's stance feet, the feet in the air before): _switch
         self._input_shapes = ()  # _check_inputs' table of the plants' input shapes (set by run)
+        self._input_names, self._shapes = [], []  # (the same as two lists)
 
     # ------------------------------------------------------------------ helpers
     def initial_state(self, name: str, domain: str, x0: np.ndarray) -> AgentState:
@@ -201,7 +211,7 @@ class Simulator:
             from .sim_fast import FastLoop
 
             fast_loop = FastLoop(self)
-            tick = fast_loop.tick
+            tick = fast_loop.entry()
         else:
             fast_loop, tick = None, self._tick
         self.fast_loop = fast_loop  # the run's loop of runtime/sim_fast.py (None: the reference path)
@@ -245,6 +255,7 @@ class Simulator:
         bar = Progress(duration, "simulate", unit="s", enabled=opt.progress, min_interval=log_every, fmt=".2f")
         show = bar.mode != "off"
         self._input_shapes = tuple((n, (p.m,)) for n, p in self.plants.items())
+        self._input_names, self._shapes = [n for n, _ in self._input_shapes], [s for _, s in self._input_shapes]
         k = 0
         try:
             xs = {n: states[n].x for n in names}  # the states are updated in place
@@ -312,12 +323,11 @@ class Simulator:
     def _check_inputs(self, t: float, us: dict, F: np.ndarray, full: bool = False) -> None:
         """Per-tick shape check; values are checked when the state turns non-finite (`full`)."""
         if not full and self._input_shapes and type(us) is dict and F.shape == (3,):  # the common case: shapes right
-            for n, shape in self._input_shapes:
-                u = us.get(n)
-                if u is None or getattr(u, "shape", None) != shape:
-                    break
-            else:
-                return
+            try:
+                if list(map(_shape_of, map(us.__getitem__, self._input_names))) == self._shapes:
+                    return
+            except (KeyError, AttributeError):  # (the full check below names what is wrong)
+                pass
         if F.shape != (3,) or (full and not np.all(np.isfinite(F))):
             raise Stop(f"t = {t:.4f} s: the controller's leash force F must be 3 finite numbers, got {F}")
         for n, p in self.plants.items():
@@ -477,10 +487,9 @@ class Simulator:
         self._domains[n] = e.target
         st.t_enter = tau
         fp, fv = p.feet_kinematics(st.x)
-        new = p.graph.domains[e.target]
-        for f in new.contacts:
-            st.anchors[:, p.foot_index[f]] = fp[:, p.foot_index[f]]
-        old_swing = np.array([f not in p.graph.domains[e.source].contacts for f in p.feet])
+        stance, old_swing = self._entry_feet(p, e)
+        if stance:
+            st.anchors[:, stance] = fp[:, stance]  # the new stance feet touch down where they are
         st.rearm(p, fp[2], self.opt.arm_height, keep=old_swing, shift=p.phase_shift(e.target, st.x))
         st.theta = p.theta(st.domain, st.x)
         notify_reset(self.controller, n, e.target, st.x, e.kind)
@@ -497,6 +506,16 @@ class Simulator:
         log.events.append(ev)
         if self._stop_on is not None and self._stop_on(ev):
             raise Done()
+
+    def _entry_feet(self, p: Plant, e: Edge) -> tuple[list[int], np.ndarray]:
+        """For a switch across e: the target domain's stance feet (indices) and which feet were in the air
+        before it (kept per edge)."""
+        got = self._entry.get(id(e))
+        if got is None or got[0] is not e:
+            src = p.graph.domains[e.source].contacts
+            got = self._entry[id(e)] = (e, [p.foot_index[f] for f in p.graph.domains[e.target].contacts],
+                                        np.array([f not in src for f in p.feet]))
+        return got[1], got[2]
 
 
 def st_height(p: Plant, st: AgentState, foot: str) -> float:

@@ -617,9 +617,11 @@ int gd_step_guards(const long long *d, const double *gv, const double *x, const 
  * rec (na x 10): desc (the agent's domain, gd_step_guards' layout followed by x_end, gv, timed: doubles
  *   n, then (phase_start, phase_end) x n, rep: would_report's), x, anchors, a_rs, a_cs, lam log, its row stride (bytes),
  *   armed (bytes), drift log, its length.
- * dv (na x 2): t - t_enter, fall height (-inf: none).
- * gp: h, negative_force_tol, friction_mu, penetration_tol, drift_tol, project, max_speed, arm_height,
+ * dv (na x 2): t_enter (the agent's time in its domain is t - t_enter), fall height (-inf: none).
+ * gp: (unused), negative_force_tol, friction_mu, penetration_tol, drift_tol, project, max_speed, arm_height,
  *   slip_tol, ground_stop.
+ * lg: gd_log_row's descriptor, whose row k it writes first (Simulator.run's writes before the tick), or NULL;
+ * h, t: the tick's length and start time.
  * out: na + 1 doubles.  Returns 0, 1, 2, or -1 - the index of the agent whose generated step failed. */
 /* Whether Simulator._report notes a stance foot (its loop over the contacts, the same tests):
  * a foot that is not leaving pulling harder than negative_force_tol, or slipping (f_z > 0 and
@@ -638,15 +640,19 @@ static int would_report(const double *rep, const double *lam, const double *gp)
     return 0;
 }
 
-int gd_tick_agents(int na, const long long *rec, const double *dv, const double *gp, double *out, long k)
+void gd_log_row(const long long *lg, long k);
+
+int gd_tick_agents(int na, const long long *rec, const double *dv, const double *gp, double *out, long k,
+                   const long long *lg, double h, double t)
 {
-    double h = gp[0];
+    if (lg)
+        gd_log_row(lg, k);
     for (int a = 0; a < na; ++a) {
         const long long *r = rec + 10 * a;
         const long long *d = (const long long *)(size_t)r[0];
         const long long *tail = d + 16 + 6 * d[15];
         int rc = gd_step_guards(d, (const double *)(size_t)tail[1], (const double *)(size_t)r[1],
-                                (const double *)(size_t)r[2], (long)r[3], (long)r[4], h, dv[2 * a],
+                                (const double *)(size_t)r[2], (long)r[3], (long)r[4], h, t - dv[2 * a],
                                 (double *)((char *)(size_t)r[5] + (ptrdiff_t)k * r[6]));
         if (rc < 0)
             return -1 - a;
