@@ -75,3 +75,21 @@ def test_a_sideways_shift_of_the_person_decays_by_simulation_alone(fixed_point):
         x = rm.reduce(x, ref)
         offsets.append(float(np.max(np.abs(x - ref))))
     assert offsets[-1] < DECAY_MAX * offsets[0]
+
+
+@pytest.mark.slow
+def test_the_command_prints_the_fixed_point_as_json():
+    """`python -m runtime.poincare --complex --json` with its defaults (about 3 min): the issue's fields."""
+    import json
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "runtime.poincare", "--complex", "--json"], cwd=REPO,
+                       capture_output=True, text=True, timeout=1800)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(r.stdout)
+    assert out["kappa_scale"] == 1.0 and out["scenario"] == "leashed_follow" and out["grid"] == "natural"
+    assert out["period_one"] and out["fixed_point_residual"] < FP_TOL and out["state_residual"] < FP_TOL
+    assert [d["name"] for d in out["invariant_directions"]] == ["common x", "common y"]
+    mods = [float(np.hypot(a, b)) for a, b in out["multipliers"]]
+    assert out["spectral_radius"] == pytest.approx(max(mods)) and out["spectral_radius"] < RHO_MAX
