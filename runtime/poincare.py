@@ -902,6 +902,9 @@ def solve_lm(rm: "ComplexReturnMap", x0: np.ndarray, steps: int = 8, eps: float 
                 x1 = chart.point(step)
                 c1 = rm.chart(x1)
                 P1 = c1.coords(rm(x1)[0])
+                if getattr(c1, "exact", False):  # in the coordinates of `res` (jacobian's exact-chart residual)
+                    z = np.zeros(c1.dim)
+                    P1 = np.linalg.solve(c1.tangent(z), P1 - c1.coords(c1.point(z)))
                 r1 = float(np.linalg.norm(P1, np.inf))
             except RuntimeError:
                 r1 = np.inf

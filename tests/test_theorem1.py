@@ -94,7 +94,8 @@ def test_a_sideways_pull_makes_the_person_walk_the_other_way():
 def test_the_leashed_in_line_motion_is_unstable_at_kappa_0_1():
     """kappa = 0.1, the person started 0.27 m closer than in the scenario (so that r sits at r_min,
     where the leashed balance of the matched pair is): Levenberg-Marquardt on P^c brings
-    |P(x) - x| from 1.5e-2 to a few 1e-3 (measured 2026-12-22: 4.2e-3 after 5 steps, exact chart;
+    |P(x) - x| from 1.5e-2 to a few 1e-3 (measured 2026-12-22: 4.2e-3 after 5 steps, exact chart, and 1.8e-3
+    (6.1e-3 in the state) once LM compared its trial points in the exact chart too;
     4.4e-3 in the stance chart; 4.7e-4 after 4 steps before the person's post-impact correction),
     and the Jacobian there (exact chart, the default) has a real multiplier above 1 whose
     eigenvector is the person's lateral offset from the dog's line (relative y and theta, nothing
@@ -107,7 +108,7 @@ def test_the_leashed_in_line_motion_is_unstable_at_kappa_0_1():
     rm, x0, _ = pc.complex_setup("leashed_matched_lift", 0.1, 20.0, lambda *a: None, True, None, start_gap=-0.27)
     x = pc.auto_grid_offset(rm, x0, log=lambda *a: None)
     res = pc.solve_lm(rm, x, steps=5, log=lambda *a: None)
-    assert res["residual"] < 6e-3 and res["state_residual"] < 6e-3
+    assert res["residual"] < 6e-3 and res["state_residual"] < 1e-2  # 1.8e-3 / 6.1e-3 since LM compares exact-chart residuals
     assert res["spectral_radius"] > 1.0
     reading = pc.physical_reading(rm, res["chart"], res["jacobian"])
     lateral = [p for p in reading if abs(p["multiplier"][1]) < 1e-9 and p["abs"] > 1.0
