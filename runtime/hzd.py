@@ -150,7 +150,7 @@ class HZDController:
         self._u = np.zeros(self.m)
         # the plant's estimated inertia scale s_hat (Gamma0 is s_hat times the model's; runtime/mass_estimate.py)
         self.mass_scale = 1.0
-        self._scale_bufs = [self._scale] if any("mass_scale" in fn.input_names for fn in self._fn.values()) else []
+        self._has_scale = any("mass_scale" in fn.input_names for fn in self._fn.values())
         # the composed coefficients (module docstring): alpha* + shift + alpha_c, per domain
         self._alpha = {}  # dom -> (buffer, alpha*, shift (rows), alpha_c)
         self._alpha_v = {}  # dom -> (buffer, alpha_v*, its correction) for domains with a velocity output
@@ -185,11 +185,10 @@ class HZDController:
         for a plant whose every link mass and inertia is s times the model's; 1 = the model's law."""
         if s == self.mass_scale:
             return
-        if not self._scale_bufs:
+        if not self._has_scale:
             raise RuntimeError(f"{self.model.name}: the generated controllers have no mass_scale input: run `make codegen`")
         self.mass_scale = float(s)
-        for b in self._scale_bufs:
-            b[...] = s
+        self._scale[0] = s
 
     def set_heading(self, psi: float, lazy: bool = False) -> None:
         """Shift the yaw outputs' reference to psi (rad; 0 = the gait's own heading).  `lazy`:

@@ -467,6 +467,12 @@ class ComplexReturnMap:
     def discrete_state(self) -> np.ndarray:
         return np.concatenate([np.asarray(obj.state(), float) for _, obj, _ in self.discrete] + [np.zeros(0)])
 
+    def use_run_grid(self, t_section: float) -> float:
+        """The sample grid of a run that was sampled at k dt from its start and reached the section at
+        t_section (`--grid natural`): on it the map continues that run (tests/test_complex_return_map.py)."""
+        self.grid_offset = float(t_section % self.sim.opt.control_period)
+        return self.grid_offset
+
     def sample_age(self) -> float:
         """Seconds from the last control sample before the section to the section on the map's grid
         (samples at k dt - grid_offset, Simulator.run): what a clocked controller state (the follow
@@ -761,7 +767,7 @@ def analyse_complex(kappa_scale: float = 1.0, scenario: str = "leashed", warmup:
     rep["chart"] = chart
     rep["grid"] = grid
     if grid == "natural":  # the warm-up's own grid phase at the section (samples at k dt from its start)
-        rm.grid_offset = float(rep["t_section"] % rm.sim.opt.control_period)
+        rm.use_run_grid(rep["t_section"])
         log(f"  sample grid: offset {rm.grid_offset * 1e3:.3f} ms, the warm-up run's own at the section")
     rep["follow_gain"] = follow_gain
     rep["sync_gains"] = list(sync_gains) if sync_gains is not None else None

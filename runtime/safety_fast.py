@@ -622,9 +622,7 @@ class FastTick:
             us = {d.name: ud}
             for n, law in qp.laws.items():
                 if n != d.name:
-                    if (rc == 1 or out == 0) and n == hu.name:  # u = Gamma1 F + Gamma0 within the limits (compiled)
-                        us[n] = self._uh.copy()
-                    elif hu is not None and n == hu.name and isinstance(law, HZDController) and law is hu.hzd:
+                    if hu is not None and n == hu.name and isinstance(law, HZDController) and law is hu.hzd:
                         if oh is None:
                             oh, ih = self.hum.fn[dh].outputs, self.hum.idx
                         us[n] = law.law(oh[ih["Gamma0"]], oh[ih["Gamma1"]], F)

@@ -124,8 +124,7 @@ class Simulator:
         self.profile = None  # set to {} to accumulate the fast path's time per part of a tick (make bench)
         self.fast_loop = None  # the last run's runtime/sim_fast.py loop
         self._entry = {}  # id(edge) -> (edge, the target's stance feet, the feet in the air before): _switch
-        self._input_shapes = ()  # _check_inputs' table of the plants' input shapes (set by run)
-        self._input_names, self._shapes = [], []  # (the same as two lists)
+        self._input_names, self._shapes = [], []  # _check_inputs' table: the plants' names and input shapes (set by run)
 
     # ------------------------------------------------------------------ helpers
     def initial_state(self, name: str, domain: str, x0: np.ndarray) -> AgentState:
@@ -254,8 +253,7 @@ class Simulator:
         t0 = time.perf_counter()
         bar = Progress(duration, "simulate", unit="s", enabled=opt.progress, min_interval=log_every, fmt=".2f")
         show = bar.mode != "off"
-        self._input_shapes = tuple((n, (p.m,)) for n, p in self.plants.items())
-        self._input_names, self._shapes = [n for n, _ in self._input_shapes], [s for _, s in self._input_shapes]
+        self._input_names, self._shapes = list(self.plants), [(p.m,) for p in self.plants.values()]
         k = 0
         try:
             xs = {n: states[n].x for n in names}  # the states are updated in place
@@ -322,7 +320,7 @@ class Simulator:
 
     def _check_inputs(self, t: float, us: dict, F: np.ndarray, full: bool = False) -> None:
         """Per-tick shape check; values are checked when the state turns non-finite (`full`)."""
-        if not full and self._input_shapes and type(us) is dict and F.shape == (3,):  # the common case: shapes right
+        if not full and self._input_names and type(us) is dict and F.shape == (3,):  # the common case: shapes right
             try:
                 if list(map(_shape_of, map(us.__getitem__, self._input_names))) == self._shapes:
                     return

@@ -72,8 +72,7 @@ def test_the_map_is_a_function_of_its_argument(section):
 
 def test_on_the_runs_own_grid_the_map_is_the_simulators_next_stride(scenario, section):
     rm, x0, rep = section
-    dt = rm.sim.opt.control_period
-    rm.grid_offset = rep["t_section"] % dt
+    rm.use_run_grid(rep["t_section"])
     x1, T = rm(x0)
     run1, t1 = _next_section(scenario, rep, rep["t_section"] + 0.5)
     assert T == pytest.approx(t1 - rep["t_section"], abs=1e-9)

@@ -32,7 +32,7 @@ def fixed_point():
 
     d = pc.COMPLEX_DEFAULTS
     rm, x0, rep = pc.complex_setup(d["scenario"], 1.0, d["warmup"], lambda *a: None)
-    rm.grid_offset = rep["t_section"] % rm.sim.opt.control_period  # --grid natural
+    rm.use_run_grid(rep["t_section"])  # --grid natural
     return rm, x0, rep
 
 
