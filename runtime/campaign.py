@@ -97,7 +97,8 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--obstacle-radius", type=_pair, default=d.obstacles.radius, metavar="LO,HI",
                    help=f"radius range, m (default {d.obstacles.radius[0]:g},{d.obstacles.radius[1]:g})")
     g.add_argument("--obstacle-lateral", type=float, default=d.obstacles.lateral, help=f"|y| of the centres, m (default {d.obstacles.lateral:g})")
-    g.add_argument("--obstacle-gap", type=float, default=d.obstacles.gap, help=f"free path ahead of the dog's start, m (default {d.obstacles.gap:g}: the heading look-ahead)")
+    g.add_argument("--obstacle-gap", type=float, default=d.obstacles.gap, help=f"free path ahead of the dog's start, m (default {d.obstacles.gap:g}: the time the person needs to follow "
+                   "the dog sideways)")
     g.add_argument("--obstacle-spacing", type=float, default=d.obstacles.spacing, help=f"smallest centre distance, m (default {d.obstacles.spacing:g})")
     g.add_argument("--obstacle-mode", choices=("replace", "add"), default=d.obstacles.mode,
                    help="replace the scenario's obstacles (default) or add to them")

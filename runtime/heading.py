@@ -54,6 +54,7 @@ moves or a route is given, and this class otherwise (both paths of runtime/simul
 """
 from __future__ import annotations
 
+import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -85,6 +86,9 @@ class HeadingParams:
     plan: bool = False  # steer along a path planned through the fixed obstacles at the start (runtime/passable.py)
     plan_half_width: float = 1.2  # m, the planned path keeps the dog's base within this of its start line
     plan_straight: float = 3.0  # m, the planned path starts straight (the trot's start transient) where the field allows
+    plan_lag: bool = False  # plan for the person following the dog sideways through a second-order filter (passable.PersonLag)
+    plan_lag_w: float = 0.314  # rad/s, that filter's natural frequency (fitted: README "What a field leaves the pair")
+    plan_lag_z: float = 0.32  # its damping ratio
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -108,6 +112,8 @@ class HeadingCBF:
         self.offsets = offsets
         self.speed = float(speed)
         self.planned = None  # the planned path {x, y, psi, margin, ...} (plan), made at the first call
+        self.person_mask = None  # which rows of offsets are the person's (plan_lag; set by runtime/safety.py)
+        self.plan_time = None  # s spent planning (prepare)
         self._y_now = params.y_ref  # the line the rows' dead-ahead obstacles are passed toward
         self.R_d = self.ob[:, 2] + h_min + rho_dog + params.margin
         self.R_h = self.ob[:, 2] + h_min + rho_person + params.person_margin
@@ -181,13 +187,33 @@ class HeadingCBF:
         self.omega = w
         return self.psi
 
+    def prepare(self, p: np.ndarray) -> None:
+        """Plan now (`plan`) from the dog's base p, as the first `reference` would; seconds of
+        set-up that runtime/scenario.py spends when it builds the scenario."""
+        if self.p.plan and self.planned is None and self.route is None:
+            self.reference(p)
+            self.plan_time = time.perf_counter() - self._t_plan
+
+    def plan_summary(self) -> dict:
+        """What the planned path is (summary.json `qp.heading.plan`): the margin it keeps beyond
+        the layer's own (m), with the person's lag what it predicts every point keeps, its extent
+        in y, and the seconds it took."""
+        pl = self.planned
+        out = {"margin": float(pl["margin"]), "y_range": [float(np.min(pl["y"])), float(np.max(pl["y"]))],
+               "person_lag": "person_offset" in pl, "time_s": self.plan_time}
+        if "person_offset" in pl:
+            out.update(predicted_margin=float(pl["predicted_margin"]), lag_iterations=int(pl["lag_iterations"]),
+                       person_offset_max=float(np.max(np.abs(pl["person_offset"]))))
+        return out
+
     def reference(self, p: np.ndarray) -> tuple[float, float]:
         """(y_ref, psi) of the planned path at the dog's x (`plan`; planned at the first call, from
         the dog's base p, at the designed speed, on a 0.2 m grid: runtime/passable.py, plan).  An impassable field
         (no path within the heading limits and the half-width) keeps the line y_ref."""
         if self.planned is None:
-            from .passable import PairLimits, plan
+            from .passable import PairLimits, PersonLag, plan
 
+            self._t_plan = time.perf_counter()
             P = self.p
             ob = self.ob[:, :3]
             off = self.offsets if self.offsets is not None else np.zeros((1, 3))
@@ -195,10 +221,12 @@ class HeadingCBF:
             lim = PairLimits(speed=self.speed, psi_max=P.psi_max, omega_max=P.omega_max, h_min=self.h_min,
                              dx=0.2, half_width=P.plan_half_width, straight=P.plan_straight)
             x0, x1 = float(p[0]), max(x1, float(p[0]) + 1.0)
-            self.planned = plan(ob, off, x0, x1, P.y_ref, lim)
+            lag = dict(person=self.person_mask, lag=PersonLag(w=P.plan_lag_w, z=P.plan_lag_z)) \
+                if P.plan_lag and self.person_mask is not None else {}
+            self.planned = plan(ob, off, x0, x1, P.y_ref, lim, **lag)
             if self.planned is None and lim.straight > 0.0:  # a field that needs turning from the start
                 lim.straight = 0.0
-                self.planned = plan(ob, off, x0, x1, P.y_ref, lim)
+                self.planned = plan(ob, off, x0, x1, P.y_ref, lim, **lag)
             self.planned = self.planned or {}
             if self.planned:  # the samples as floats (a uniform grid: one index per call)
                 pl = self.planned

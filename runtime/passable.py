@@ -59,7 +59,7 @@ def _moved(a: np.ndarray, s: int, fill) -> np.ndarray:
 
 
 def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: PairLimits | None = None,
-          keep: list | None = None) -> dict:
+          keep: list | None = None, lag: tuple | None = None) -> dict:
     """Sweep the reachable set from (x0, y0, psi = 0) to x1 (module docstring).
 
     obstacles: [[x, y, radius], ...] (m); offsets: the critical points' (alpha, rho) offsets from
@@ -69,7 +69,11 @@ def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pai
     [lowest, highest] y reachable at x1 (None when blocked, or when a path got beyond every
     obstacle, which leaves it free to the end)}.  `keep`: a list that receives the reachable set
     of every step and the grid (for `plan`); the sweep then runs to x1 inside a corridor 0.5 m
-    beyond the outermost disc instead of stopping when a path gets beyond every disc."""
+    beyond the outermost disc instead of stopping when a path gets beyond every disc.  `lag`: (mask
+    over the offsets' rows, e) with e[k] (m) the lateral offset at x0 + k dx of the masked points
+    from where the base's track puts them (the person's predicted lag behind the dog's sideways
+    motion, `plan`); the masked points' discs move by -e[k] at step k (e held at its last value
+    beyond its end)."""
     lim = limits or PairLimits()
     ob = np.asarray(obstacles, float).reshape(-1, 3)
     off = np.asarray(offsets, float)
@@ -84,10 +88,18 @@ def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pai
     cr = (ob[:, None, 2] + lim.h_min + np.maximum(extra[None, :], -lim.h_min)).ravel()
     if not len(cx):
         return {"passable": True, "blocked_x": None, "y_range": None}
+    lagged, e_lag = None, None
+    if lag is not None:
+        lagged = np.tile(np.asarray(lag[0], bool), len(ob))  # (disc order: obstacle-major, as cx)
+        e_lag = np.asarray(lag[1], float)
+        e_max = float(np.max(np.abs(e_lag))) if len(e_lag) else 0.0
+        cy_base = cy.copy()
     # beyond every disc by `out` a path is free for good: from the outermost heading it turns
     # parallel within psi_max^2 v / (2 omega_max) (6 cm at the defaults)
     out = lim.psi_max ** 2 * lim.speed / (2 * lim.omega_max) + 2 * dy
     y_lo, y_hi = float(np.min(cy - cr)) - out, float(np.max(cy + cr)) + out
+    if lag is not None:
+        y_lo, y_hi = y_lo - e_max, y_hi + e_max
     if (y0 < y_lo or y0 > y_hi) and keep is None:
         return {"passable": True, "blocked_x": None, "y_range": None}
     y_lo, y_hi = min(y_lo, y0), max(y_hi, y0)
@@ -106,9 +118,13 @@ def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pai
     shift = np.arange(-n_psi, n_psi + 1)
     if keep is not None:
         keep += [{"x0": x0, "dx": lim.dx, "yc": yc, "shift": shift}, reach.copy()]
+    # y += dx psi: row i moves by shift[i] cells (moved[i, j] = reach[i, j - shift[i]], False from off the grid)
+    src_col = np.arange(ny)[None, :] - shift[:, None]
+    on_grid = (src_col >= 0) & (src_col < ny)
+    src_flat = np.arange(len(shift))[:, None] * ny + np.clip(src_col, 0, ny - 1)
     for k in range(1, steps + 1):
         x = x0 + k * lim.dx
-        moved = np.array([_moved(reach[i], s, False) for i, s in enumerate(shift)])  # y += dx psi: row i by s cells
+        moved = reach.ravel()[src_flat] & on_grid
         reach[...] = moved
         reach[1:] |= moved[:-1]  # psi changes by at most one cell per step
         reach[:-1] |= moved[1:]
@@ -118,6 +134,8 @@ def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pai
         if x - x0 < lim.straight:
             reach[:n_psi] = False
             reach[n_psi + 1:] = False
+        if lagged is not None:
+            cy = np.where(lagged, cy_base - e_lag[min(k, len(e_lag) - 1)], cy_base) if len(e_lag) else cy_base
         near = np.abs(cx - x) < cr
         for j in np.flatnonzero(near):
             w = np.sqrt(cr[j] ** 2 - (cx[j] - x) ** 2)
@@ -134,8 +152,117 @@ def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pai
     return {"passable": True, "blocked_x": None, "y_range": [round(float(ys.min()), 4), round(float(ys.max()), 4)]}
 
 
+@dataclass
+class PersonLag:
+    """The person's sideways motion as a second-order filter of the dog's (what `plan` predicts):
+    y_h = w^2 / (s^2 + 2 z w s + w^2) y_d in time, the person `leash` metres behind the dog along
+    the path.  Defaults: the fit over kept runs of the planned-path campaign (README "What a field
+    leaves the pair": w = 0.314 rad/s, z = 0.32, no delay; 7.3 cm rms against 17.4 cm for the person
+    in the dog's track), leash 1.75 m (the leash's length in the steady walk)."""
+
+    w: float = 0.314  # rad/s
+    z: float = 0.32
+    leash: float = 1.75  # m
+
+
+def person_offsets(x: np.ndarray, y: np.ndarray, lag: PersonLag, speed: float, y_h0: float | None = None) -> np.ndarray:
+    """e[k] = y_h(at x[k]) - y[k]: where the person passes x[k] (in time: the dog's time there plus
+    leash / speed) less the dog's path there, for the dog's path y(x) (uniform x, walked at `speed`
+    from x[0]) and the person at rest sideways at y_h0 (default y[0]) when the dog is at x[0].  The
+    filter is integrated exactly for a piecewise-linear y_d(t) (held beyond the path's end)."""
+    from scipy.linalg import expm
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if len(x) < 2:
+        return np.zeros(len(x))
+    dt = float(x[1] - x[0]) / speed
+    n_lag = int(np.ceil(lag.leash / speed / dt)) + 1
+    yd = np.concatenate([y, np.full(n_lag + 1, y[-1])])
+    # state (y_h, dy_h, y_d, dy_d/dt): the filter driven by a ramp between samples (first-order hold)
+    A = np.zeros((4, 4))
+    A[0, 1] = 1.0
+    A[1, 0], A[1, 1], A[1, 2] = -lag.w ** 2, -2.0 * lag.z * lag.w, lag.w ** 2
+    A[2, 3] = 1.0
+    Phi = expm(A * dt)
+    s = np.array([y[0] if y_h0 is None else y_h0, 0.0])
+    yh = np.empty(len(yd))
+    yh[0] = s[0]
+    for k in range(len(yd) - 1):
+        full = Phi @ np.array([s[0], s[1], yd[k], (yd[k + 1] - yd[k]) / dt])
+        s = full[:2]
+        yh[k + 1] = s[0]
+    t_h = np.arange(len(x)) * dt + lag.leash / speed  # when the person passes x[k]
+    return np.interp(t_h, np.arange(len(yd)) * dt, yh) - y
+
+
+def _cheapest(sets: list, grid: dict, lim: PairLimits, y0: float, w_y: float) -> dict:
+    """Among the paths of reachable cells (`sweep(keep=...)`) that reach the end, the one of least
+    J = sum_k (psi_k^2 + w_y (y_k - y0)^2) dx, by a backward pass of the cost-to-go (on the columns
+    that some step reaches: the others are never on a path)."""
+    yc_all, shift = grid["yc"], grid["shift"]
+    used = np.flatnonzero(np.any([s.any(axis=0) for s in sets], axis=0))
+    c0, c1 = int(used[0]), int(used[-1]) + 1
+    yc = yc_all[c0:c1]
+    n_rows, ny = len(shift), len(yc)
+    n_psi = (n_rows - 1) // 2
+    psi = (np.arange(n_rows) - n_psi) * lim.omega_max * lim.dx / lim.speed
+    cost = (psi[:, None] ** 2 + w_y * (yc[None, :] - y0) ** 2) * lim.dx
+    # from cell (i, j) a step at the heading row i reaches column j + shift[i], in row i + d: the
+    # successors' flat indices and whether they are on the grid, per d (0 first: it wins ties)
+    col = np.arange(ny)[None, :] + shift[:, None]
+    rows = np.arange(n_rows)[:, None]
+    succ = []
+    for d in (0, -1, 1):
+        ok = (col >= 0) & (col < ny) & (rows + d >= 0) & (rows + d < n_rows)
+        succ.append((d, np.where(ok, np.clip(rows + d, 0, n_rows - 1) * ny + np.clip(col, 0, ny - 1), 0), ok))
+    J = np.where(sets[-1][:, c0:c1], cost, np.inf)
+    choice = []  # per step k: the psi change (-1, 0, +1) from each cell toward k + 1
+    for r in sets[-2::-1]:
+        flat = J.ravel()
+        best = np.full_like(J, np.inf)
+        arg = np.zeros(J.shape, np.int8)
+        for d, idx, ok in succ:
+            Jd = np.where(ok, flat[idx], np.inf)
+            better = Jd < best
+            best[better] = Jd[better]
+            arg[better] = d
+        J = np.where(r[:, c0:c1], cost + best, np.inf)
+        choice.append(arg)
+    choice.reverse()
+    i, j = n_psi, int(np.argmax(sets[0][n_psi])) - c0  # the start cell
+    if not np.isfinite(J[i, j]):
+        raise RuntimeError("passable.plan: the start cell does not reach the end")  # cannot happen: passable
+    path = [(i, j)]
+    for arg in choice:
+        i, j = i + int(arg[i, j]), j + int(shift[i])
+        path.append((i, j))
+    idx = np.array(path)
+    return {"x": grid["x0"] + lim.dx * np.arange(len(path)), "y": yc[idx[:, 1]], "psi": psi[idx[:, 0]],
+            "dy": float(yc_all[1] - yc_all[0])}
+
+
+def clearance(obstacles, offsets, path: dict, lag: tuple | None = None) -> float:
+    """The least clearance beyond its required one (h_min + the offsets' third column, taken by
+    the caller) of every critical point along a path {x, y, psi}, each point at its offset in the
+    path's heading frame and, with `lag` = (mask, e), the masked points moved sideways by e[k]
+    (m; a negative value: that far inside).  The sweep's model of the points (each at its offset
+    along x and y from the base, small headings), checked exactly on the path's samples."""
+    ob = np.asarray(obstacles, float).reshape(-1, 3)
+    off = np.asarray(offsets, float).reshape(len(offsets), -1)
+    if not len(ob):
+        return np.inf
+    x, y = path["x"], path["y"]
+    px = x[:, None] + off[None, :, 0]
+    py = y[:, None] + off[None, :, 1]
+    if lag is not None:
+        py = py + np.where(np.asarray(lag[0], bool)[None, :], np.asarray(lag[1])[:, None], 0.0)
+    d = np.hypot(px[:, :, None] - ob[None, None, :, 0], py[:, :, None] - ob[None, None, :, 1]) - ob[None, None, :, 2]
+    return float(d.min())
+
+
 def plan(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: PairLimits | None = None,
-         margins=(0.3, 0.2, 0.15, 0.1, 0.05, 0.0, -0.05, -0.1), w_y: float = 0.01) -> dict | None:
+         margins=(0.3, 0.2, 0.15, 0.1, 0.05, 0.0, -0.05, -0.1), w_y: float = 0.01, person=None,
+         lag: PersonLag | None = None, iterations: int = 8) -> dict | None:
     """A path through the field within the limits, for the heading layer to follow (`[safety.heading]
     plan`): the largest of `margins` (m, added to every point's clearance beyond h_min: the offsets'
     third column, none below h_min) at which the sweep passes inside its corridor, then, among the
@@ -144,8 +271,18 @@ def plan(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pair
         J = sum_k (psi_k^2 + w_y (y_k - y0)^2) dx
 
     (small headings: early, gentle manoeuvres that a person lagging behind the dog can follow; the
-    line y0 preferred), by a backward pass of the cost-to-go over the reachable cells.  Returns
-    {"margin", "x", "y", "psi", "dy"} (arrays every dx from x0), or None when the field is
+    line y0 preferred), by a backward pass of the cost-to-go over the reachable cells.
+
+    With `lag` (and `person`: a mask over the offsets' rows, the person's points) the person does
+    not walk in the dog's track but follows it through the filter of `PersonLag`: the plan is
+    iterated to a fixed point of path -> the person's predicted offsets e (`person_offsets`) ->
+    the sweep with the person's discs moved by e -> path, accepted at a margin when the person's
+    points, where the filter puts them, keep that margin (`clearance`); a margin at which no
+    iterate does is given up for the next; when none holds at any margin, the iterate (the first
+    of each margin being the plan of the person in the dog's track) whose points keep the most.
+    Returns {"margin", "x", "y", "psi", "dy"} (arrays every dx from x0; with `lag` also
+    "person_offset": e, "lag_iterations" and "predicted_margin": what every point keeps beyond
+    h_min and its own margin with the person where the filter puts it), or None when the field is
     impassable even without a margin."""
     lim = limits or PairLimits()
     if len(np.asarray(obstacles, float).reshape(-1, 3)) == 0:
@@ -155,44 +292,38 @@ def plan(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pair
     off = np.asarray(offsets, float)
     off = off.reshape(-1, off.shape[-1] if off.ndim > 1 else 2)
     extra = off[:, 2] if off.shape[1] > 2 else np.zeros(len(off))
+    mask = None
+    if lag is not None:
+        mask = np.zeros(len(off), bool) if person is None else np.asarray(person, bool)
+        if mask.shape != (len(off),):
+            raise ValueError(f"passable.plan: person must mask the {len(off)} offsets, got shape {mask.shape}")
+        if not mask.any():
+            lag = None
+    best = None  # with lag: the iterate whose points keep the most beyond h_min + the offsets' own margins
+    base = lim.h_min + np.maximum(extra, -lim.h_min)
     for m in margins:
-        keep: list = []
         om = np.column_stack([off[:, :2], np.maximum(extra + m, 0.0)])
-        if not sweep(obstacles, om, x0, x1, y0, lim, keep)["passable"]:
-            continue
-        g, sets = keep[0], keep[1:]
-        yc, shift = g["yc"], g["shift"]
-        n_psi = (len(shift) - 1) // 2
-        psi = (np.arange(len(shift)) - n_psi) * lim.omega_max * lim.dx / lim.speed
-        cost = (psi[:, None] ** 2 + w_y * (yc[None, :] - y0) ** 2) * lim.dx
-        J = np.where(sets[-1], cost, np.inf)
-        choice = []  # per step k: the psi change (-1, 0, +1) from each cell toward k + 1
-        for r in sets[-2::-1]:
-            best = np.full_like(J, np.inf)
-            arg = np.zeros(J.shape, np.int8)
-            for d in (0, -1, 1):  # successor psi row i + d, reached at y + shift[i]
-                Jd = np.full_like(J, np.inf)
-                lo_, hi_ = max(0, -d), len(shift) - max(0, d)
-                Jd[lo_:hi_] = J[lo_ + d:hi_ + d]
-                for i, sft in enumerate(shift):  # J at (i + d, j + shift[i]) for every j
-                    row = _moved(Jd[i], -int(sft), np.inf)
-                    better = row < best[i]
-                    best[i, better] = row[better]
-                    arg[i, better] = d
-            J = np.where(r, cost + best, np.inf)
-            choice.append(arg)
-        choice.reverse()
-        i, j = n_psi, int(np.argmax(sets[0][n_psi]))  # the start cell
-        if not np.isfinite(J[i, j]):
-            raise RuntimeError("passable.plan: the start cell does not reach the end")  # cannot happen: passable
-        path = [(i, j)]
-        for arg in choice:
-            i, j = i + int(arg[i, j]), j + int(shift[i])
-            path.append((i, j))
-        idx = np.array(path)
-        return {"margin": m, "x": x0 + lim.dx * np.arange(len(path)), "y": yc[idx[:, 1]], "psi": psi[idx[:, 0]],
-                "dy": float(yc[1] - yc[0])}
-    return None
+        e = None
+        for it in range(iterations if lag is not None else 1):
+            keep: list = []
+            if not sweep(obstacles, om, x0, x1, y0, lim, keep, None if e is None else (mask, e))["passable"]:
+                break
+            path = _cheapest(keep[1:], keep[0], lim, y0, w_y)
+            path["margin"] = m
+            if lag is None:
+                return path
+            e_new = person_offsets(path["x"], path["y"], lag, lim.speed)
+            # the person's points where the filter puts them, the dog's where the path does (each
+            # group has one margin of its own: the offsets' third column)
+            got = min(clearance(obstacles, om[mask], path, (np.ones(int(mask.sum()), bool), e_new)) - base[mask].max(),
+                      clearance(obstacles, om[~mask], path) - base[~mask].max() if (~mask).any() else np.inf)
+            path["person_offset"], path["lag_iterations"], path["predicted_margin"] = e_new, it + 1, got
+            if got >= m - 2.0 * path["dy"] - 1e-9:  # it keeps this margin (to the sweep's grid: a cell or two)
+                return path
+            if best is None or got > best["predicted_margin"]:
+                best = path
+            e = e_new if e is None else 0.5 * (e + e_new)  # (damped: the path moves with e)
+    return best
 
 
 def margin(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: PairLimits | None = None,

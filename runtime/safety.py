@@ -212,6 +212,7 @@ class SafetyQP:
                 self.heading = HeadingCBF(hp, self.obstacles, params.h_min, float(np.max(np.abs(off_d[:, 1]))),
                                           float(np.max(np.abs(rows_h[:, 1]))),
                                           offsets=np.column_stack([np.vstack([off_d, off_h]), margins]), speed=speed)
+                self.heading.person_mask = np.r_[np.zeros(len(off_d), bool), np.ones(len(off_h), bool)]
             self.channels["safety/psi_ref"] = 1
             self._psi = np.zeros(1)
             self.values["safety/psi_ref"] = self._psi
@@ -650,4 +651,5 @@ class SafetyQP:
                 "shortcut_share": st["shortcut"] / n, "rows_max": st["rows_max"], "exact": self.p.exact,
                 "warm_started": st["warm"], "entry_started": st["entry"], "inexact": st["inexact"],
                 "heading": None if self.heading is None else {
-                    k: getattr(self.heading, k) for k in ("conflicts", "shrunk", "infeasible", "margin_min")}}
+                    **{k: getattr(self.heading, k) for k in ("conflicts", "shrunk", "infeasible", "margin_min")},
+                    **({"plan": self.heading.plan_summary()} if self.heading.planned else {})}}

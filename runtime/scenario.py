@@ -109,6 +109,9 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     plan = false                   # steer along a path planned at the start through the fixed obstacles within the
     plan_half_width = 1.2          #   heading limits, the dog's base within this (m) of the line (runtime/passable.py),
     plan_straight = 3.0            #   straight over its first metres (m: the trot's start transient)
+    plan_lag = false               #   the plan predicts the person's sideways lag: a filter w^2 / (s^2 + 2 z w s + w^2) of
+    plan_lag_w = 0.314             #   the dog's y (rad/s; fitted on campaign runs) ...
+    plan_lag_z = 0.32              #   ... and its damping ratio (runtime/passable.py: PersonLag)
     [[safety.moving]]              # an obstacle on a waypoint path (one table per obstacle; runtime/obstacles.py)
     path = [[0.0, 8.0, -4.0], [6.0, 8.0, 3.2]]   # [t, x, y] (s, m), t increasing; held before / after
     radius = 0.25                  # m
@@ -270,6 +273,8 @@ HEADING_SCHEMA = Table({  # HeadingParams ([safety.heading])
     "route_bend": Flag(doc="on a route, obstacles' miss distances from the route's bend ahead (false: the tangent line)"),
     "plan": Flag(doc="steer along a path planned through the fixed obstacles at the start (runtime/passable.py)"),
     "plan_half_width": POSITIVE, "plan_straight": NONNEGATIVE,
+    "plan_lag": Flag(doc="plan for the person following the dog sideways through a second-order filter"),
+    "plan_lag_w": POSITIVE, "plan_lag_z": POSITIVE,
 })
 MOVING_SCHEMA = Table({  # MovingObstacle ([[safety.moving]]); increasing times: _safety
     "path": ListOf(ListOf(Number(), min_len=3, max_len=3), min_len=2, required=True,
@@ -714,7 +719,13 @@ def _build(sc: Scenario) -> Built:
         raise ScenarioError(str(exc)) from None
     if sc.safety is not None:
         _check_safety_start(sc, sim, states)
-    return Built(sc, sim, states, plants, controllers)
+    built = Built(sc, sim, states, plants, controllers)
+    qp = built.safety
+    if qp is not None and qp.heading is not None and qp.heading.p.plan:
+        # the path is planned here, from the dog's start, as the layer's first call would (a set-up
+        # cost, 0.1-2 s, like loading the models: not in the run's wall time)
+        qp.heading.prepare(states[qp.dog.name].x[:2])
+    return built
 
 
 def _safety_controller(sc: Scenario, plants: dict, laws: dict, controllers: dict, leash) -> SafetyQP:

@@ -53,7 +53,9 @@ class ObstacleField:
     density: tuple[float, float] = (0.1, 0.3)  # obstacles per metre of path
     radius: tuple[float, float] = (0.0, 0.15)  # m
     lateral: float = 0.7  # m, |y| of the centres
-    gap: float = 5.0  # m, path before the first obstacle (ahead of the dog's start): the heading layer's look-ahead
+    gap: float = 12.0  # m, path before the first obstacle (ahead of the dog's start): the ~10 s the person needs to
+    #                    follow a sideways move of the dog (its lateral lag: README "Robustness campaign"; was 5 m, the
+    #                    heading layer's look-ahead)
     spacing: float = 1.5  # m, smallest distance between two centres
     speed: float = 1.2  # m/s, the designed speed: the path window ends at x_dog(0) + speed * duration
     mode: str = "replace"  # "replace" the scenario's obstacles, or "add" to them

@@ -144,7 +144,7 @@ def start(duration=10.0):
 
 def test_draws_are_seeded_ranged_and_independent():
     v = V.Variations()
-    st = start()
+    st = start(20.0)  # the window [x_dog(0) + gap, x_dog(0) + 1.2 m/s * 20 s] = [12, 24] m
     a = V.draw(v, V.run_seed(3, 5), st)
     assert a == V.draw(v, V.run_seed(3, 5), st)
     assert a != V.draw(v, V.run_seed(3, 6), st)
@@ -153,13 +153,13 @@ def test_draws_are_seeded_ranged_and_independent():
         d = V.draw(v, V.run_seed(0, i), st)
         ob = d["obstacles"]
         L = ob["path"][1] - ob["path"][0]
-        assert ob["path"] == [5.0, 12.0] and ob["count"] == len(ob["list"])
+        assert ob["path"] == [12.0, 24.0] and ob["count"] == len(ob["list"])
         assert ob["count"] <= round(0.3 * L) and ob["density"] == ob["count"] / L
         for k, (x, y, r) in enumerate(ob["list"]):
-            assert 5.0 <= x <= 12.0 and abs(y) <= 0.7 and 0.0 <= r <= 0.15
+            assert 12.0 <= x <= 24.0 and abs(y) <= 0.7 and 0.0 <= r <= 0.15
             assert all(np.hypot(x - x2, y - y2) >= 1.5 for x2, y2, _ in ob["list"][k + 1:])
         p = d["push"]
-        assert p["agent"] in ("dog", "human") and 1.0 <= p["time"] <= 8.9 and 0 <= p["angle_deg"] < 360
+        assert p["agent"] in ("dog", "human") and 1.0 <= p["time"] <= 18.9 and 0 <= p["angle_deg"] < 360
         assert 0 <= p["force"] <= (150 if p["agent"] == "dog" else 60)
         assert all(0.9 <= s <= 1.1 for s in d["mass"].values())
         assert abs(d["noise"]["bias_r"]) <= 0.01 and abs(d["noise"]["bias_theta"]) <= 0.02
@@ -169,10 +169,13 @@ def test_draws_are_seeded_ranged_and_independent():
     assert b["push"] is None and b["mass"] is None
     assert b["obstacles"] == a["obstacles"] and b["noise"] == a["noise"]
     # obstacles keep clear of the critical points at the start
-    near = V.Start(10.0, 0.0, [[5.5, 0.0]], 0.25, ["dog"])
+    near = V.Start(20.0, 0.0, [[13.5, 0.0]], 0.25, ["dog"])  # (a critical point inside the window [12, 24] m)
+    seen = 0
     for i in range(50):
         for x, y, r in V.draw(V.Variations(), V.run_seed(1, i), near)["obstacles"]["list"]:
-            assert np.hypot(x - 5.5, y) - r >= 0.55
+            assert np.hypot(x - 13.5, y) - r >= 0.55
+            seen += abs(x - 13.5) < 1.0
+    assert seen > 0  # (obstacles were drawn near the point: the check was made)
 
 
 def test_categories_from_the_simulator_reasons():

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from runtime.passable import PairLimits, plan, sweep
+from runtime.passable import PairLimits, PersonLag, person_offsets, plan, sweep
 
 OFF = np.array([[0.32, 0.157], [0.32, -0.157], [-0.32, 0.157], [-0.32, -0.157], [0.0, 0.09], [0.0, -0.09]])
 
@@ -71,3 +71,75 @@ def test_a_planned_path_keeps_its_margin_and_the_limits():
         for a, rho in OFF:  # every critical point, at every step, from every obstacle's edge
             d = np.hypot(x[:, None] + a - ob[None, :, 0], y[:, None] + rho - ob[None, :, 1]) - ob[None, :, 2]
             assert d.min() >= lim.h_min + p["margin"] - 1e-9, (a, rho, d.min())
+
+
+def test_person_offsets_are_the_filter_of_the_dogs_path():
+    """person_offsets against scipy's lsim of w^2 / (s^2 + 2 z w s + w^2) on the same piecewise-linear
+    input, read at the time the person passes each x (leash / speed after the dog)."""
+    from scipy.signal import TransferFunction, lsim
+
+    lag = PersonLag(w=0.4, z=0.3, leash=1.8)
+    x = np.arange(0.0, 40.0, 0.2)
+    y = 0.4 * np.sin(x / 6.0) + 0.1 * (x > 12.0)
+    e = person_offsets(x, y, lag, 1.2)
+    t = np.arange(0.0, 80.0, 0.2 / 1.2 / 8)  # a finer grid: lsim's own interpolation of the input
+    yd = np.interp(t * 1.2, x, y)
+    yh = lsim(TransferFunction([lag.w ** 2], [1.0, 2 * lag.z * lag.w, lag.w ** 2]), yd - y[0], t)[1] + y[0]
+    want = np.interp(x / 1.2 + lag.leash / 1.2, t, yh) - y
+    assert np.max(np.abs(e - want)) < 2e-3, np.max(np.abs(e - want))
+    assert np.max(np.abs(e)) > 0.1  # (the person does lag: the check is not of zeros)
+
+
+def test_sweep_with_a_constant_lag_is_the_sweep_of_moved_points():
+    rng = np.random.default_rng(5)
+    lim = PairLimits(half_width=1.2)
+    person = np.array([False] * 4 + [True] * 2)
+    seen = set()
+    for _ in range(40):
+        ob = [[rng.uniform(3.0, 15.0), rng.uniform(-0.5, 0.5), rng.uniform(0.0, 0.15)] for _ in range(4)]
+        e = rng.uniform(-0.3, 0.3)
+        moved = OFF.copy()
+        moved[person, 1] += e
+        a = sweep(ob, OFF, 0.0, 20.0, 0.0, lim, [], lag=(person, np.full(100, e)))
+        b = sweep(ob, moved, 0.0, 20.0, 0.0, lim, [])
+        assert a["passable"] == b["passable"] and a["blocked_x"] == b["blocked_x"]
+        if a["y_range"] is not None:  # (the grids' ends differ: the lag widens the first one's)
+            assert np.allclose(a["y_range"], b["y_range"], atol=3 * lim.dx * lim.omega_max * lim.dx / lim.speed)
+        seen.add(a["passable"])
+    assert seen == {True, False}
+
+
+def test_a_lag_plan_keeps_the_person_where_the_filter_puts_it_clear():
+    """The plan for a lagging person: re-checked with the person's points at lsim's prediction
+    (independent of the planner's integration) and the dog's at the path; it keeps what it
+    reports, and on these fields more than the plan for the person in the dog's track keeps with
+    the same prediction."""
+    from scipy.signal import TransferFunction, lsim
+
+    lag = PersonLag()
+    person = np.array([False] * 4 + [True] * 2)
+    off = np.column_stack([OFF, np.r_[np.full(4, 0.1), np.full(2, 0.12)]])
+    lim = PairLimits(half_width=1.5, dx=0.2, straight=3.0)
+
+    def kept(p, ob):
+        t = np.arange(0.0, 120.0, 0.02)
+        yd = np.interp(t * lim.speed, p["x"], p["y"])
+        yh = lsim(TransferFunction([lag.w ** 2], [1.0, 2 * lag.z * lag.w, lag.w ** 2]), yd, t)[1]
+        y_person = np.interp(p["x"] / lim.speed + lag.leash / lim.speed, t, yh)
+        worst = np.inf
+        for (a, rho, extra), is_p in zip(off, person):
+            py = (y_person if is_p else p["y"]) + rho
+            d = np.hypot(p["x"][:, None] + a - ob[None, :, 0], py[:, None] - ob[None, :, 1]) - ob[None, :, 2]
+            worst = min(worst, d.min() - lim.h_min - extra)
+        return worst
+
+    better = 0
+    for seed in (5, 6):  # fields where the in-track plan's person comes within its margin (found by search)
+        rng = np.random.default_rng(seed)
+        ob = np.array([[rng.uniform(5.0, 50.0), rng.uniform(-0.7, 0.7), rng.uniform(0.0, 0.15)] for _ in range(10)])
+        p = plan(ob, off, 0.0, 55.0, 0.0, lim, person=person, lag=lag)
+        q = plan(ob, off, 0.0, 55.0, 0.0, lim)
+        assert p is not None and "person_offset" in p
+        assert kept(p, ob) >= p["predicted_margin"] - 5e-3, (kept(p, ob), p["predicted_margin"])
+        better += kept(p, ob) > kept(q, ob) + 0.02
+    assert better == 2
