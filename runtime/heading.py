@@ -100,6 +100,8 @@ class HeadingCBF:
 
     route = None  # TrackHeadingCBF: the route followed
     psi_route = 0.0
+    planned = None  # the planned path (plan; TrackHeadingCBF: none, its obstacles move or it follows a route)
+    plan_time = None
 
     def __init__(self, params: HeadingParams, obstacles: np.ndarray, h_min: float, rho_dog: float,
                  rho_person: float, offsets: np.ndarray | None = None, speed: float = 1.2) -> None:
@@ -189,8 +191,9 @@ class HeadingCBF:
 
     def prepare(self, p: np.ndarray) -> None:
         """Plan now (`plan`) from the dog's base p, as the first `reference` would; seconds of
-        set-up that runtime/scenario.py spends when it builds the scenario."""
-        if self.p.plan and self.planned is None and self.route is None:
+        set-up that runtime/scenario.py spends when it builds the scenario (TrackHeadingCBF: no
+        plan, the scenario refuses `plan` with a route or moving obstacles)."""
+        if self.p.plan and self.planned is None and type(self) is HeadingCBF:
             self.reference(p)
             self.plan_time = time.perf_counter() - self._t_plan
 
