@@ -36,6 +36,8 @@ def library() -> ctypes.CDLL:
         lib.gd_heading_check.restype = None
         lib.gd_heading_d.argtypes = [_P, _D]
         lib.gd_heading_d.restype = _I
+        lib.gd_heading_plan_d.argtypes = [_P, _D, _P]
+        lib.gd_heading_plan_d.restype = _I
         _LIB = lib
     return _LIB
 
@@ -108,6 +110,8 @@ class HeadingKernel:
         self._last = None  # the layer's (psi, omega, t, delta) as this object last wrote them
         self._fn = library().gd_heading
         self._fn_d = library().gd_heading_d
+        self._fn_p = library().gd_heading_plan_d
+        self._plan = None  # the address of the planned path's table (_plan_tab), once the layer has one
         self._d = None  # (descriptor address, xd, xh, nd, descriptor) of the last call
         self._keep = (psi_out, geo_out)
         self._a = (self.ob.ctypes.data, self.R.ctypes.data, self.par.ctypes.data, self.st.ctypes.data,
@@ -141,8 +145,18 @@ class HeadingKernel:
             st[0], st[1] = L.psi, L.omega
             st[2], st[3] = (0.0, 0.0) if L.t is None else (L.t, 1.0)
             st[4], st[5] = (0.0, 0.0) if L.delta is None else (L.delta, 1.0)
+        plan = None
         if L.p.plan:  # the planned path's y_ref(x) and heading at the dog (HeadingCBF.reference)
-            self.par[7], self.par[34] = L.reference(xd[:2])
+            plan = self._plan
+            if plan is None:
+                if L.planned is None:
+                    L.reference(xd[:2])  # (plans, as the layer's first call does)
+                if L.planned:  # its samples for gd_heading_plan_d, which interpolates as reference does
+                    x0, dx, Y, S = L._plan_f
+                    self._plan_tab = np.array([x0, dx, float(len(Y))] + Y + S)
+                    plan = self._plan = self._plan_tab.ctypes.data
+                else:  # an impassable field: the line
+                    self.par[7], self.par[34] = L.reference(xd[:2])
         d = self._d
         if d is None or d[1] is not xd or d[2] is not xh or d[3] != nd:
             # the call's arguments in one descriptor (gd_heading_d), rebuilt when the state arrays change
@@ -150,7 +164,7 @@ class HeadingKernel:
             desc = np.array([self.K, a[0], a[1], a[2], self._addr(xd), nd, self._addr(xh) if xh is not None else 0,
                              a[3], a[4], a[5] or 0, a[6] or 0], dtype=np.int64)
             d = self._d = (desc.ctypes.data, xd, xh, nd, desc)
-        rc = self._fn_d(d[0], t)
+        rc = self._fn_d(d[0], t) if plan is None else self._fn_p(d[0], t, plan)
         if rc == 1:
             # the rows conflict: the layer's own call (margins shrink / least violating), from the same state
             psi = L(t, xd[:2], xd[nd:nd + 2], xh[:2] if xh is not None else None)

@@ -215,3 +215,31 @@ int gd_heading_d(const long long *d, double t)
                       (const double *)(size_t)d[6], (double *)(size_t)d[7], (double *)(size_t)d[8],
                       (double *)(size_t)d[9], (double *)(size_t)d[10]);
 }
+
+/* HeadingCBF.reference of a planned path (`plan`): y_ref(x) and the planned heading at the dog's
+ * x = xd[0], linear between the plan's uniform samples, written into par[7] and par[34], then the
+ * tick (gd_heading_d).  The plan table: [x0, dx, n, Y[0..n-1], S[0..n-1]]; the Python's operations
+ * in its order (u = (x - x0) / dx; past the end Y[n-1] and 0, before the start Y[0], S[0]; else
+ * k = int(u), f = u - k, Y[k] + f (Y[k+1] - Y[k])), so the same bits. */
+int gd_heading_plan_d(const long long *d, double t, const double *plan)
+{
+    const double *xd = (const double *)(size_t)d[4];
+    double *par = (double *)(size_t)d[3];
+    double x0 = plan[0], dx = plan[1];
+    long n = (long)plan[2];
+    const double *Y = plan + 3, *S = plan + 3 + n;
+    double u = (xd[0] - x0) / dx;
+    if (u >= (double)(n - 1)) {
+        par[7] = Y[n - 1];
+        par[34] = 0.0;
+    } else if (u <= 0.0) {
+        par[7] = Y[0];
+        par[34] = S[0];
+    } else {
+        long k = (long)u;
+        double f = u - (double)k;
+        par[7] = Y[k] + f * (Y[k + 1] - Y[k]);
+        par[34] = S[k] + f * (S[k + 1] - S[k]);
+    }
+    return gd_heading_d(d, t);
+}
