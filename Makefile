@@ -39,7 +39,7 @@ test-slow: codegen
 bench: codegen
 	$(BIN)/python tests/bench.py
 
-# the slow robustness campaign (README "Robustness campaign"; ~50 min on 2 cores, not CI): 1000 runs of the
+# the slow robustness campaign (README "Robustness campaign"; ~60-100 min on 2 cores, not CI): 1000 runs of the
 # obstacles scenario (50 s each), and the same seeds without the QP; interrupt and rerun to resume
 CAMPAIGN_RUNS ?= 1000
 campaign: codegen
