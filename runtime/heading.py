@@ -101,21 +101,21 @@ class HeadingCBF:
     route = None  # TrackHeadingCBF: the route followed
     psi_route = 0.0
     planned = None  # the planned path (plan; TrackHeadingCBF: none, its obstacles move or it follows a route)
-    plan_time = None
+    plan_time = None  # s spent planning (prepare)
 
     def __init__(self, params: HeadingParams, obstacles: np.ndarray, h_min: float, rho_dog: float,
-                 rho_person: float, offsets: np.ndarray | None = None, speed: float = 1.2) -> None:
+                 rho_person: float, offsets: np.ndarray | None = None, speed: float = 1.2,
+                 person_mask: np.ndarray | None = None) -> None:
         """offsets: every critical point's (along, lateral) offset from its base and its margin beyond
-        h_min, both agents ((k, 3), m), and speed: the dog's designed speed (m/s): what a planned
-        path (`plan`) is made for."""
+        h_min, both agents ((k, 3), m), person_mask: which of its rows are the person's (`plan_lag`),
+        and speed: the dog's designed speed (m/s): what a planned path (`plan`) is made for."""
         self.p = params
         self.ob = np.asarray(obstacles, float).reshape(-1, 7)
         self.h_min = h_min
         self.offsets = offsets
         self.speed = float(speed)
         self.planned = None  # the planned path {x, y, psi, margin, ...} (plan), made at the first call
-        self.person_mask = None  # which rows of offsets are the person's (plan_lag; set by runtime/safety.py)
-        self.plan_time = None  # s spent planning (prepare)
+        self.person_mask = person_mask
         self._y_now = params.y_ref  # the line the rows' dead-ahead obstacles are passed toward
         self.R_d = self.ob[:, 2] + h_min + rho_dog + params.margin
         self.R_h = self.ob[:, 2] + h_min + rho_person + params.person_margin
@@ -194,8 +194,9 @@ class HeadingCBF:
         set-up that runtime/scenario.py spends when it builds the scenario (TrackHeadingCBF: no
         plan, the scenario refuses `plan` with a route or moving obstacles)."""
         if self.p.plan and self.planned is None and type(self) is HeadingCBF:
+            t0 = time.perf_counter()
             self.reference(p)
-            self.plan_time = time.perf_counter() - self._t_plan
+            self.plan_time = time.perf_counter() - t0
 
     def plan_summary(self) -> dict:
         """What the planned path is (summary.json `qp.heading.plan`): the margin it keeps beyond
@@ -216,7 +217,6 @@ class HeadingCBF:
         if self.planned is None:
             from .passable import PairLimits, PersonLag, plan
 
-            self._t_plan = time.perf_counter()
             P = self.p
             ob = self.ob[:, :3]
             off = self.offsets if self.offsets is not None else np.zeros((1, 3))

@@ -46,18 +46,6 @@ class PairLimits:
     straight: float = 0.0  # m, the heading stays 0 over the first `straight` metres (the gait's start)
 
 
-def _moved(a: np.ndarray, s: int, fill) -> np.ndarray:
-    """a moved by s cells along its last axis (out[..., j + s] = a[..., j]), `fill` where nothing moved in."""
-    out = np.full_like(a, fill)
-    if s > 0:
-        out[..., s:] = a[..., :-s]
-    elif s < 0:
-        out[..., :s] = a[..., -s:]
-    else:
-        out[...] = a
-    return out
-
-
 def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: PairLimits | None = None,
           keep: list | None = None, lag: tuple | None = None) -> dict:
     """Sweep the reachable set from (x0, y0, psi = 0) to x1 (module docstring).
@@ -241,21 +229,17 @@ def _cheapest(sets: list, grid: dict, lim: PairLimits, y0: float, w_y: float) ->
             "dy": float(yc_all[1] - yc_all[0])}
 
 
-def clearance(obstacles, offsets, path: dict, lag: tuple | None = None) -> float:
-    """The least clearance beyond its required one (h_min + the offsets' third column, taken by
-    the caller) of every critical point along a path {x, y, psi}, each point at its offset in the
-    path's heading frame and, with `lag` = (mask, e), the masked points moved sideways by e[k]
-    (m; a negative value: that far inside).  The sweep's model of the points (each at its offset
-    along x and y from the base, small headings), checked exactly on the path's samples."""
+def clearance(obstacles, offsets, path: dict, shift: np.ndarray | None = None) -> float:
+    """The least distance (m) from an obstacle's edge of the critical points at `offsets` (their
+    first two columns: along x and y from the base, the sweep's small-heading model) along a path
+    {x, y}, each point moved sideways by shift[k] at sample k when given (the person's predicted
+    offset from the dog's track); checked exactly on the path's samples."""
     ob = np.asarray(obstacles, float).reshape(-1, 3)
     off = np.asarray(offsets, float).reshape(len(offsets), -1)
     if not len(ob):
         return np.inf
-    x, y = path["x"], path["y"]
-    px = x[:, None] + off[None, :, 0]
-    py = y[:, None] + off[None, :, 1]
-    if lag is not None:
-        py = py + np.where(np.asarray(lag[0], bool)[None, :], np.asarray(lag[1])[:, None], 0.0)
+    px = path["x"][:, None] + off[None, :, 0]
+    py = path["y"][:, None] + off[None, :, 1] + (0.0 if shift is None else np.asarray(shift)[:, None])
     d = np.hypot(px[:, :, None] - ob[None, None, :, 0], py[:, :, None] - ob[None, None, :, 1]) - ob[None, None, :, 2]
     return float(d.min())
 
@@ -315,7 +299,7 @@ def plan(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pair
             e_new = person_offsets(path["x"], path["y"], lag, lim.speed)
             # the person's points where the filter puts them, the dog's where the path does (each
             # group has one margin of its own: the offsets' third column)
-            got = min(clearance(obstacles, om[mask], path, (np.ones(int(mask.sum()), bool), e_new)) - base[mask].max(),
+            got = min(clearance(obstacles, om[mask], path, e_new) - base[mask].max(),
                       clearance(obstacles, om[~mask], path) - base[~mask].max() if (~mask).any() else np.inf)
             path["person_offset"], path["lag_iterations"], path["predicted_margin"] = e_new, it + 1, got
             if got >= m - 2.0 * path["dy"] - 1e-9:  # it keeps this margin (to the sweep's grid: a cell or two)

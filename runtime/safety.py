@@ -211,8 +211,8 @@ class SafetyQP:
                 margins = np.r_[np.full(len(off_d), hp.margin), np.full(len(off_h), hp.person_margin)]
                 self.heading = HeadingCBF(hp, self.obstacles, params.h_min, float(np.max(np.abs(off_d[:, 1]))),
                                           float(np.max(np.abs(rows_h[:, 1]))),
-                                          offsets=np.column_stack([np.vstack([off_d, off_h]), margins]), speed=speed)
-                self.heading.person_mask = np.r_[np.zeros(len(off_d), bool), np.ones(len(off_h), bool)]
+                                          offsets=np.column_stack([np.vstack([off_d, off_h]), margins]), speed=speed,
+                                          person_mask=np.r_[np.zeros(len(off_d), bool), np.ones(len(off_h), bool)])
             self.channels["safety/psi_ref"] = 1
             self._psi = np.zeros(1)
             self.values["safety/psi_ref"] = self._psi

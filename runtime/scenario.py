@@ -721,9 +721,9 @@ def _build(sc: Scenario) -> Built:
         _check_safety_start(sc, sim, states)
     built = Built(sc, sim, states, plants, controllers)
     qp = built.safety
-    if qp is not None and qp.heading is not None and qp.heading.p.plan:
-        # the path is planned here, from the dog's start, as the layer's first call would (a set-up
-        # cost, 0.1-2 s, like loading the models: not in the run's wall time)
+    if qp is not None and qp.heading is not None:
+        # a planned path (`plan`) is made here, from the dog's start, as the layer's first call would
+        # (a set-up cost, 0.1-2 s, like loading the models: not in the run's wall time)
         qp.heading.prepare(states[qp.dog.name].x[:2])
     return built
 
