@@ -208,6 +208,15 @@ class SectionChart:
         return np.concatenate([self.Bq.T @ d[:n], self.Bv.T @ d[n:]])
 
 
+def chart_image(chart, xi: np.ndarray, P: np.ndarray, M: np.ndarray | None = None) -> np.ndarray:
+    """The image coords P of the map at the chart point xi, in the chart's own coordinates when the
+    chart is `exact` (xi + M^-1 (P - coords(point(xi))), M = chart.tangent(xi), given or computed:
+    ComplexChart docstring); P itself otherwise."""
+    if getattr(chart, "exact", False):
+        return xi + np.linalg.solve(chart.tangent(xi) if M is None else M, P - chart.coords(chart.point(xi)))
+    return P
+
+
 def jacobian(rmap: ReturnMap, chart: SectionChart, xi0: np.ndarray, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
     """(P(xi0), DP(xi0)) with central differences."""
     x1, _ = rmap(chart.point(xi0))
@@ -221,7 +230,7 @@ def jacobian(rmap: ReturnMap, chart: SectionChart, xi0: np.ndarray, eps: float =
         D[:, i] = (chart.coords(xp) - chart.coords(xm)) / (2 * eps)
     if getattr(chart, "exact", False):  # in the chart's own coordinates (ComplexChart docstring)
         M = chart.tangent(xi0)
-        P0 = xi0 + np.linalg.solve(M, P0 - chart.coords(chart.point(xi0)))
+        P0 = chart_image(chart, xi0, P0, M)
         D = np.linalg.solve(M, D)
     return P0, D
 
@@ -907,10 +916,7 @@ def solve_lm(rm: "ComplexReturnMap", x0: np.ndarray, steps: int = 8, eps: float 
             try:  # the residual in the chart at the trial point (as after recentring: consistent from step to step)
                 x1 = chart.point(step)
                 c1 = rm.chart(x1)
-                P1 = c1.coords(rm(x1)[0])
-                if getattr(c1, "exact", False):  # in the coordinates of `res` (jacobian's exact-chart residual)
-                    z = np.zeros(c1.dim)
-                    P1 = np.linalg.solve(c1.tangent(z), P1 - c1.coords(c1.point(z)))
+                P1 = chart_image(c1, np.zeros(c1.dim), c1.coords(rm(x1)[0]))  # (as `res`: jacobian's)
                 r1 = float(np.linalg.norm(P1, np.inf))
             except RuntimeError:
                 r1 = np.inf
