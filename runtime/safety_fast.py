@@ -265,7 +265,9 @@ class FastTick:
 
             lib = __import__("generated").load_library("leash")
             nb = L.__dict__.get("baseline")
-            if isinstance(nb, NoisyBaseline) and nb.c is L.c and "leash_terms_noisy" in lib.functions:
+            own = getattr(nb, "true", None)  # the noise wraps the leash's own F_b (not, e.g., runtime/lateral.py's)
+            own = getattr(own, "__self__", None) is L and getattr(own, "__func__", None) is type(L).baseline
+            if isinstance(nb, NoisyBaseline) and nb.c is L.c and own and "leash_terms_noisy" in lib.functions:
                 # F_b at the noisy measurement in the compiled leash call: each tick's draws as an input
                 self._noisy = nb
                 lt = lib.function("leash_terms_noisy", private=True)

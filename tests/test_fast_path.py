@@ -466,6 +466,30 @@ def test_fast_path_equals_reference_path_with_campaign_variations():
     assert np.count_nonzero(np.linalg.norm(l1.channels["push/force"], axis=1)) == 100
 
 
+def test_fast_path_keeps_a_wrapped_baseline_under_the_campaign_noise():
+    """The campaign's leash noise wrapping a baseline that is not the leash's own (`[leash]
+    lateral_damping`: runtime/lateral.py biases dtheta inside F_b): the fast path keeps the wrapped
+    call (not the compiled noisy leash call, which has no such bias), with the reference's results,
+    and the bias acts (the run differs from the one without it)."""
+    from runtime import variations as V
+
+    params = {"noise": {"seed": 3, "bias_r": 0.01, "bias_theta": -0.005, "sigma_r": 0.005, "sigma_theta": 0.002}}
+    runs = []
+    for fast, damping in ((False, 50.0), (True, 50.0), (True, 0.0)):
+        sc = load_scenario("obstacles")
+        _near_obstacles(sc)
+        sc.leash.lateral_damping = damping
+        sc.options = {**sc.options, "fast": fast}
+        b = build(sc)
+        b.simulator.opt.progress = False
+        V.install(b, params, None)
+        runs.append((b, b.simulator.run(b.initial, 3.0)))
+    _assert_equivalent(runs[0], runs[1])
+    assert runs[1][0].safety._fast_tick._noisy is None and runs[2][0].safety._fast_tick._noisy is not None
+    assert np.abs(runs[1][1].channels["lateral/w"]).max() > 0.0
+    assert np.abs(runs[1][1].agents["human"].q - runs[2][1].agents["human"].q).max() > 1e-6
+
+
 def test_fast_loop_takes_arrays_it_cannot_read_on_the_per_agent_path(monkeypatch):
     """Arrays the compiled tick does not read (a strided or non-float64 state, armed flags that are not
     contiguous booleans) send the tick to the per-agent fast tick, with the same results: `_bind`
