@@ -54,6 +54,7 @@ moves or a route is given, and this class otherwise (both paths of runtime/simul
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -161,7 +162,7 @@ class HeadingCBF:
         self.psi += self.omega * dt
         self.t = t
         P = self.p
-        e = np.array([np.cos(self.psi), np.sin(self.psi)])
+        e = np.array([math.cos(self.psi), math.sin(self.psi)])  # (the C library's, as the layer's C twin's)
         ep = np.array([-e[1], e[0]])
         v = max(float(v_xy @ e), 0.1)
         # the line to steer back to: y = y_ref, or the planned path's y_ref(x) with its heading psi_ff
@@ -179,7 +180,7 @@ class HeadingCBF:
                 off = float((p_person - p) @ ep)
                 self.delta = off if self.delta is None else self.delta + min(dt / 1.0, 1.0) * (off - self.delta)
                 lo, hi = _intersect(self._rows(p, aa, (lat - self.delta).tolist(), "person", v), lo, hi, worst)
-        psi_goal = psi_ff - float(np.arctan(P.k_y * (p[1] - y_ref)))  # (with a plan: its heading fed forward)
+        psi_goal = psi_ff - math.atan(P.k_y * (p[1] - y_ref))  # (with a plan: its heading fed forward)
         nom = _clip(P.k_psi * (_clip(psi_goal, -P.psi_max, P.psi_max) - self.psi), -P.omega_max, P.omega_max)
         if lo <= hi:
             w = _clip(nom, lo, hi)

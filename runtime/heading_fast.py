@@ -13,6 +13,7 @@ layer's own size and says no when they differ: the fast path then calls the Pyth
 from __future__ import annotations
 
 import ctypes
+import math
 
 import numpy as np
 
@@ -48,7 +49,8 @@ _ORDER: dict = {}
 def rows_order(K: int, ob: np.ndarray, trials: int = 60, seed: int = 0) -> int | None:
     """Which of the C's two orders of d @ e gives numpy's bits for (K, 2) offsets d = ob - p
     (0: a0 b0 + a1 b1, 1: fma(a0, b0, a1 b1)), on sample positions and headings; None: neither.
-    Also checks the C library's cos, sin, atan against numpy's on sample angles (None if they differ).
+    Also checks the C library's cos, sin, atan against Python's math (the Python layer's) on sample angles
+    (None if they differ; numpy's own arctan differs from them on some machines).
     Decided once per process and K (a few ms)."""
     if K not in _ORDER:
         _ORDER[K] = _rows_order(K, ob, trials, seed)
@@ -63,7 +65,7 @@ def _rows_order(K: int, ob: np.ndarray, trials: int, seed: int) -> int | None:
     out = np.zeros(max(K, 1))
     lib.gd_heading_check(0, None, 0.0, 0.0, 0.0, 0.0, 0, out.ctypes.data, x.size, x.ctypes.data, trig.ctypes.data)
     xs = x.tolist()
-    if not all(np.cos(v) == trig[3 * i] and np.sin(v) == trig[3 * i + 1] and np.arctan(v) == trig[3 * i + 2]
+    if not all(math.cos(v) == trig[3 * i] and math.sin(v) == trig[3 * i + 1] and math.atan(v) == trig[3 * i + 2]
                for i, v in enumerate(xs)):
         return None
     if K == 0:

@@ -366,6 +366,9 @@ def bench_safety(quick: bool) -> None:
     if hk is not None:
         row("safety", "heading layer ticks decided in C (runtime/heading_fast.py)",
             100 * (1 - hk.fallbacks / max(s["ticks"], 1)), "%", note=f"{hk.fallbacks} left to the Python layer")
+    elif bf.safety.heading is not None:
+        print("  heading layer: the Python layer (runtime/heading_fast.py: this machine's numpy gives other bits "
+              "than the C for its trigonometry or products)")
     row("safety", "PIQP solve median (reference path)", sr["solve_time_median_us"],
         note=f"p99 {sr['solve_time_p99_us']:.0f} us, iterations median {sr['iterations_median']:g}")
 

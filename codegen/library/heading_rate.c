@@ -6,8 +6,9 @@
  * (tests/test_heading_rate.py):
  *   - Python's max(a, b) / min(a, b) (the first argument unless the second compares larger / smaller:
  *     a NaN is kept where Python keeps it), _clip as written there;
- *   - cos, sin, atan from the C library (numpy's scalar ufuncs call them on this machine's baseline
- *     builds: checked at load time by runtime/heading_fast.py, which keeps the Python layer otherwise);
+ *   - cos, sin, atan from the C library, as the Python layer's math.cos, math.sin, math.atan (numpy's
+ *     own SIMD arctan differs from them on some machines; checked at load time by
+ *     runtime/heading_fast.py, which keeps the Python layer otherwise);
  *   - the length-2 dot products of numpy: the 1-D products (v_xy @ e, (p_person - p) @ e_perp) as
  *     a0 b0 + a1 b1, and the rows d @ e of the (K, 2) obstacle offsets as numpy's BLAS computes them,
  *     which depends on K (OpenBLAS: one row a0 b0 + a1 b1, more rows fma(a0, b0, a1 b1)): `fma_rows`
@@ -102,7 +103,7 @@ static int shrink(int nw, const double *worst, const double *F, int nf, double b
 }
 
 /* The rows' along and lateral offsets d @ e (numpy's BLAS order, fma_rows) and the C library's
- * cos, sin, atan of x: what runtime/heading_fast.py compares with numpy before using gd_heading. */
+ * cos, sin, atan of x: what runtime/heading_fast.py compares with numpy and math before using gd_heading. */
 void gd_heading_check(int K, const double *ob, double p0, double p1, double e0, double e1, int fma_rows,
                       double *along, int n, const double *x, double *trig)
 {
