@@ -443,6 +443,14 @@ def run_campaign(args) -> int:
             print("campaign: by the field's margin (m beyond h_min that a path within the heading limits keeps): "
                   + ", ".join(f"{b['field_margin']}: {b['runs']} runs, {b['collisions']} collisions, {b['falls']} falls"
                               for b in s["by_field_margin"]))
+        if s["by_plan_margin"]:  # runtime/passable.py: what the planned path predicts the points keep
+            def _bin(b):
+                lo, hi = b["plan_margin"]
+                return f"<{hi:g}" if lo is None else f">={lo:g}" if hi is None else f"{lo:g}..{hi:g}"
+
+            print("campaign: by the plan's predicted margin (m beyond h_min + the layer's margins): "
+                  + ", ".join(f"{_bin(b)}: {b['runs']} runs, {b['collisions']} collisions, {b['falls']} falls"
+                              for b in s["by_plan_margin"] if b["runs"]))
         print(f"campaign: {computed} runs computed in {time.perf_counter() - t_session:.0f} s elapsed; the wall times "
               f"of all {s['runs']} rows add up to {s['wall_time']['total']:.0f} s")
         print(f"campaign: wrote {out / 'runs.csv'}, {out / 'summary.json'}"

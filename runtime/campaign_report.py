@@ -63,6 +63,26 @@ def margin_bins(rows: list[dict]) -> list[dict]:
     return out
 
 
+PLAN_BINS = (-0.1, 0.0, 0.1)  # m: the edges of `plan_bins`
+
+
+def plan_bins(rows: list[dict]) -> list[dict]:
+    """Runs, collisions and falls by `plan_margin` (what the planned path predicts every critical
+    point keeps beyond h_min and the heading layer's own margin, the person where its lag model puts
+    it: runtime/passable.py, plan), in the bins below -0.1, -0.1..0, 0..0.1 and from 0.1 m."""
+    sel_all = [r for r in rows if r.get("plan_margin") is not None]
+    if not sel_all:
+        return []
+    edges = (-np.inf, *PLAN_BINS, np.inf)
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = [r for r in sel_all if lo <= r["plan_margin"] < hi]
+        n, c, f = len(sel), sum(r["collision"] for r in sel), sum(r["fall"] for r in sel)
+        out.append({"plan_margin": [None if np.isinf(lo) else float(lo), None if np.isinf(hi) else float(hi)],
+                    "runs": n, "collisions": c, "falls": f, "collision_ci95": wilson(c, n)})
+    return out
+
+
 def _stopped_with_fallback(rows: list[dict]) -> tuple[list[dict], list[dict]]:
     """The stopped runs (a fall, trip, overdue touchdown or runaway), and those of them with a QP
     fallback before the stop."""
@@ -117,6 +137,7 @@ def summarize(rows: list[dict], config: dict, requested: int) -> dict:
         "wall_time": {**(_stats(r["wall_time"] for r in rows) or {}), "total": sum(r["wall_time"] or 0 for r in rows)},
         "by_density": density_bins(rows),
         "by_field_margin": margin_bins(rows),
+        "by_plan_margin": plan_bins(rows),
         "failing_runs": [r["run"] for r in rows if r["category"] != "ok" or r["collision"]],
         "config": config,
     }

@@ -25,7 +25,7 @@ COLUMNS: list[tuple[str, str]] = [
     ("last_fallback", "float"), ("qp_active_ticks", "int"),
     ("heading_conflicts", "int"), ("speed_dog", "float"), ("speed_human", "float"), ("leash_r_min", "float"), ("leash_r_max", "float"),
     ("leash_F_max", "float"), ("leash_kind", "str"), ("n_obstacles", "int"), ("obstacle_density", "float"),
-    ("field_margin", "float"), ("field_passable", "bool"),
+    ("field_margin", "float"), ("field_passable", "bool"), ("plan_margin", "float"),
     ("push_agent", "str"), ("push_time", "float"), ("push_angle_deg", "float"), ("push_force", "float"),
     ("push_duration", "float"), ("mass_scale_dog", "float"), ("mass_scale_human", "float"),
     ("noise_sigma_r", "float"), ("noise_sigma_theta", "float"), ("noise_bias_r", "float"),
@@ -34,7 +34,7 @@ COLUMNS: list[tuple[str, str]] = [
 ]
 NAMES = [c for c, _ in COLUMNS]
 VOLATILE = ("wall_time",)  # the only columns that differ between two runs of the same seed
-ADDED = ("leash_r_min",)  # columns added since the first 1000-run campaign (2026-12-22): read_rows(older=True)
+ADDED = ("leash_r_min", "plan_margin")  # columns added since the first 1000-run campaign (2026-12-22): read_rows(older=True)
 #                          reads a folder written before them (the column left empty); --resume refuses it
 
 
@@ -111,11 +111,10 @@ def read_rows(path: Path, older: bool = False) -> list[dict]:
     reader = csv.DictReader(io.StringIO(text))
     missing = ()
     if reader.fieldnames is not None and reader.fieldnames != NAMES:
-        before = [c for c in NAMES if c not in ADDED]
-        if not (older and reader.fieldnames == before):
+        missing = tuple(c for c in ADDED if c not in reader.fieldnames)  # written before these were added
+        if not (older and missing and reader.fieldnames == [c for c in NAMES if c not in missing]):
             raise CampaignError(f"{path}: its columns are not this version's ({len(reader.fieldnames)} vs "
                                 f"{len(NAMES)}); use another --out")
-        missing = ADDED
     for r in reader:
         for c in missing:
             r[c] = ""

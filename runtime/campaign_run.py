@@ -120,6 +120,9 @@ def _execute(task: dict) -> tuple[dict, dict]:
                    first_fallback=(Q["first_fallbacks"][0]["time"] if Q["first_fallbacks"] else None),
                    last_fallback=Q.get("last_fallback"), qp_active_ticks=Q["ticks_with_active_row"],
                    heading_conflicts=(Q.get("heading") or {}).get("conflicts", 0))
+        pl = (Q.get("heading") or {}).get("plan")
+        if pl:  # what the planned path predicts every point keeps beyond h_min and its layer margin (m)
+            row.update(plan_margin=pl.get("predicted_margin", pl["margin"]))
     if L:
         row.update(leash_r_min=L["whole_run"]["r_min"], leash_r_max=L["whole_run"]["r_max"],
                    leash_F_max=L["whole_run"]["F_max"])

@@ -90,6 +90,7 @@ class HeadingParams:
     plan_lag: bool = False  # plan for the person following the dog sideways through a second-order filter (passable.PersonLag)
     plan_lag_w: float = 0.314  # rad/s, that filter's natural frequency (fitted: README "What a field leaves the pair")
     plan_lag_z: float = 0.32  # its damping ratio
+    plan_refine: bool = False  # with plan_lag: the sweep's path made optimal for the lagging person (runtime/plan_refine.py)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -209,6 +210,8 @@ class HeadingCBF:
         if "person_offset" in pl:
             out.update(predicted_margin=float(pl["predicted_margin"]), lag_iterations=int(pl["lag_iterations"]),
                        person_offset_max=float(np.max(np.abs(pl["person_offset"]))))
+        if pl.get("refined_from") is not None:
+            out.update(refined_from=pl["refined_from"], best_margin=pl["best_margin"])
         return out
 
     def reference(self, p: np.ndarray) -> tuple[float, float]:
@@ -231,6 +234,10 @@ class HeadingCBF:
             if self.planned is None and lim.straight > 0.0:  # a field that needs turning from the start
                 lim.straight = 0.0
                 self.planned = plan(ob, off, x0, x1, P.y_ref, lim, **lag)
+            if self.planned and lag and P.plan_refine:
+                from .plan_refine import refine
+
+                self.planned = refine(ob, off, lag["person"], self.planned, lim, lag["lag"])
             self.planned = self.planned or {}
             if self.planned:  # the samples as floats (a uniform grid: one index per call)
                 pl = self.planned

@@ -112,6 +112,7 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     plan_lag = false               #   the plan predicts the person's sideways lag: a filter w^2 / (s^2 + 2 z w s + w^2) of
     plan_lag_w = 0.314             #   the dog's y (rad/s; fitted on campaign runs) ...
     plan_lag_z = 0.32              #   ... and its damping ratio (runtime/passable.py: PersonLag)
+    plan_refine = false            #   with plan_lag: the sweep's path made optimal for the lagging person (runtime/plan_refine.py)
     [[safety.moving]]              # an obstacle on a waypoint path (one table per obstacle; runtime/obstacles.py)
     path = [[0.0, 8.0, -4.0], [6.0, 8.0, 3.2]]   # [t, x, y] (s, m), t increasing; held before / after
     radius = 0.25                  # m
@@ -275,6 +276,7 @@ HEADING_SCHEMA = Table({  # HeadingParams ([safety.heading])
     "plan_half_width": POSITIVE, "plan_straight": NONNEGATIVE,
     "plan_lag": Flag(doc="plan for the person following the dog sideways through a second-order filter"),
     "plan_lag_w": POSITIVE, "plan_lag_z": POSITIVE,
+    "plan_refine": Flag(doc="with plan_lag: the sweep's path made optimal for the lagging person (runtime/plan_refine.py)"),
 })
 MOVING_SCHEMA = Table({  # MovingObstacle ([[safety.moving]]); increasing times: _safety
     "path": ListOf(ListOf(Number(), min_len=3, max_len=3), min_len=2, required=True,

@@ -4,6 +4,7 @@ that is interrupted with SIGINT and resumed."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -347,6 +348,16 @@ def test_summary_matches_the_rows(campaign):
     m = margin(r["obstacles"], off, 0.0, x1, 0.0, PairLimits(dx=0.2, half_width=1.2))
     assert r["field_passable"] == (r["field_margin"] is not None)
     assert (m is None) == (r["field_margin"] is None) and (m is None or abs(m - r["field_margin"]) <= 0.05)
+    # the plan's predicted margin (obstacles plans with the person's lag; none where no path passes): binned
+    planned = [r for r in rows if r["plan_margin"] is not None]
+    assert planned and all(math.isfinite(r["plan_margin"]) for r in planned)
+    bins = s["by_plan_margin"]
+    assert sum(b["runs"] for b in bins) == len(planned)
+    assert sum(b["collisions"] for b in bins) == sum(r["collision"] for r in planned)
+    for b in bins:
+        lo, hi = b["plan_margin"]
+        assert b["runs"] == sum((lo is None or r["plan_margin"] >= lo) and (hi is None or r["plan_margin"] < hi)
+                                for r in planned)
 
 
 def test_failing_runs_keep_their_run_folder(campaign):

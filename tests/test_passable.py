@@ -143,3 +143,58 @@ def test_a_lag_plan_keeps_the_person_where_the_filter_puts_it_clear():
         assert kept(p, ob) >= p["predicted_margin"] - 5e-3, (kept(p, ob), p["predicted_margin"])
         better += kept(p, ob) > kept(q, ob) + 0.02
     assert better == 2
+
+
+def test_refined_plan_is_the_lag_models_and_keeps_more():
+    """runtime/plan_refine.py: its lag matrix is person_offsets for any path (1e-12); on fields where
+    the sweep's lag plan keeps little, the refined path keeps its heading and rate limits, its
+    start, the half-width and its reported margin for every point (re-checked here with lsim's
+    person, independent of both), and at least what the sweep's plan keeps with the same check; its
+    margin is a plan margin no larger than the largest it found."""
+    from scipy.signal import TransferFunction, lsim
+
+    from runtime.plan_refine import lag_matrix, refine
+
+    lag = PersonLag()
+    person = np.array([False] * 4 + [True] * 2)
+    off = np.column_stack([OFF, np.r_[np.full(4, 0.1), np.full(2, 0.12)]])
+    lim = PairLimits(half_width=1.5, dx=0.2, straight=3.0)
+    rng = np.random.default_rng(0)
+    x = 0.2 * np.arange(150)
+    for _ in range(3):
+        y = np.cumsum(rng.normal(scale=0.02, size=150))
+        assert np.abs(lag_matrix(150, 0.2, lag, 1.2) @ y - y - person_offsets(x, y, lag, 1.2)).max() < 1e-12
+
+    def kept(p, ob):
+        t = np.arange(0.0, 120.0, 0.02)
+        yd = np.interp(t * lim.speed, p["x"], p["y"])
+        yh = lsim(TransferFunction([lag.w ** 2], [1.0, 2 * lag.z * lag.w, lag.w ** 2]), yd, t)[1]
+        y_person = np.interp(p["x"] / lim.speed + lag.leash / lim.speed, t, yh)
+        worst = np.inf
+        for (a, rho, extra), is_p in zip(off, person):
+            py = (y_person if is_p else p["y"]) + rho
+            d = np.hypot(p["x"][:, None] + a - ob[None, :, 0], py[:, None] - ob[None, :, 1]) - ob[None, :, 2]
+            worst = min(worst, d.min() - lim.h_min - extra)
+        return worst
+
+    refined = 0
+    for seed in (5, 6, 7, 8):
+        rng = np.random.default_rng(seed)
+        ob = np.array([[rng.uniform(5.0, 50.0), rng.uniform(-0.7, 0.7), rng.uniform(0.0, 0.15)] for _ in range(10)])
+        p = plan(ob, off, 0.0, 55.0, 0.0, lim, person=person, lag=lag)
+        if p is None:  # impassable
+            continue
+        r = refine(ob, off, person, p, lim, lag)
+        if r["refined_from"] is None:
+            assert r["y"] is p["y"]
+            continue
+        refined += 1
+        psi = np.diff(r["y"]) / lim.dx
+        rate = lim.omega_max * lim.dx / lim.speed
+        assert np.abs(psi).max() <= lim.psi_max + 1e-6 and np.abs(np.diff(np.r_[0.0, psi])).max() <= rate + 1e-6
+        assert abs(r["y"][0] - p["y"][0]) < 1e-9 and np.abs(r["y"] - r["y"][0]).max() <= lim.half_width + 1e-6
+        assert np.all(psi[r["x"][:-1] < lim.straight] == 0.0) or np.abs(psi[r["x"][:-1] < lim.straight]).max() < 1e-6
+        assert kept(r, ob) >= r["predicted_margin"] - 5e-3 and r["predicted_margin"] >= r["margin"] - 5e-3
+        assert r["predicted_margin"] > r["refined_from"] and kept(r, ob) >= kept(p, ob) - 5e-3, (kept(r, ob), kept(p, ob))
+        assert r["margin"] <= r["best_margin"] + 1e-9
+    assert refined >= 2
