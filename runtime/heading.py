@@ -211,7 +211,7 @@ class HeadingCBF:
             out.update(predicted_margin=float(pl["predicted_margin"]), lag_iterations=int(pl["lag_iterations"]),
                        person_offset_max=float(np.max(np.abs(pl["person_offset"]))))
         if pl.get("refined_from") is not None:
-            out.update(refined_from=pl["refined_from"], best_margin=pl["best_margin"])
+            out.update(refined_from=pl["refined_from"], best_margin=pl["best_margin"], sides=pl["sides"])
         return out
 
     def reference(self, p: np.ndarray) -> tuple[float, float]:

@@ -1,9 +1,9 @@
-"""The planned path made optimal for the lagging person (`[safety.heading] plan_refine`): the
-sweep's plan (runtime/passable.py: plan) fixes on which side of every obstacle each critical
-point passes; with the sides fixed, keeping a margin t is a set of linear inequalities in the
-dog's path y = (y_0 .. y_{n-1}) (every dx along x), and the person's predicted path is linear
-in y too, so the largest margin the lag model allows and the gentlest path that keeps it are
-convex programs.
+"""The planned path made optimal for the lagging person (`[safety.heading] plan_refine`): with the
+side on which every critical point passes every obstacle fixed (the sweep's plan's sides,
+runtime/passable.py: plan, or the whole field on the left or on the right), keeping a margin t
+is a set of linear inequalities in the dog's path y = (y_0 .. y_{n-1}) (every dx along x), and
+the person's predicted path is linear in y too, so the largest margin the lag model allows and
+the gentlest path that keeps it are convex programs; the sides with the largest margin are taken.
 
 Model (passable's, small headings).  psi_k = (y_{k+1} - y_k) / dx, |psi_k| <= psi_max,
 |psi_k - psi_{k-1}| <= omega_max dx / v (psi_{-1} = 0), psi_k = 0 over the first `straight`
@@ -118,8 +118,10 @@ def _feasible(obstacles, offsets, person, x, L, lim, t, s, K):
     G, h = obstacle_rows(obstacles, offsets, person, x, L, lim, t, s)
     Gk, hk, A, b, lo, hi = K
     bounds = list(zip(np.where(np.isfinite(lo), lo, None), np.where(np.isfinite(hi), hi, None)))
-    r = linprog(np.zeros(len(x)), A_ub=np.vstack([Gk, G]), b_ub=np.concatenate([hk, h]), A_eq=A, b_eq=b,
-                bounds=bounds, method="highs")
+    from scipy import sparse
+
+    r = linprog(np.zeros(len(x)), A_ub=sparse.csr_array(np.vstack([Gk, G])), b_ub=np.concatenate([hk, h]),
+                A_eq=sparse.csr_array(A), b_eq=b, bounds=bounds, method="highs")
     return r.x if r.status == 0 else None
 
 
@@ -187,8 +189,15 @@ def refine(obstacles, offsets, person, path: dict, lim: PairLimits, lag: PersonL
     L = lag_matrix(len(x), lim.dx, lag, lim.speed)
     y0 = float(y_sweep[0])
     before = predicted(obstacles, off, person, path, L, lim)
-    s = sides(obstacles, off, person, x, y_sweep, L)
-    t_best, _ = best_margin(obstacles, off, person, x, L, lim, y0, s, lo=min(before, 0.0) - 0.3)
+    # the sides: the sweep's, and the whole field passed on one side (left, right): the largest margin wins
+    s, t_best, which = None, None, None
+    s_sweep = sides(obstacles, off, person, x, y_sweep, L)
+    for name, cand in (("sweep", s_sweep), ("left", np.ones_like(s_sweep)), ("right", -np.ones_like(s_sweep))):
+        # (after the first, from the best margin so far: a single LP rules out sides that keep less)
+        lo = min(before, 0.0) - 0.3 if t_best is None else t_best + 0.005
+        t, _ = best_margin(obstacles, off, person, x, L, lim, y0, cand, lo=lo)
+        if t is not None and (t_best is None or t > t_best + 1e-9):
+            s, t_best, which = cand, t, name
     if t_best is None or t_best <= before:
         return dict(path, refined_from=None)
     t = next((m for m in margins if m <= t_best + 1e-9), t_best)
@@ -200,6 +209,6 @@ def refine(obstacles, offsets, person, path: dict, lim: PairLimits, lag: PersonL
     if got <= before + 1e-3:
         return dict(path, refined_from=None)
     new.update(margin=t, person_offset=L @ y - y, predicted_margin=got, lag_iterations=path.get("lag_iterations"),
-               refined_from=float(before), best_margin=float(t_best))
+               refined_from=float(before), best_margin=float(t_best), sides=which)
     return new
 
