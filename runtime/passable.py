@@ -153,25 +153,30 @@ class PersonLag:
     leash: float = 1.75  # m
 
 
+def lag_transition(lag: PersonLag, dt: float) -> np.ndarray:
+    """Phi = expm(A dt) of the state (y_h, dy_h, y_d, dy_d/dt): the filter of `PersonLag` driven by
+    the dog's y ramping between samples dt apart (first-order hold)."""
+    from scipy.linalg import expm
+
+    A = np.zeros((4, 4))
+    A[0, 1] = 1.0
+    A[1, 0], A[1, 1], A[1, 2] = -lag.w ** 2, -2.0 * lag.z * lag.w, lag.w ** 2
+    A[2, 3] = 1.0
+    return expm(A * dt)
+
+
 def person_offsets(x: np.ndarray, y: np.ndarray, lag: PersonLag, speed: float, y_h0: float | None = None) -> np.ndarray:
     """e[k] = y_h(at x[k]) - y[k]: where the person passes x[k] (in time: the dog's time there plus
     leash / speed) less the dog's path there, for the dog's path y(x) (uniform x, walked at `speed`
     from x[0]) and the person at rest sideways at y_h0 (default y[0]) when the dog is at x[0].  The
     filter is integrated exactly for a piecewise-linear y_d(t) (held beyond the path's end)."""
-    from scipy.linalg import expm
-
     x, y = np.asarray(x, float), np.asarray(y, float)
     if len(x) < 2:
         return np.zeros(len(x))
     dt = float(x[1] - x[0]) / speed
     n_lag = int(np.ceil(lag.leash / speed / dt)) + 1
     yd = np.concatenate([y, np.full(n_lag + 1, y[-1])])
-    # state (y_h, dy_h, y_d, dy_d/dt): the filter driven by a ramp between samples (first-order hold)
-    A = np.zeros((4, 4))
-    A[0, 1] = 1.0
-    A[1, 0], A[1, 1], A[1, 2] = -lag.w ** 2, -2.0 * lag.z * lag.w, lag.w ** 2
-    A[2, 3] = 1.0
-    Phi = expm(A * dt)
+    Phi = lag_transition(lag, dt)
     s = np.array([y[0] if y_h0 is None else y_h0, 0.0])
     yh = np.empty(len(yd))
     yh[0] = s[0]

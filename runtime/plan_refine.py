@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .passable import PairLimits, PersonLag, clearance
+from .passable import PairLimits, PersonLag, clearance, lag_transition
 
 
 def lag_matrix(n: int, dx: float, lag: PersonLag, speed: float) -> np.ndarray:
@@ -37,15 +37,9 @@ def lag_matrix(n: int, dx: float, lag: PersonLag, speed: float) -> np.ndarray:
     (n samples every dx, walked at `speed`, held beyond its end; the person at rest sideways at
     y_0): `passable.person_offsets(x, y) + y` for every y at once (the same filter, first-order
     hold, read at the person's times)."""
-    from scipy.linalg import expm
-
     dt = dx / speed
     n_lag = int(np.ceil(lag.leash / speed / dt)) + 1
-    A = np.zeros((4, 4))
-    A[0, 1] = 1.0
-    A[1, 0], A[1, 1], A[1, 2] = -lag.w ** 2, -2.0 * lag.z * lag.w, lag.w ** 2
-    A[2, 3] = 1.0
-    Phi = expm(A * dt)
+    Phi = lag_transition(lag, dt)
     m = n + n_lag + 1
     E = np.zeros((m, n))  # the dog's samples, held beyond the end
     E[:n] = np.eye(n)

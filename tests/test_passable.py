@@ -109,29 +109,37 @@ def test_sweep_with_a_constant_lag_is_the_sweep_of_moved_points():
     assert seen == {True, False}
 
 
+def _kept_with_lsim(p: dict, ob: np.ndarray, off: np.ndarray, person: np.ndarray, lim: PairLimits,
+                    lag: PersonLag) -> float:
+    """What the path p keeps beyond h_min and each point's margin (the offsets' third column), the
+    person's points where scipy's lsim of the lag filter puts them (independent of the planner's
+    integration), the dog's on the path."""
+    from scipy.signal import TransferFunction, lsim
+
+    t = np.arange(0.0, 120.0, 0.02)
+    yd = np.interp(t * lim.speed, p["x"], p["y"])
+    yh = lsim(TransferFunction([lag.w ** 2], [1.0, 2 * lag.z * lag.w, lag.w ** 2]), yd, t)[1]
+    y_person = np.interp(p["x"] / lim.speed + lag.leash / lim.speed, t, yh)
+    worst = np.inf
+    for (a, rho, extra), is_p in zip(off, person):
+        py = (y_person if is_p else p["y"]) + rho
+        d = np.hypot(p["x"][:, None] + a - ob[None, :, 0], py[:, None] - ob[None, :, 1]) - ob[None, :, 2]
+        worst = min(worst, d.min() - lim.h_min - extra)
+    return worst
+
+
 def test_a_lag_plan_keeps_the_person_where_the_filter_puts_it_clear():
     """The plan for a lagging person: re-checked with the person's points at lsim's prediction
     (independent of the planner's integration) and the dog's at the path; it keeps what it
     reports, and on these fields more than the plan for the person in the dog's track keeps with
     the same prediction."""
-    from scipy.signal import TransferFunction, lsim
-
     lag = PersonLag()
     person = np.array([False] * 4 + [True] * 2)
     off = np.column_stack([OFF, np.r_[np.full(4, 0.1), np.full(2, 0.12)]])
     lim = PairLimits(half_width=1.5, dx=0.2, straight=3.0)
 
     def kept(p, ob):
-        t = np.arange(0.0, 120.0, 0.02)
-        yd = np.interp(t * lim.speed, p["x"], p["y"])
-        yh = lsim(TransferFunction([lag.w ** 2], [1.0, 2 * lag.z * lag.w, lag.w ** 2]), yd, t)[1]
-        y_person = np.interp(p["x"] / lim.speed + lag.leash / lim.speed, t, yh)
-        worst = np.inf
-        for (a, rho, extra), is_p in zip(off, person):
-            py = (y_person if is_p else p["y"]) + rho
-            d = np.hypot(p["x"][:, None] + a - ob[None, :, 0], py[:, None] - ob[None, :, 1]) - ob[None, :, 2]
-            worst = min(worst, d.min() - lim.h_min - extra)
-        return worst
+        return _kept_with_lsim(p, ob, off, person, lim, lag)
 
     better = 0
     for seed in (5, 6):  # fields where the in-track plan's person comes within its margin (found by search)
@@ -151,8 +159,6 @@ def test_refined_plan_is_the_lag_models_and_keeps_more():
     start, the half-width and its reported margin for every point (re-checked here with lsim's
     person, independent of both), and at least what the sweep's plan keeps with the same check; its
     margin is a plan margin no larger than the largest it found."""
-    from scipy.signal import TransferFunction, lsim
-
     from runtime.plan_refine import lag_matrix, refine
 
     lag = PersonLag()
@@ -166,16 +172,7 @@ def test_refined_plan_is_the_lag_models_and_keeps_more():
         assert np.abs(lag_matrix(150, 0.2, lag, 1.2) @ y - y - person_offsets(x, y, lag, 1.2)).max() < 1e-12
 
     def kept(p, ob):
-        t = np.arange(0.0, 120.0, 0.02)
-        yd = np.interp(t * lim.speed, p["x"], p["y"])
-        yh = lsim(TransferFunction([lag.w ** 2], [1.0, 2 * lag.z * lag.w, lag.w ** 2]), yd, t)[1]
-        y_person = np.interp(p["x"] / lim.speed + lag.leash / lim.speed, t, yh)
-        worst = np.inf
-        for (a, rho, extra), is_p in zip(off, person):
-            py = (y_person if is_p else p["y"]) + rho
-            d = np.hypot(p["x"][:, None] + a - ob[None, :, 0], py[:, None] - ob[None, :, 1]) - ob[None, :, 2]
-            worst = min(worst, d.min() - lim.h_min - extra)
-        return worst
+        return _kept_with_lsim(p, ob, off, person, lim, lag)
 
     refined = 0
     for seed in (5, 6, 7, 8):
