@@ -88,8 +88,8 @@ class HeadingParams:
     plan_half_width: float = 1.2  # m, the planned path keeps the dog's base within this of its start line
     plan_straight: float = 3.0  # m, the planned path starts straight (the trot's start transient) where the field allows
     plan_lag: bool = False  # plan for the person following the dog sideways through a second-order filter (passable.PersonLag)
-    plan_lag_w: float = 0.314  # rad/s, that filter's natural frequency (fitted: README "What a field leaves the pair")
-    plan_lag_z: float = 0.32  # its damping ratio
+    plan_lag_w: float | None = None  # rad/s, that filter's natural frequency; None: the fit for the leash's kind
+    plan_lag_z: float | None = None  # its damping ratio; None: the fit (passable.LAG_FITS: rigid 0.314, 0.32; cable 0.212, 0.252)
     plan_refine: bool = False  # with plan_lag: the sweep's path made optimal for the lagging person (runtime/plan_refine.py)
 
     def as_dict(self) -> dict:
@@ -107,7 +107,7 @@ class HeadingCBF:
 
     def __init__(self, params: HeadingParams, obstacles: np.ndarray, h_min: float, rho_dog: float,
                  rho_person: float, offsets: np.ndarray | None = None, speed: float = 1.2,
-                 person_mask: np.ndarray | None = None) -> None:
+                 person_mask: np.ndarray | None = None, leash_kind: str = "rigid") -> None:
         """offsets: every critical point's (along, lateral) offset from its base and its margin beyond
         h_min, both agents ((k, 3), m), person_mask: which of its rows are the person's (`plan_lag`),
         and speed: the dog's designed speed (m/s): what a planned path (`plan`) is made for."""
@@ -118,6 +118,7 @@ class HeadingCBF:
         self.speed = float(speed)
         self.planned = None  # the planned path {x, y, psi, margin, ...} (plan), made at the first call
         self.person_mask = person_mask
+        self.leash_kind = leash_kind  # (the person's lag filter, when plan_lag_w / _z are not given)
         self._y_now = params.y_ref  # the line the rows' dead-ahead obstacles are passed toward
         self.R_d = self.ob[:, 2] + h_min + rho_dog + params.margin
         self.R_h = self.ob[:, 2] + h_min + rho_person + params.person_margin
@@ -219,7 +220,7 @@ class HeadingCBF:
         the dog's base p, at the designed speed, on a 0.2 m grid: runtime/passable.py, plan).  An impassable field
         (no path within the heading limits and the half-width) keeps the line y_ref."""
         if self.planned is None:
-            from .passable import PairLimits, PersonLag, plan
+            from .passable import LAG_FITS, PairLimits, PersonLag, plan
 
             P = self.p
             ob = self.ob[:, :3]
@@ -228,7 +229,10 @@ class HeadingCBF:
             lim = PairLimits(speed=self.speed, psi_max=P.psi_max, omega_max=P.omega_max, h_min=self.h_min,
                              dx=0.2, half_width=P.plan_half_width, straight=P.plan_straight)
             x0, x1 = float(p[0]), max(x1, float(p[0]) + 1.0)
-            lag = dict(person=self.person_mask, lag=PersonLag(w=P.plan_lag_w, z=P.plan_lag_z)) \
+            fit = LAG_FITS.get(self.leash_kind, LAG_FITS["rigid"])
+            w = fit[0] if P.plan_lag_w is None else P.plan_lag_w
+            z = fit[1] if P.plan_lag_z is None else P.plan_lag_z
+            lag = dict(person=self.person_mask, lag=PersonLag(w=w, z=z)) \
                 if P.plan_lag and self.person_mask is not None else {}
             self.planned = plan(ob, off, x0, x1, P.y_ref, lim, **lag)
             if self.planned is None and lim.straight > 0.0:  # a field that needs turning from the start

@@ -153,6 +153,12 @@ class PersonLag:
     leash: float = 1.75  # m
 
 
+# the filter fitted per leash kind (w rad/s, z), with no delay: over kept campaign runs of the planned
+# path (README "What a field leaves the pair": rigid, 7.3 cm rms; "1000 runs of the path made optimal
+# for the person's lag": cable, 8 runs of 50 s, 8.6 cm rms); `[safety.heading] plan_lag_w / _z` default
+LAG_FITS = {"rigid": (0.314, 0.32), "cable": (0.212, 0.252)}
+
+
 def lag_transition(lag: PersonLag, dt: float) -> np.ndarray:
     """Phi = expm(A dt) of the state (y_h, dy_h, y_d, dy_d/dt): the filter of `PersonLag` driven by
     the dog's y ramping between samples dt apart (first-order hold)."""

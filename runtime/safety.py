@@ -212,7 +212,8 @@ class SafetyQP:
                 self.heading = HeadingCBF(hp, self.obstacles, params.h_min, float(np.max(np.abs(off_d[:, 1]))),
                                           float(np.max(np.abs(rows_h[:, 1]))),
                                           offsets=np.column_stack([np.vstack([off_d, off_h]), margins]), speed=speed,
-                                          person_mask=np.r_[np.zeros(len(off_d), bool), np.ones(len(off_h), bool)])
+                                          person_mask=np.r_[np.zeros(len(off_d), bool), np.ones(len(off_h), bool)],
+                                          leash_kind=leash.params.kind if leash is not None else "rigid")
             self.channels["safety/psi_ref"] = 1
             self._psi = np.zeros(1)
             self.values["safety/psi_ref"] = self._psi

@@ -110,8 +110,8 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     plan_half_width = 1.2          #   heading limits, the dog's base within this (m) of the line (runtime/passable.py),
     plan_straight = 3.0            #   straight over its first metres (m: the trot's start transient)
     plan_lag = false               #   the plan predicts the person's sideways lag: a filter w^2 / (s^2 + 2 z w s + w^2) of
-    plan_lag_w = 0.314             #   the dog's y (rad/s; fitted on campaign runs) ...
-    plan_lag_z = 0.32              #   ... and its damping ratio (runtime/passable.py: PersonLag)
+    plan_lag_w = 0.314             #   the dog's y (rad/s; default: the fit for the leash's kind, rigid 0.314, cable 0.212) ...
+    plan_lag_z = 0.32              #   ... and its damping ratio (default: rigid 0.32, cable 0.252; runtime/passable.py: LAG_FITS)
     plan_refine = false            #   with plan_lag: the sweep's path made optimal for the lagging person (runtime/plan_refine.py)
     [[safety.moving]]              # an obstacle on a waypoint path (one table per obstacle; runtime/obstacles.py)
     path = [[0.0, 8.0, -4.0], [6.0, 8.0, 3.2]]   # [t, x, y] (s, m), t increasing; held before / after

@@ -150,3 +150,21 @@ def test_small_campaign_rigid_against_cable(tmp_path):
             worst = max(worst, float(np.max(np.abs(F[:, 0] * -er[:, 1] + F[:, 1] * er[:, 0]))))
         side[kind] = worst
     assert side["cable"] < 1e-6 < 0.1 < side["rigid"]
+
+
+@pytest.mark.parametrize("kind", ["rigid", "cable"])
+def test_the_plan_predicts_the_person_with_its_leash_kinds_lag_filter(kind):
+    """`obstacles` plans for the person's lag through the filter fitted for its leash's kind
+    (passable.LAG_FITS) unless [safety.heading] plan_lag_w / _z say otherwise: the planned path's
+    predicted offsets are person_offsets with that filter."""
+    from runtime.passable import LAG_FITS, PersonLag, person_offsets
+
+    for w_given in (None, 0.5):
+        sc = load_scenario("obstacles")
+        sc.leash.kind = kind
+        sc.safety.heading.plan_lag_w = w_given
+        h = build(sc).safety.heading
+        pl = h.planned
+        w, z = LAG_FITS[kind]
+        want = person_offsets(pl["x"], pl["y"], PersonLag(w=w if w_given is None else w_given, z=z), h.speed)
+        assert np.abs(pl["person_offset"] - want).max() < 1e-9
