@@ -140,6 +140,12 @@ def sweep(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pai
     return {"passable": True, "blocked_x": None, "y_range": [round(float(ys.min()), 4), round(float(ys.max()), 4)]}
 
 
+# the filter fitted per leash kind (w rad/s, z), with no delay: over kept campaign runs of the planned
+# path (README "What a field leaves the pair": rigid, 7.3 cm rms; "1000 runs of the path made optimal
+# for the person's lag": cable, 8 runs of 50 s, 8.6 cm rms); `[safety.heading] plan_lag_w / _z` default
+LAG_FITS = {"rigid": (0.314, 0.32), "cable": (0.212, 0.252)}
+
+
 @dataclass
 class PersonLag:
     """The person's sideways motion as a second-order filter of the dog's (what `plan` predicts):
@@ -148,15 +154,9 @@ class PersonLag:
     leaves the pair": w = 0.314 rad/s, z = 0.32, no delay; 7.3 cm rms against 17.4 cm for the person
     in the dog's track), leash 1.75 m (the leash's length in the steady walk)."""
 
-    w: float = 0.314  # rad/s
-    z: float = 0.32
+    w: float = LAG_FITS["rigid"][0]  # rad/s
+    z: float = LAG_FITS["rigid"][1]
     leash: float = 1.75  # m
-
-
-# the filter fitted per leash kind (w rad/s, z), with no delay: over kept campaign runs of the planned
-# path (README "What a field leaves the pair": rigid, 7.3 cm rms; "1000 runs of the path made optimal
-# for the person's lag": cable, 8 runs of 50 s, 8.6 cm rms); `[safety.heading] plan_lag_w / _z` default
-LAG_FITS = {"rigid": (0.314, 0.32), "cable": (0.212, 0.252)}
 
 
 def lag_transition(lag: PersonLag, dt: float) -> np.ndarray:
@@ -255,6 +255,16 @@ def clearance(obstacles, offsets, path: dict, shift: np.ndarray | None = None) -
     return float(d.min())
 
 
+def predicted_margin(obstacles, offsets, person: np.ndarray, path: dict, e: np.ndarray, base: np.ndarray) -> float:
+    """What every critical point keeps along the path beyond its clearance `base` (h_min and its own
+    margin, per point), the person's points (mask `person`) moved sideways by its predicted offset e,
+    the dog's where the path puts them (each group measured against its largest base)."""
+    got = clearance(obstacles, offsets[person], path, e) - base[person].max()
+    if (~person).any():
+        got = min(got, clearance(obstacles, offsets[~person], path) - base[~person].max())
+    return got
+
+
 def plan(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: PairLimits | None = None,
          margins=(0.3, 0.2, 0.15, 0.1, 0.05, 0.0, -0.05, -0.1), w_y: float = 0.01, person=None,
          lag: PersonLag | None = None, iterations: int = 8) -> dict | None:
@@ -310,8 +320,7 @@ def plan(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pair
             e_new = person_offsets(path["x"], path["y"], lag, lim.speed)
             # the person's points where the filter puts them, the dog's where the path does (each
             # group has one margin of its own: the offsets' third column)
-            got = min(clearance(obstacles, om[mask], path, e_new) - base[mask].max(),
-                      clearance(obstacles, om[~mask], path) - base[~mask].max() if (~mask).any() else np.inf)
+            got = predicted_margin(obstacles, om, mask, path, e_new, base)
             path["person_offset"], path["lag_iterations"], path["predicted_margin"] = e_new, it + 1, got
             if got >= m - 2.0 * path["dy"] - 1e-9:  # it keeps this margin (to the sweep's grid: a cell or two)
                 return path

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .passable import PairLimits, PersonLag, clearance, lag_transition
+from .passable import PairLimits, PersonLag, lag_transition, predicted_margin
 
 
 def lag_matrix(n: int, dx: float, lag: PersonLag, speed: float) -> np.ndarray:
@@ -80,7 +80,11 @@ def obstacle_rows(obstacles, offsets, person, x, L, lim: PairLimits, t: float, s
             k = np.flatnonzero(np.abs(d) < r)
             if not len(k):
                 continue
-            rows = L[k] if person[c] else np.eye(n)[k]
+            if person[c]:
+                rows = L[k]
+            else:  # the dog's track is y itself: unit rows
+                rows = np.zeros((len(k), n))
+                rows[np.arange(len(k)), k] = 1.0
             G.append(-s[j, c] * rows)
             h.append(-np.sqrt(r * r - d[k] ** 2) + s[j, c] * (rho - yo))
     if not G:
@@ -88,11 +92,16 @@ def obstacle_rows(obstacles, offsets, person, x, L, lim: PairLimits, t: float, s
     return np.vstack(G), np.concatenate(h)
 
 
+def heading_matrix(n: int, dx: float) -> np.ndarray:
+    """D ((n - 1) x n): psi = D y, psi_k = (y_{k+1} - y_k) / dx."""
+    return (np.eye(n, k=1) - np.eye(n))[:-1] / dx
+
+
 def kinematic_rows(x: np.ndarray, lim: PairLimits, y0: float):
     """(G, h, A, b, lower, upper): the heading and rate bounds (G y <= h), the start and the
     straight start (A y = b) and the half-width (bounds) of the module docstring."""
     n = len(x)
-    D = (np.eye(n, k=1) - np.eye(n))[:-1] / lim.dx  # psi = D y
+    D = heading_matrix(n, lim.dx)
     DD = np.vstack([D[:1], D[1:] - D[:-1]])  # psi_k - psi_{k-1}, psi_{-1} = 0
     rate = lim.omega_max * lim.dx / lim.speed
     G = np.vstack([D, -D, DD, -DD])
@@ -107,13 +116,13 @@ def kinematic_rows(x: np.ndarray, lim: PairLimits, y0: float):
 
 
 def _feasible(obstacles, offsets, person, x, L, lim, t, s, K):
+    """A path keeping the margin t with the sides s (HiGHS LP, no objective), or None."""
+    from scipy import sparse
     from scipy.optimize import linprog
 
     G, h = obstacle_rows(obstacles, offsets, person, x, L, lim, t, s)
     Gk, hk, A, b, lo, hi = K
     bounds = list(zip(np.where(np.isfinite(lo), lo, None), np.where(np.isfinite(hi), hi, None)))
-    from scipy import sparse
-
     r = linprog(np.zeros(len(x)), A_ub=sparse.csr_array(np.vstack([Gk, G])), b_ub=np.concatenate([hk, h]),
                 A_eq=sparse.csr_array(A), b_eq=b, bounds=bounds, method="highs")
     return r.x if r.status == 0 else None
@@ -146,7 +155,7 @@ def gentlest(obstacles, offsets, person, x, L, lim: PairLimits, y0: float, s: np
     n = len(x)
     G, h = obstacle_rows(obstacles, offsets, person, x, L, lim, t, s)
     Gk, hk, A, b, lo, hi = kinematic_rows(x, lim, y0)
-    D = (np.eye(n, k=1) - np.eye(n))[:-1] / lim.dx
+    D = heading_matrix(n, lim.dx)
     P = 2.0 * lim.dx * (D.T @ D + w_y * np.eye(n))
     c = np.full(n, -2.0 * lim.dx * w_y * y0)
     Gall = np.vstack([Gk, G])
@@ -161,13 +170,10 @@ def gentlest(obstacles, offsets, person, x, L, lim: PairLimits, y0: float, s: np
 
 def predicted(obstacles, offsets, person, path: dict, L: np.ndarray, lim: PairLimits) -> float:
     """What every point keeps beyond h_min and its own margin along the path, the person where
-    L puts it (passable.plan's `predicted_margin`)."""
+    L puts it (passable.predicted_margin, as passable.plan reports it)."""
     y = path["y"]
-    base = lim.h_min + np.maximum(offsets[:, 2], -lim.h_min)
-    got = clearance(obstacles, offsets[person], path, L @ y - y) - base[person].max()
-    if (~person).any():
-        got = min(got, clearance(obstacles, offsets[~person], path) - base[~person].max())
-    return float(got)
+    return float(predicted_margin(obstacles, offsets, person, path, L @ y - y,
+                                  lim.h_min + np.maximum(offsets[:, 2], -lim.h_min)))
 
 
 def refine(obstacles, offsets, person, path: dict, lim: PairLimits, lag: PersonLag,
