@@ -25,7 +25,7 @@ COLUMNS: list[tuple[str, str]] = [
     ("last_fallback", "float"), ("qp_active_ticks", "int"),
     ("heading_conflicts", "int"), ("speed_dog", "float"), ("speed_human", "float"), ("leash_r_min", "float"), ("leash_r_max", "float"),
     ("leash_F_max", "float"), ("leash_kind", "str"), ("n_obstacles", "int"), ("obstacle_density", "float"),
-    ("field_margin", "float"), ("field_passable", "bool"), ("plan_margin", "float"),
+    ("field_margin", "float"), ("field_passable", "bool"), ("plan_margin", "float"), ("plan_straight", "float"),
     ("push_agent", "str"), ("push_time", "float"), ("push_angle_deg", "float"), ("push_force", "float"),
     ("push_duration", "float"), ("mass_scale_dog", "float"), ("mass_scale_human", "float"),
     ("noise_sigma_r", "float"), ("noise_sigma_theta", "float"), ("noise_bias_r", "float"),
@@ -34,7 +34,7 @@ COLUMNS: list[tuple[str, str]] = [
 ]
 NAMES = [c for c, _ in COLUMNS]
 VOLATILE = ("wall_time",)  # the only columns that differ between two runs of the same seed
-ADDED = ("leash_r_min", "plan_margin")  # columns added since the first 1000-run campaign (2026-12-22): read_rows(older=True)
+ADDED = ("leash_r_min", "plan_margin", "plan_straight")  # columns added since the first 1000-run campaign (2026-12-22): read_rows(older=True)
 #                          reads a folder written before them (the column left empty); --resume refuses it
 
 

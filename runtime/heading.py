@@ -91,9 +91,24 @@ class HeadingParams:
     plan_lag_w: float | None = None  # rad/s, that filter's natural frequency; None: the fit for the leash's kind
     plan_lag_z: float | None = None  # its damping ratio; None: the fit (passable.LAG_FITS: rigid 0.314, 0.32; cable 0.212, 0.252)
     plan_refine: bool = False  # with plan_lag: the sweep's path made optimal for the lagging person (runtime/plan_refine.py)
+    plan_straight_min: float | None = None  # m, with plan_refine: the straight start may be shortened, in 0.5 m steps,
+    #                                       down to this where the field needs it to reach plan_target (None: never)
+    plan_target: float = 0.1  # m, the predicted margin for which a shorter straight start is worth it
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+
+def straight_ladder(straight: float, shortest: float | None, step: float = 0.5) -> tuple[float, ...]:
+    """The shorter straight starts `refine` may try (`plan_straight_min`): straight - step, straight
+    - 2 step, ... down to `shortest` (included); () when `shortest` is None or not shorter."""
+    if shortest is None or shortest >= straight:
+        return ()
+    k = int(np.floor((straight - shortest) / step + 1e-9))
+    out = [straight - step * (i + 1) for i in range(k)]
+    if not out or out[-1] > shortest + 1e-9:
+        out.append(float(shortest))
+    return tuple(round(v, 9) for v in out)
 
 
 class HeadingCBF:
@@ -213,6 +228,8 @@ class HeadingCBF:
                        person_offset_max=float(np.max(np.abs(pl["person_offset"]))))
         if pl.get("refined_from") is not None:
             out.update(refined_from=pl["refined_from"], best_margin=pl["best_margin"], sides=pl["sides"])
+        if "straight" in pl:  # m, the straight start the path keeps (refine may shorten it: plan_straight_min)
+            out["straight"] = float(pl["straight"])
         return out
 
     def reference(self, p: np.ndarray) -> tuple[float, float]:
@@ -241,7 +258,10 @@ class HeadingCBF:
             if self.planned and lag and P.plan_refine:
                 from .plan_refine import refine
 
-                self.planned = refine(ob, off, lag["person"], self.planned, lim, lag["lag"])
+                self.planned = refine(ob, off, lag["person"], self.planned, lim, lag["lag"],
+                                      straights=straight_ladder(lim.straight, P.plan_straight_min), target=P.plan_target)
+            if self.planned and "straight" not in self.planned:
+                self.planned["straight"] = float(lim.straight)
             self.planned = self.planned or {}
             if self.planned:  # the samples as floats (a uniform grid: one index per call)
                 pl = self.planned

@@ -24,8 +24,17 @@ the largest of the plan's margins that is at most that t and, at it, the path of
 
 the sweep's cost (a QP, PIQP's dense solver), and keeps it when the person where the filter puts
 it keeps more than on the sweep's path (`passable.clearance`, checked on the samples).
+
+The straight start (psi_k = 0 over the first `straight` metres: the pair's start transient, when
+the leash first takes up the person's lag) is the row that binds in most tight fields: they need
+the pair well to one side by their first obstacles.  Given shorter `straights` (descending),
+`refine` tries them in turn while the largest margin stays below `target`: the longest straight
+start that reaches it is taken, else the longest with the highest plan margin (a shorter one only
+where it raises the margin taken, the largest of `margins` below the largest margin).
 """
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
@@ -176,11 +185,27 @@ def predicted(obstacles, offsets, person, path: dict, L: np.ndarray, lim: PairLi
                                   lim.h_min + np.maximum(offsets[:, 2], -lim.h_min)))
 
 
+def best_sides(obstacles, offsets, person, x, L, lim: PairLimits, y0: float, s_sweep: np.ndarray,
+               floor: float) -> tuple[float | None, np.ndarray | None, str | None]:
+    """The largest margin above `floor` over the candidate sides (the sweep's, the whole field on
+    the left, on the right): (t, sides, name), or (None, None, None) when none keeps `floor`.  After
+    the first, a single LP at the best margin so far rules out sides that keep less."""
+    s, t_best, which = None, None, None
+    for name, cand in (("sweep", s_sweep), ("left", np.ones_like(s_sweep)), ("right", -np.ones_like(s_sweep))):
+        lo = floor if t_best is None else t_best + 0.005
+        t, _ = best_margin(obstacles, offsets, person, x, L, lim, y0, cand, lo=lo)
+        if t is not None and (t_best is None or t > t_best + 1e-9):
+            s, t_best, which = cand, t, name
+    return t_best, s, which
+
+
 def refine(obstacles, offsets, person, path: dict, lim: PairLimits, lag: PersonLag,
-           margins=(0.3, 0.2, 0.15, 0.1, 0.05, 0.0, -0.05, -0.1, -0.15, -0.2), w_y: float = 0.01) -> dict:
+           margins=(0.3, 0.2, 0.15, 0.1, 0.05, 0.0, -0.05, -0.1, -0.15, -0.2), w_y: float = 0.01,
+           straights: tuple = (), target: float = 0.1) -> dict:
     """The sweep's plan `path` (passable.plan with `lag`) refined (module docstring): a new path
-    dict (x, y, psi, margin, person_offset, predicted_margin, refined_from) when it predicts more
-    for every point, else `path` itself with refined_from = None."""
+    dict (x, y, psi, margin, person_offset, predicted_margin, refined_from, best_margin, sides,
+    straight) when it predicts more for every point, else `path` itself with refined_from = None.
+    `straights`: shorter straight starts (m) tried while the largest margin is below `target`."""
     off = np.asarray(offsets, float)
     person = np.asarray(person, bool)
     x, y_sweep = path["x"], path["y"]
@@ -189,19 +214,28 @@ def refine(obstacles, offsets, person, path: dict, lim: PairLimits, lag: PersonL
     L = lag_matrix(len(x), lim.dx, lag, lim.speed)
     y0 = float(y_sweep[0])
     before = predicted(obstacles, off, person, path, L, lim)
-    # the sides: the sweep's, and the whole field passed on one side (left, right): the largest margin wins
-    s, t_best, which = None, None, None
     s_sweep = sides(obstacles, off, person, x, y_sweep, L)
-    for name, cand in (("sweep", s_sweep), ("left", np.ones_like(s_sweep)), ("right", -np.ones_like(s_sweep))):
-        # (after the first, from the best margin so far: a single LP rules out sides that keep less)
-        lo = min(before, 0.0) - 0.3 if t_best is None else t_best + 0.005
-        t, _ = best_margin(obstacles, off, person, x, L, lim, y0, cand, lo=lo)
-        if t is not None and (t_best is None or t > t_best + 1e-9):
-            s, t_best, which = cand, t, name
+
+    def rung(t: float) -> float:  # the plan margin taken for a largest margin t: the largest of `margins` <= t
+        return next((m for m in margins if m <= t + 1e-9), t)
+
+    t_best, s, which, lim_t = None, None, None, lim
+    for straight in (lim.straight, *sorted((v for v in straights if v < lim.straight), reverse=True)):
+        if t_best is not None and rung(t_best) >= target:
+            break
+        lim_k = replace(lim, straight=straight)
+        if t_best is None:
+            t, s_k, which_k = best_sides(obstacles, off, person, x, L, lim_k, y0, s_sweep, min(before, 0.0) - 0.3)
+            better = t is not None
+        else:  # a shorter straight start only for a higher plan margin
+            t, s_k, which_k = best_sides(obstacles, off, person, x, L, lim_k, y0, s_sweep, t_best + 0.005)
+            better = t is not None and rung(t) > rung(t_best)
+        if better:
+            t_best, s, which, lim_t = t, s_k, which_k, lim_k
     if t_best is None or t_best <= before:
         return dict(path, refined_from=None)
-    t = next((m for m in margins if m <= t_best + 1e-9), t_best)
-    y = gentlest(obstacles, off, person, x, L, lim, y0, s, t, w_y)
+    t = rung(t_best)
+    y = gentlest(obstacles, off, person, x, L, lim_t, y0, s, t, w_y)
     if y is None:
         return dict(path, refined_from=None)
     new = {"x": x, "y": y, "psi": np.r_[np.diff(y) / lim.dx, 0.0], "dy": path.get("dy", 0.0)}
@@ -209,6 +243,5 @@ def refine(obstacles, offsets, person, path: dict, lim: PairLimits, lag: PersonL
     if got <= before + 1e-3:
         return dict(path, refined_from=None)
     new.update(margin=t, person_offset=L @ y - y, predicted_margin=got, lag_iterations=path.get("lag_iterations"),
-               refined_from=float(before), best_margin=float(t_best), sides=which)
+               refined_from=float(before), best_margin=float(t_best), sides=which, straight=float(lim_t.straight))
     return new
-

@@ -113,6 +113,8 @@ the key, e.g. ``my.toml [agents.dog.controller]: key 'kp': must be a finite numb
     plan_lag_w = 0.314             #   the dog's y (rad/s; default: the fit for the leash's kind, rigid 0.314, cable 0.212) ...
     plan_lag_z = 0.32              #   ... and its damping ratio (default: rigid 0.32, cable 0.252; runtime/passable.py: LAG_FITS)
     plan_refine = false            #   with plan_lag: the sweep's path made optimal for the lagging person (runtime/plan_refine.py)
+    plan_straight_min = 2.0        #   with plan_refine: the straight start shortened (0.5 m steps) down to this (m) where
+    plan_target = 0.1              #   the field needs it to reach this predicted margin (m); default: never shortened
     [[safety.moving]]              # an obstacle on a waypoint path (one table per obstacle; runtime/obstacles.py)
     path = [[0.0, 8.0, -4.0], [6.0, 8.0, 3.2]]   # [t, x, y] (s, m), t increasing; held before / after
     radius = 0.25                  # m
@@ -277,6 +279,7 @@ HEADING_SCHEMA = Table({  # HeadingParams ([safety.heading])
     "plan_lag": Flag(doc="plan for the person following the dog sideways through a second-order filter"),
     "plan_lag_w": POSITIVE, "plan_lag_z": POSITIVE,
     "plan_refine": Flag(doc="with plan_lag: the sweep's path made optimal for the lagging person (runtime/plan_refine.py)"),
+    "plan_straight_min": NONNEGATIVE, "plan_target": Number(doc="m"),
 })
 MOVING_SCHEMA = Table({  # MovingObstacle ([[safety.moving]]); increasing times: _safety
     "path": ListOf(ListOf(Number(), min_len=3, max_len=3), min_len=2, required=True,

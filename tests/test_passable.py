@@ -195,3 +195,57 @@ def test_refined_plan_is_the_lag_models_and_keeps_more():
         assert r["predicted_margin"] > r["refined_from"] and kept(r, ob) >= kept(p, ob) - 5e-3, (kept(r, ob), kept(p, ob))
         assert r["margin"] <= r["best_margin"] + 1e-9
     assert refined >= 2
+
+
+def test_a_shorter_straight_start_only_where_the_field_needs_it():
+    """refine's straight-start ladder (`straights`, [safety.heading] plan_straight_min): on fields
+    whose plan keeps less than `target` with the 3 m straight start, the path may turn earlier; it
+    then keeps psi = 0 over the shorter start it reports, the heading and rate limits, and what it
+    reports for every point (lsim's person, independent of the planner), and it is the longest start
+    of the ladder with that margin (a longer one, tried alone, keeps less; below target, a shorter
+    one keeps no more); a field that reaches
+    `target` with the full start gets the same path as without the ladder."""
+    from runtime.heading import straight_ladder
+    from runtime.plan_refine import refine
+
+    assert straight_ladder(3.0, 2.0) == (2.5, 2.0) and straight_ladder(3.0, 2.2) == (2.5, 2.2)
+    assert straight_ladder(3.0, None) == () and straight_ladder(3.0, 3.0) == ()
+    lag = PersonLag()
+    person = np.array([False] * 4 + [True] * 2)
+    off = np.column_stack([OFF, np.r_[np.full(4, 0.1), np.full(2, 0.12)]])
+    lim = PairLimits(half_width=1.5, dx=0.2, straight=3.0)
+    rate = lim.omega_max * lim.dx / lim.speed
+
+    def field(seed):
+        rng = np.random.default_rng(seed)
+        ob = np.array([[rng.uniform(6.0, 30.0), rng.uniform(-0.7, 0.7), rng.uniform(0.0, 0.15)] for _ in range(8)])
+        return ob, plan(ob, off, 0.0, 35.0, 0.0, lim, person=person, lag=lag)
+
+    def margin(r, p):  # the plan margin a refine result keeps (the sweep's when it did not refine)
+        return r["margin"] if r["refined_from"] is not None else p["margin"]
+
+    shortened = set()
+    for seed in (3, 16, 27):  # fields (found by search) where the 3 m straight start binds
+        ob, p = field(seed)
+        full = refine(ob, off, person, p, lim, lag)
+        r = refine(ob, off, person, p, lim, lag, straights=(2.5, 2.0), target=0.1)
+        assert r["refined_from"] is not None and r["straight"] < lim.straight
+        shortened.add(r["straight"])
+        assert r["margin"] > margin(full, p) + 0.04, (r["margin"], margin(full, p))
+        psi = np.diff(r["y"]) / lim.dx
+        assert np.abs(psi[r["x"][:-1] < r["straight"] - 1e-9]).max(initial=0.0) < 1e-6
+        assert np.abs(psi).max() <= lim.psi_max + 1e-6 and np.abs(np.diff(np.r_[0.0, psi])).max() <= rate + 1e-6
+        assert _kept_with_lsim(r, ob, off, person, lim, lag) >= r["predicted_margin"] - 5e-3
+        longer = tuple(v for v in (2.5,) if v > r["straight"])
+        if longer:  # the longer start of the ladder alone keeps less
+            q = refine(ob, off, person, p, lim, lag, straights=longer, target=0.1)
+            assert margin(q, p) < r["margin"]
+        if r["margin"] < 0.1 and r["straight"] > 2.0:  # below target: the shortest start keeps no more
+            q = refine(ob, off, person, p, lim, lag, straights=(2.0,), target=0.1)
+            assert margin(q, p) <= r["margin"]
+    assert shortened == {2.0, 2.5}
+    for seed in (28, 34):  # fields whose plan reaches target with the full start
+        ob, p = field(seed)
+        a = refine(ob, off, person, p, lim, lag)
+        b = refine(ob, off, person, p, lim, lag, straights=(2.5, 2.0), target=0.1)
+        assert a["margin"] >= 0.1 and b["straight"] == lim.straight and np.array_equal(a["y"], b["y"])
