@@ -358,8 +358,9 @@ def test_summary_matches_the_rows(campaign):
         lo, hi = b["plan_margin"]
         assert b["runs"] == sum((lo is None or r["plan_margin"] >= lo) and (hi is None or r["plan_margin"] < hi)
                                 for r in planned)
-    # the straight start each plan keeps: obstacles.toml's 3 m, or shortened to 2.5 or 2 m (plan_straight_min)
-    assert all(r["plan_straight"] in (3.0, 2.5, 2.0) for r in planned)
+    # the straight start each plan keeps: obstacles.toml's 3 m, shortened to 2.5 or 2 m (plan_straight_min),
+    # or none for a field with no path that starts straight (runtime/heading.py: the plan turns from the start)
+    assert all(r["plan_straight"] in (3.0, 2.5, 2.0, 0.0) for r in planned), [r["plan_straight"] for r in planned]
 
 
 def test_failing_runs_keep_their_run_folder(campaign):
