@@ -122,8 +122,7 @@ def _execute(task: dict) -> tuple[dict, dict]:
                    heading_conflicts=(Q.get("heading") or {}).get("conflicts", 0))
         pl = (Q.get("heading") or {}).get("plan")
         if pl:  # what the planned path predicts every point keeps beyond h_min and its layer margin (m)
-            row.update(plan_margin=pl.get("predicted_margin", pl["margin"]))
-            row.update(plan_straight=pl.get("straight"))
+            row.update(plan_margin=pl.get("predicted_margin", pl["margin"]), plan_straight=pl.get("straight"))
     if L:
         row.update(leash_r_min=L["whole_run"]["r_min"], leash_r_max=L["whole_run"]["r_max"],
                    leash_F_max=L["whole_run"]["F_max"])

@@ -99,18 +99,6 @@ class HeadingParams:
         return asdict(self)
 
 
-def straight_ladder(straight: float, shortest: float | None, step: float = 0.5) -> tuple[float, ...]:
-    """The shorter straight starts `refine` may try (`plan_straight_min`): straight - step, straight
-    - 2 step, ... down to `shortest` (included); () when `shortest` is None or not shorter."""
-    if shortest is None or shortest >= straight:
-        return ()
-    k = int(np.floor((straight - shortest) / step + 1e-9))
-    out = [straight - step * (i + 1) for i in range(k)]
-    if not out or out[-1] > shortest + 1e-9:
-        out.append(float(shortest))
-    return tuple(round(v, 9) for v in out)
-
-
 class HeadingCBF:
     """psi_ref(t) by the CBF of the module docstring (one call per control tick): fixed
     obstacles, the line y = y_ref."""
@@ -256,12 +244,10 @@ class HeadingCBF:
                 lim.straight = 0.0
                 self.planned = plan(ob, off, x0, x1, P.y_ref, lim, **lag)
             if self.planned and lag and P.plan_refine:
-                from .plan_refine import refine
+                from .plan_refine import refine, straight_ladder
 
                 self.planned = refine(ob, off, lag["person"], self.planned, lim, lag["lag"],
                                       straights=straight_ladder(lim.straight, P.plan_straight_min), target=P.plan_target)
-            if self.planned and "straight" not in self.planned:
-                self.planned["straight"] = float(lim.straight)
             self.planned = self.planned or {}
             if self.planned:  # the samples as floats (a uniform grid: one index per call)
                 pl = self.planned

@@ -237,7 +237,7 @@ def _cheapest(sets: list, grid: dict, lim: PairLimits, y0: float, w_y: float) ->
         path.append((i, j))
     idx = np.array(path)
     return {"x": grid["x0"] + lim.dx * np.arange(len(path)), "y": yc[idx[:, 1]], "psi": psi[idx[:, 0]],
-            "dy": float(yc_all[1] - yc_all[0])}
+            "dy": float(yc_all[1] - yc_all[0]), "straight": float(lim.straight)}
 
 
 def clearance(obstacles, offsets, path: dict, shift: np.ndarray | None = None) -> float:
@@ -285,7 +285,8 @@ def plan(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pair
     points, where the filter puts them, keep that margin (`clearance`); a margin at which no
     iterate does is given up for the next; when none holds at any margin, the iterate (the first
     of each margin being the plan of the person in the dog's track) whose points keep the most.
-    Returns {"margin", "x", "y", "psi", "dy"} (arrays every dx from x0; with `lag` also
+    Returns {"margin", "x", "y", "psi", "dy", "straight"} (arrays every dx from x0, the straight
+    start kept; with `lag` also
     "person_offset": e, "lag_iterations" and "predicted_margin": what every point keeps beyond
     h_min and its own margin with the person where the filter puts it), or None when the field is
     impassable even without a margin."""
@@ -293,7 +294,7 @@ def plan(obstacles, offsets, x0: float, x1: float, y0: float = 0.0, limits: Pair
     if len(np.asarray(obstacles, float).reshape(-1, 3)) == 0:
         n = int(np.ceil((x1 - x0) / lim.dx)) + 1
         return {"margin": margins[0], "x": x0 + lim.dx * np.arange(n), "y": np.full(n, float(y0)), "psi": np.zeros(n),
-                "dy": 0.0}
+                "dy": 0.0, "straight": float(lim.straight)}
     off = np.asarray(offsets, float)
     off = off.reshape(-1, off.shape[-1] if off.ndim > 1 else 2)
     extra = off[:, 2] if off.shape[1] > 2 else np.zeros(len(off))

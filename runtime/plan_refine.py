@@ -199,6 +199,19 @@ def best_sides(obstacles, offsets, person, x, L, lim: PairLimits, y0: float, s_s
     return t_best, s, which
 
 
+def straight_ladder(straight: float, shortest: float | None, step: float = 0.5) -> tuple[float, ...]:
+    """The shorter straight starts `refine` may try (`[safety.heading] plan_straight_min`): straight
+    - step, straight - 2 step, ... down to `shortest` (included); () when `shortest` is None or not
+    shorter."""
+    if shortest is None or shortest >= straight:
+        return ()
+    k = int(np.floor((straight - shortest) / step + 1e-9))
+    out = [straight - step * (i + 1) for i in range(k)]
+    if not out or out[-1] > shortest + 1e-9:
+        out.append(float(shortest))
+    return tuple(round(v, 9) for v in out)
+
+
 def refine(obstacles, offsets, person, path: dict, lim: PairLimits, lag: PersonLag,
            margins=(0.3, 0.2, 0.15, 0.1, 0.05, 0.0, -0.05, -0.1, -0.15, -0.2), w_y: float = 0.01,
            straights: tuple = (), target: float = 0.1) -> dict:
@@ -224,13 +237,10 @@ def refine(obstacles, offsets, person, path: dict, lim: PairLimits, lag: PersonL
         if t_best is not None and rung(t_best) >= target:
             break
         lim_k = replace(lim, straight=straight)
-        if t_best is None:
-            t, s_k, which_k = best_sides(obstacles, off, person, x, L, lim_k, y0, s_sweep, min(before, 0.0) - 0.3)
-            better = t is not None
-        else:  # a shorter straight start only for a higher plan margin
-            t, s_k, which_k = best_sides(obstacles, off, person, x, L, lim_k, y0, s_sweep, t_best + 0.005)
-            better = t is not None and rung(t) > rung(t_best)
-        if better:
+        floor = min(before, 0.0) - 0.3 if t_best is None else t_best + 0.005
+        t, s_k, which_k = best_sides(obstacles, off, person, x, L, lim_k, y0, s_sweep, floor)
+        # (a shorter straight start only for a higher plan margin)
+        if t is not None and (t_best is None or rung(t) > rung(t_best)):
             t_best, s, which, lim_t = t, s_k, which_k, lim_k
     if t_best is None or t_best <= before:
         return dict(path, refined_from=None)

@@ -205,8 +205,7 @@ def test_a_shorter_straight_start_only_where_the_field_needs_it():
     of the ladder with that margin (a longer one, tried alone, keeps less; below target, a shorter
     one keeps no more); a field that reaches
     `target` with the full start gets the same path as without the ladder."""
-    from runtime.heading import straight_ladder
-    from runtime.plan_refine import refine
+    from runtime.plan_refine import refine, straight_ladder
 
     assert straight_ladder(3.0, 2.0) == (2.5, 2.0) and straight_ladder(3.0, 2.2) == (2.5, 2.2)
     assert straight_ladder(3.0, None) == () and straight_ladder(3.0, 3.0) == ()
